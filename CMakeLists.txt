@@ -1,0 +1,49 @@
+cmake_minimum_required(VERSION 3.25)
+project(relight VERSION 0.1.0 LANGUAGES CXX)
+
+# relight: a relighting server. One library per folder (see docs/architecture.md):
+#   server/common  relight_common   Status, small shared utilities
+#   server/engine  relight_engine   radiosity numerics (no gRPC)
+#   tests/         unit tests, the relight-bench benchmark
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(RELIGHT_WERROR "Treat compiler warnings as errors (CI turns this on)" OFF)
+option(RELIGHT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(RELIGHT_NATIVE "Tune for the build machine's CPU (-march=native); off by default: binaries stay portable and the heavy kernels are OpenBLAS's, which pick the CPU at run time" OFF)
+option(RELIGHT_BUILD_TESTS "Build the tests and the benchmark" ON)
+
+# Warnings for our own targets only (generated and third-party code is exempt).
+add_library(relight_warnings INTERFACE)
+target_compile_options(relight_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+                       -Wnon-virtual-dtor -Wcast-align -Wunused -Woverloaded-virtual
+                       -Wnull-dereference -Wimplicit-fallthrough)
+if(RELIGHT_WERROR)
+  target_compile_options(relight_warnings INTERFACE -Werror)
+endif()
+
+if(RELIGHT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(RELIGHT_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
+pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke)
+find_package(Threads REQUIRED)
+
+add_subdirectory(server)
+
+if(RELIGHT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

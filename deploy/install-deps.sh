@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package relight needs to build, test and benchmark.
+# Idempotent: when everything is present it only runs dpkg-query (well under a
+# second) and touches nothing.
+set -euo pipefail
+
+packages=(
+  build-essential cmake ninja-build pkg-config git ca-certificates
+  clang clang-format libclang-rt-14-dev
+  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
+  libeigen3-dev libembree-dev libsqlite3-dev sqlite3 libboost-dev
+  libopenblas-dev liblapacke-dev libxxhash-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libtinyobjloader-dev libpng-dev
+  python3-grpcio python3-protobuf
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  status=$(dpkg-query -W -f='${db:Status-Status}' "$p" 2>/dev/null || true)
+  [[ "$status" == "installed" ]] || missing+=("$p")
+done
+
+if ((${#missing[@]} == 0)); then
+  echo "install-deps: all ${#packages[@]} packages present"
+  exit 0
+fi
+
+echo "install-deps: installing ${missing[*]}"
+SUDO=""
+if [[ $(id -u) -ne 0 ]]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

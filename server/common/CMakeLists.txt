@@ -1,0 +1,3 @@
+add_library(relight_common status.cc)
+target_include_directories(relight_common PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(relight_common PRIVATE relight_warnings)

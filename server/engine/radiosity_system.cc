@@ -1,0 +1,380 @@
+#include "server/engine/radiosity_system.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <new>
+#include <sstream>
+
+#include "server/engine/blas.h"
+#include "server/engine/parallel.h"
+
+namespace relight::engine {
+namespace {
+
+constexpr const char* kChannelNames[kNumChannels] = {"red", "green", "blue"};
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+std::string Num(double v) {
+  std::ostringstream out;
+  out.precision(9);
+  out << v;
+  return out.str();
+}
+
+Status ValidatePatches(const RadiosityInput& in) {
+  if (in.coupling == nullptr) return InvalidArgumentError("coupling matrix is missing");
+  const std::size_t n = in.area_m2.size();
+  if (n > static_cast<std::size_t>(std::numeric_limits<int>::max() / 2)) {
+    return InvalidArgumentError("too many patches: " + std::to_string(n));
+  }
+  if (in.reflectance.size() != n) {
+    return InvalidArgumentError("reflectance has " + std::to_string(in.reflectance.size()) +
+                                " patches, area has " + std::to_string(n));
+  }
+  if (static_cast<std::size_t>(in.coupling->n()) != n) {
+    return InvalidArgumentError("coupling is " + std::to_string(in.coupling->n()) + " x " +
+                                std::to_string(in.coupling->n()) + ", expected " +
+                                std::to_string(n) + " patches");
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const double a = in.area_m2[i];
+    if (!(a > 0) || !std::isfinite(a)) {
+      return InvalidArgumentError("patch " + std::to_string(i) + ": area_m2 = " + Num(a) +
+                                  " must be positive and finite");
+    }
+    for (int c = 0; c < kNumChannels; ++c) {
+      const float rho = in.reflectance[i][c];
+      // The closed system is singular at rho = 1; NaN fails both comparisons.
+      if (!(rho >= 0.0f && rho < 1.0f)) {
+        return InvalidArgumentError("patch " + std::to_string(i) + ": reflectance " +
+                                    kChannelNames[c] + " = " + Num(rho) + " is not in [0, 1)");
+      }
+    }
+  }
+  return OkStatus();
+}
+
+// One pass over packed G: checks every entry and returns the symmetric
+// rescale s_i = min(1, A_i / rowsum_i) that keeps every row sum <= A_i.
+StatusOr<std::vector<double>> RowRescale(const RadiosityInput& in, AssemblyReport& report) {
+  const int n = in.coupling->n();
+  std::vector<double> rowsum(static_cast<std::size_t>(n), 0.0);
+  for (int i = 0; i < n; ++i) {
+    const std::span<const float> row = in.coupling->row(i);
+    double own = 0;
+    for (int j = 0; j <= i; ++j) {
+      const float g = row[static_cast<std::size_t>(j)];
+      if (!(g >= 0.0f) || !std::isfinite(g)) {
+        return InvalidArgumentError("coupling G(" + std::to_string(i) + ", " + std::to_string(j) +
+                                    ") = " + Num(g) + " must be non-negative and finite");
+      }
+      own += g;
+      if (j < i) rowsum[static_cast<std::size_t>(j)] += g;
+    }
+    rowsum[static_cast<std::size_t>(i)] += own;
+  }
+  std::vector<double> scale(static_cast<std::size_t>(n), 1.0);
+  for (int i = 0; i < n; ++i) {
+    const double a = in.area_m2[static_cast<std::size_t>(i)];
+    const double sum = rowsum[static_cast<std::size_t>(i)];
+    if (sum > a) {
+      scale[static_cast<std::size_t>(i)] = a / sum;
+      ++report.rows_rescaled;
+      const double excess = sum / a - 1.0;
+      if (excess > report.max_row_excess) {
+        report.max_row_excess = excess;
+        report.max_excess_patch = i;
+      }
+    }
+  }
+  return scale;
+}
+
+// Grow-only per-thread scratch, so steady-state solves never fault in fresh
+// pages (which costs far more than the solve at these sizes).
+template <typename T>
+T* Scratch(int slot, std::size_t size) {
+  thread_local HugeBuffer<T> buffers[2];
+  HugeBuffer<T>& buf = buffers[slot];
+  if (buf.size() < size) buf = HugeBuffer<T>(std::max(size, buf.size() * 2));
+  return buf.data();
+}
+
+}  // namespace
+
+std::string_view ScalarName(Scalar s) { return s == Scalar::kFloat ? "float" : "double"; }
+
+std::string AssemblyReport::ToString() const {
+  std::ostringstream out;
+  out << num_factors << " factor(s), channels ->";
+  for (int c = 0; c < kNumChannels; ++c) out << ' ' << channel_factor[static_cast<std::size_t>(c)];
+  out << ", active patches";
+  for (int a : factor_active_patches) out << ' ' << a;
+  out << ", rows rescaled " << rows_rescaled;
+  if (rows_rescaled > 0) out << " (max excess " << max_row_excess << " at patch " << max_excess_patch << ")";
+  out << ", assembly " << assembly_s << " s, factorization " << factor_s << " s";
+  return out.str();
+}
+
+template <typename T>
+class SystemBuilder {
+ public:
+  SystemBuilder(const RadiosityInput& in, const std::vector<double>& scale)
+      : in_(in), scale_(scale), n_(in.coupling->n()) {}
+
+  // Assembles S = I - K and C for channel c (see the header) into a new
+  // ChannelSystem; does not factor it.
+  ChannelSystem<T> Assemble(int c) const {
+    ChannelSystem<T> sys;
+    std::vector<int32_t> amap(static_cast<std::size_t>(n_), -1), pmap(static_cast<std::size_t>(n_), -1);
+    std::vector<double> inv_sqrt_d;  // per patch, 0 for passive ones
+    inv_sqrt_d.assign(static_cast<std::size_t>(n_), 0.0);
+    for (int i = 0; i < n_; ++i) {
+      const double rho = in_.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)];
+      if (rho > 0) {
+        amap[static_cast<std::size_t>(i)] = static_cast<int32_t>(sys.active.size());
+        sys.active.push_back(i);
+        const double sqrt_d = std::sqrt(in_.area_m2[static_cast<std::size_t>(i)] / rho);
+        sys.sqrt_d.push_back(static_cast<T>(sqrt_d));
+        inv_sqrt_d[static_cast<std::size_t>(i)] = 1.0 / sqrt_d;
+      } else {
+        pmap[static_cast<std::size_t>(i)] = static_cast<int32_t>(sys.passive.size());
+        sys.passive.push_back(i);
+      }
+    }
+    const int na = static_cast<int>(sys.active.size());
+    const std::size_t np = sys.passive.size();
+    sys.factor = RfpCholesky<T>(na);
+    sys.passive_coupling = HugeBuffer<T>(static_cast<std::size_t>(na) * np);
+    T* cp = sys.passive_coupling.data();
+    RfpCholesky<T>& s = sys.factor;
+    // Each (i, j) pair is visited once, by row max(i, j); every S and C entry
+    // is written by exactly one row, so rows run in parallel without locks.
+    ParallelFor(0, n_, 64, [&](int i0, int i1) {
+      for (int i = i0; i < i1; ++i) {
+        const std::span<const float> row = in_.coupling->row(i);
+        const double si = scale_[static_cast<std::size_t>(i)];
+        const int32_t ai = amap[static_cast<std::size_t>(i)];
+        const double wi = inv_sqrt_d[static_cast<std::size_t>(i)];
+        for (int j = 0; j <= i; ++j) {
+          const double g = si * scale_[static_cast<std::size_t>(j)] * row[static_cast<std::size_t>(j)];
+          const int32_t aj = amap[static_cast<std::size_t>(j)];
+          if (ai >= 0 && aj >= 0) {
+            const double k = g * wi * inv_sqrt_d[static_cast<std::size_t>(j)];
+            s.Set(ai, aj, static_cast<T>(i == j ? 1.0 - k : -k));
+          } else if (ai >= 0) {  // j passive
+            cp[static_cast<std::size_t>(ai) + static_cast<std::size_t>(pmap[static_cast<std::size_t>(j)]) * na] =
+                static_cast<T>(g * wi);
+          } else if (aj >= 0) {  // i passive
+            cp[static_cast<std::size_t>(aj) + static_cast<std::size_t>(pmap[static_cast<std::size_t>(i)]) * na] =
+                static_cast<T>(g * inv_sqrt_d[static_cast<std::size_t>(j)]);
+          }
+        }
+      }
+    });
+    return sys;
+  }
+
+ private:
+  const RadiosityInput& in_;
+  const std::vector<double>& scale_;
+  int n_;
+};
+
+StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
+                                                 const SolverOptions& options,
+                                                 const JobHooks& hooks) {
+  RELIGHT_RETURN_IF_ERROR(ValidatePatches(input));
+  RadiositySystem out;
+  out.num_patches_ = input.coupling->n();
+  out.scalar_ = options.scalar;
+  AssemblyReport& report = out.report_;
+  RELIGHT_ASSIGN_OR_RETURN(std::vector<double> scale, RowRescale(input, report));
+
+  // Channels with bit-identical reflectance columns share a factor.
+  std::vector<int> representative;
+  for (int c = 0; c < kNumChannels; ++c) {
+    int match = -1;
+    for (std::size_t k = 0; k < representative.size() && match < 0; ++k) {
+      const int r = representative[k];
+      bool same = true;
+      for (const Rgb& rho : input.reflectance) {
+        if (rho[static_cast<std::size_t>(c)] != rho[static_cast<std::size_t>(r)]) {
+          same = false;
+          break;
+        }
+      }
+      if (same) match = static_cast<int>(k);
+    }
+    if (match < 0) {
+      match = static_cast<int>(representative.size());
+      representative.push_back(c);
+    }
+    report.channel_factor[static_cast<std::size_t>(c)] = match;
+  }
+  report.num_factors = static_cast<int>(representative.size());
+
+  auto build = [&](auto tag) -> Status {
+    using T = decltype(tag);
+    std::vector<ChannelSystem<T>> systems;
+    SystemBuilder<T> builder(input, scale);
+    const int nf = report.num_factors;
+    for (int k = 0; k < nf; ++k) {
+      const int c = representative[static_cast<std::size_t>(k)];
+      auto t0 = std::chrono::steady_clock::now();
+      ChannelSystem<T> sys = builder.Assemble(c);
+      report.assembly_s += SecondsSince(t0);
+      report.factor_active_patches.push_back(static_cast<int>(sys.active.size()));
+      JobHooks sub;
+      sub.cancel = hooks.cancel;
+      if (hooks.progress) {
+        sub.progress = [&hooks, k, nf](double f) { hooks.progress((k + f) / nf); };
+      }
+      t0 = std::chrono::steady_clock::now();
+      int failed_row = -1;
+      Status st = sys.factor.Factorize(sub, &failed_row);
+      report.factor_s += SecondsSince(t0);
+      if (!st.ok()) {
+        std::string where = "channel " + std::string(kChannelNames[c]);
+        if (failed_row >= 0 && static_cast<std::size_t>(failed_row) < sys.active.size()) {
+          where += ", patch " + std::to_string(sys.active[static_cast<std::size_t>(failed_row)]);
+        }
+        return st.WithContext(where);
+      }
+      systems.push_back(std::move(sys));
+    }
+    out.systems_ = std::move(systems);
+    return OkStatus();
+  };
+  try {
+    RELIGHT_RETURN_IF_ERROR(options.scalar == Scalar::kFloat ? build(float{}) : build(double{}));
+  } catch (const std::bad_alloc&) {
+    return ResourceExhaustedError("out of memory assembling the system of " +
+                                  std::to_string(out.num_patches_) + " patches");
+  }
+  return out;
+}
+
+std::size_t RadiositySystem::factor_bytes(int k) const {
+  return std::visit([k](const auto& systems) { return systems.at(static_cast<std::size_t>(k)).factor.size_bytes(); },
+                    systems_);
+}
+
+const std::vector<ChannelSystem<float>>* RadiositySystem::float_systems() const {
+  return std::get_if<std::vector<ChannelSystem<float>>>(&systems_);
+}
+const std::vector<ChannelSystem<double>>* RadiositySystem::double_systems() const {
+  return std::get_if<std::vector<ChannelSystem<double>>>(&systems_);
+}
+
+Status RadiositySystem::Solve(std::span<const float> e, std::span<float> b) const {
+  return SolveBatchImpl<float>(1, e, b);
+}
+Status RadiositySystem::Solve(std::span<const double> e, std::span<double> b) const {
+  return SolveBatchImpl<double>(1, e, b);
+}
+Status RadiositySystem::SolveBatch(int count, std::span<const float> e, std::span<float> b) const {
+  return SolveBatchImpl<float>(count, e, b);
+}
+Status RadiositySystem::SolveBatch(int count, std::span<const double> e,
+                                   std::span<double> b) const {
+  return SolveBatchImpl<double>(count, e, b);
+}
+
+template <typename IO>
+Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
+                                       std::span<IO> radiosity) const {
+  const std::size_t n = static_cast<std::size_t>(num_patches_);
+  const std::size_t stride = n * kNumChannels;
+  if (count < 0) return InvalidArgumentError("negative batch size " + std::to_string(count));
+  if (emission.size() != stride * static_cast<std::size_t>(count)) {
+    return InvalidArgumentError("emission has " + std::to_string(emission.size()) +
+                                " values, expected " + std::to_string(stride * count) + " (" +
+                                std::to_string(count) + " x " + std::to_string(n) +
+                                " patches x 3 channels)");
+  }
+  if (radiosity.size() != emission.size()) {
+    return InvalidArgumentError("radiosity output has " + std::to_string(radiosity.size()) +
+                                " values, expected " + std::to_string(emission.size()));
+  }
+  for (std::size_t v = 0; v < emission.size(); ++v) {
+    if (!(emission[v] >= 0) || !std::isfinite(emission[v])) {
+      const std::size_t k = v / stride, i = (v % stride) / kNumChannels, c = v % kNumChannels;
+      return InvalidArgumentError((count > 1 ? "emission " + std::to_string(k) + ", " : std::string()) +
+                                  "patch " + std::to_string(i) + ": emission " + kChannelNames[c] +
+                                  " = " + Num(static_cast<double>(emission[v])) +
+                                  " must be non-negative and finite");
+    }
+  }
+  if (count == 0) return OkStatus();
+
+  auto solve = [&](const auto& systems) {
+    using T = typename std::decay_t<decltype(systems)>::value_type::Scalar;
+    for (std::size_t k = 0; k < systems.size(); ++k) {
+      const ChannelSystem<T>& sys = systems[k];
+      int channels[kNumChannels];
+      int nc = 0;
+      for (int c = 0; c < kNumChannels; ++c) {
+        if (report_.channel_factor[static_cast<std::size_t>(c)] == static_cast<int>(k)) channels[nc++] = c;
+      }
+      const int na = static_cast<int>(sys.active.size());
+      const int np = static_cast<int>(sys.passive.size());
+      const int ncols = nc * count;
+      // Column (e, ci) of the block: emission e, channel channels[ci].
+      auto src = [&](int col, std::size_t patch) {
+        return static_cast<std::size_t>(col / nc) * stride + patch * kNumChannels +
+               static_cast<std::size_t>(channels[col % nc]);
+      };
+      for (int col = 0; col < ncols; ++col) {  // rho = 0: B = E exactly
+        for (int p = 0; p < np; ++p) {
+          const std::size_t at = src(col, static_cast<std::size_t>(sys.passive[static_cast<std::size_t>(p)]));
+          radiosity[at] = emission[at];
+        }
+      }
+      if (na == 0) continue;
+      T* w = Scratch<T>(0, static_cast<std::size_t>(na) * ncols);
+      for (int col = 0; col < ncols; ++col) {
+        T* wc = w + static_cast<std::size_t>(col) * na;
+        for (int a = 0; a < na; ++a) {
+          wc[a] = sys.sqrt_d[static_cast<std::size_t>(a)] *
+                  static_cast<T>(emission[src(col, static_cast<std::size_t>(sys.active[static_cast<std::size_t>(a)]))]);
+        }
+      }
+      if (np > 0) {  // W += C E_0: the emission of black patches lights the rest
+        T* e0 = Scratch<T>(1, static_cast<std::size_t>(np) * ncols);
+        for (int col = 0; col < ncols; ++col) {
+          for (int p = 0; p < np; ++p) {
+            e0[static_cast<std::size_t>(col) * np + p] =
+                static_cast<T>(emission[src(col, static_cast<std::size_t>(sys.passive[static_cast<std::size_t>(p)]))]);
+          }
+        }
+        blas::Ops<T>::gemm('N', 'N', na, ncols, np, T(1), sys.passive_coupling.data(), na, e0, np,
+                           T(1), w, na);
+      }
+      sys.factor.SolveMany(w, ncols, na);
+      for (int col = 0; col < ncols; ++col) {
+        const T* wc = w + static_cast<std::size_t>(col) * na;
+        for (int a = 0; a < na; ++a) {
+          radiosity[src(col, static_cast<std::size_t>(sys.active[static_cast<std::size_t>(a)]))] =
+              static_cast<IO>(wc[a] / sys.sqrt_d[static_cast<std::size_t>(a)]);
+        }
+      }
+    }
+  };
+  try {
+    std::visit(solve, systems_);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhaustedError("out of memory for a batch of " + std::to_string(count));
+  }
+  return OkStatus();
+}
+
+template Status RadiositySystem::SolveBatchImpl<float>(int, std::span<const float>, std::span<float>) const;
+template Status RadiositySystem::SolveBatchImpl<double>(int, std::span<const double>, std::span<double>) const;
+
+}  // namespace relight::engine

@@ -1,0 +1,267 @@
+#include "server/engine/rfp_cholesky.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "server/engine/blas.h"
+
+namespace relight::engine {
+namespace {
+
+// Below this order a block is handed to LAPACK ?potrf whole. 512^3/3 flops is
+// about 1 ms here, which bounds how long a cancel waits, while leaving blocks
+// big enough for ?potrf's own parallel kernel.
+constexpr int kFactorLeaf = 512;
+// Leaves of the single-RHS solve: ?trsv runs on one core in OpenBLAS while
+// ?gemv uses all of them, so the triangles are split until their diagonal
+// blocks (the only ?trsv work) are a few percent of the bytes. 256 measured
+// best at n = 4000 and 8000 (docs/performance.md).
+constexpr int kSolveLeaf = 256;
+
+// Splits an order-n block so the first part is a multiple of 64 (cache- and
+// kernel-friendly offsets) and roughly half.
+int SplitPoint(int n) { return std::max(64, (n / 2) / 64 * 64); }
+
+// Flop counts for progress: potrf n^3/3, trsm m*n^2, syrk n^2*k.
+double PotrfFlops(double n) { return n * n * n / 3.0; }
+
+// Runs the level-3 calls of one factorization, accounting flops for progress
+// and polling the cancellation token between calls.
+template <typename T>
+class Factorizer {
+ public:
+  Factorizer(const JobHooks& hooks, double total_flops) : hooks_(hooks), total_(total_flops) {}
+
+  // Recursive Cholesky of the order-n block at a (column-major, leading
+  // dimension ld), lower (A = L L^T) or upper (A = U^T U) triangle. `offset`
+  // is the block's first row in the whole matrix, for error reports.
+  Status Factor(char uplo, T* a, int n, int ld, int offset) {
+    if (n == 0) return OkStatus();
+    RELIGHT_RETURN_IF_ERROR(CheckCancelled());
+    if (n <= kFactorLeaf) {
+      const int info = blas::Ops<T>::potrf(uplo, n, a, ld);
+      if (info > 0) {
+        failed_row_ = offset + info - 1;
+        return FailedPreconditionError(
+            "matrix is not numerically positive definite: leading minor of order " +
+            std::to_string(offset + info) + " is not positive");
+      }
+      if (info < 0) return InternalError("?potrf argument " + std::to_string(-info) + " invalid");
+      Done(PotrfFlops(n));
+      return OkStatus();
+    }
+    const int m = SplitPoint(n);
+    const int r = n - m;
+    T* a11 = a;
+    T* a22 = a + m + static_cast<std::size_t>(m) * ld;
+    RELIGHT_RETURN_IF_ERROR(Factor(uplo, a11, m, ld, offset));
+    RELIGHT_RETURN_IF_ERROR(CheckCancelled());
+    if (uplo == 'L') {  // A21 := A21 L11^-T ; A22 -= A21 A21^T
+      T* a21 = a + m;
+      blas::Ops<T>::trsm_right('L', 'T', r, m, a11, ld, a21, ld);
+      Done(double(r) * m * m);
+      blas::Ops<T>::syrk('L', 'N', r, m, T(-1), a21, ld, T(1), a22, ld);
+    } else {  // A12 := U11^-T A12 ; A22 -= A12^T A12
+      T* a12 = a + static_cast<std::size_t>(m) * ld;
+      blas::Ops<T>::trsm_left('U', 'T', m, r, a11, ld, a12, ld);
+      Done(double(r) * m * m);
+      blas::Ops<T>::syrk('U', 'T', r, m, T(-1), a12, ld, T(1), a22, ld);
+    }
+    Done(double(r) * r * m);
+    return Factor(uplo, a22, r, ld, offset + m);
+  }
+
+  // Cholesky of a whole RFP array given its three pieces (see the header):
+  // the four steps of LAPACK ?pftrf, with both ?potrf steps recursive and the
+  // big ?trsm / ?syrk split into panels so progress and cancellation are
+  // never more than a fraction of a second apart.
+  Status FactorRfp(T* t1, T* s, T* t2, int n1, int n2, int ld) {
+    RELIGHT_RETURN_IF_ERROR(Factor('L', t1, n1, ld, 0));
+    constexpr int kPanel = 1024;
+    for (int r0 = 0; r0 < n2; r0 += kPanel) {  // S := S L11^-T, block rows
+      RELIGHT_RETURN_IF_ERROR(CheckCancelled());
+      const int rows = std::min(kPanel, n2 - r0);
+      blas::Ops<T>::trsm_right('L', 'T', rows, n1, t1, ld, s + r0, ld);
+      Done(double(rows) * n1 * n1);
+    }
+    for (int c0 = 0; c0 < n2; c0 += kPanel) {  // T2 -= S S^T (upper), block columns
+      RELIGHT_RETURN_IF_ERROR(CheckCancelled());
+      const int cols = std::min(kPanel, n2 - c0);
+      T* t2_cols = t2 + static_cast<std::size_t>(c0) * ld;
+      if (c0 > 0) {  // rows [0, c0) of these columns: -S[0:c0] S[c0:c0+cols]^T
+        blas::Ops<T>::gemm('N', 'T', c0, cols, n1, T(-1), s, ld, s + c0, ld, T(1), t2_cols, ld);
+      }
+      blas::Ops<T>::syrk('U', 'N', cols, n1, T(-1), s + c0, ld, T(1), t2_cols + c0, ld);
+      Done((2.0 * c0 + cols) * cols * n1);  // gemm 2*c0*cols*n1 + syrk cols^2*n1
+    }
+    return Factor('U', t2, n2, ld, n1);
+  }
+
+  int failed_row() const { return failed_row_; }
+
+ private:
+  Status CheckCancelled() const {
+    return hooks_.cancelled() ? CancelledError("factorization cancelled") : OkStatus();
+  }
+  void Done(double flops) {
+    done_ += flops;
+    hooks_.Report(std::min(1.0, done_ / total_));
+  }
+
+  const JobHooks& hooks_;
+  double total_;
+  double done_ = 0;
+  int failed_row_ = -1;
+};
+
+// y -= op(M) x for the rows x cols block M (leading dimension ld), with nrhs
+// columns in x and y (leading dimension ldx).
+template <typename T>
+void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs,
+            int ldx) {
+  if (rows == 0 || cols == 0) return;
+  const int out_rows = trans == 'N' ? rows : cols;
+  const int inner = trans == 'N' ? cols : rows;
+  if (nrhs == 1) {
+    blas::Ops<T>::gemv(trans, rows, cols, T(-1), m, ld, x, T(1), y);
+  } else {
+    blas::Ops<T>::gemm(trans, 'N', out_rows, nrhs, inner, T(-1), m, ld, x, ldx, T(1), y, ldx);
+  }
+}
+
+// In-place triangular solve op(A) X = B for the order-n triangle at a, with
+// nrhs right-hand sides in x (column-major, leading dimension ldx). uplo is
+// the stored triangle, trans whether op(A) = A^T: forward substitution when
+// op(A) is lower, backward when upper. The recursion puts almost all bytes of
+// the triangle through ?gemv / ?gemm, which OpenBLAS threads, and leaves only
+// small diagonal blocks to ?trsv / ?trsm.
+template <typename T>
+void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int nrhs, int ldx) {
+  if (n == 0) return;
+  if (n <= kSolveLeaf) {
+    if (nrhs == 1) {
+      blas::Ops<T>::trsv(uplo, trans, n, a, ld, x);
+    } else {
+      blas::Ops<T>::trsm_left(uplo, trans, n, nrhs, a, ld, x, ldx);
+    }
+    return;
+  }
+  const int m = SplitPoint(n);
+  const int r = n - m;
+  const T* a11 = a;
+  const T* a22 = a + m + static_cast<std::size_t>(m) * ld;
+  const T* a21 = a + m;                                   // lower storage
+  const T* a12 = a + static_cast<std::size_t>(m) * ld;    // upper storage
+  const bool forward = (uplo == 'L') == (trans == 'N');
+  // Off-diagonal block as it appears in op(A), with its BLAS transpose flag.
+  const T* off = uplo == 'L' ? a21 : a12;
+  const int off_rows = uplo == 'L' ? r : m;
+  const int off_cols = uplo == 'L' ? m : r;
+  T* x1 = x;
+  T* x2 = x + m;
+  if (forward) {  // x2 -= op(A)21 x1, op(A)21 = A21 (L,N) or A12^T (U,T)
+    TriangularSolve(uplo, trans, a11, m, ld, x1, nrhs, ldx);
+    Update(trans, off_rows, off_cols, off, ld, x1, x2, nrhs, ldx);
+    TriangularSolve(uplo, trans, a22, r, ld, x2, nrhs, ldx);
+  } else {  // x1 -= op(A)12 x2, op(A)12 = A12 (U,N) or A21^T (L,T)
+    TriangularSolve(uplo, trans, a22, r, ld, x2, nrhs, ldx);
+    Update(trans, off_rows, off_cols, off, ld, x2, x1, nrhs, ldx);
+    TriangularSolve(uplo, trans, a11, m, ld, x1, nrhs, ldx);
+  }
+}
+
+}  // namespace
+
+template <typename T>
+RfpCholesky<T>::RfpCholesky(int n) : n_(n), data_(PackedSize(n)) {
+  InitLayout();
+}
+
+template <typename T>
+void RfpCholesky<T>::InitLayout() {
+  n2_ = n_ / 2;
+  n1_ = n_ - n2_;
+  const bool even = n_ % 2 == 0;
+  ld_ = std::max(1, even ? n_ + 1 : n_);
+  // Offsets from LAPACK ?pftrf (TRANSR='N', UPLO='L'):
+  //   even: T1 -> a(1,0), T2 -> a(0,0), S -> a(k+1,0)
+  //   odd:  T1 -> a(0,0), T2 -> a(0,1), S -> a(n1,0)
+  t1_ = even ? 1 : 0;
+  t2_ = even ? 0 : static_cast<std::size_t>(ld_);
+  s_ = t1_ + static_cast<std::size_t>(n1_);
+}
+
+template <typename T>
+StatusOr<RfpCholesky<T>> RfpCholesky<T>::FromRfpArray(int n, bool factored, HugeBuffer<T> data) {
+  if (n < 0) return InvalidArgumentError("negative matrix order " + std::to_string(n));
+  if (data.size() != PackedSize(n)) {
+    return InvalidArgumentError("RFP array of order " + std::to_string(n) + " needs " +
+                                std::to_string(PackedSize(n)) + " scalars, got " +
+                                std::to_string(data.size()));
+  }
+  RfpCholesky m;
+  m.n_ = n;
+  m.data_ = std::move(data);
+  m.InitLayout();
+  m.factored_ = factored;
+  return m;
+}
+
+template <typename T>
+Status RfpCholesky<T>::Factorize(const JobHooks& hooks, int* failed_row) {
+  if (factored_) return FailedPreconditionError("matrix is already factored");
+  Factorizer<T> f(hooks, PotrfFlops(n_));
+  Status status =
+      f.FactorRfp(data_.data() + t1_, data_.data() + s_, data_.data() + t2_, n1_, n2_, ld_);
+  if (failed_row != nullptr) *failed_row = f.failed_row();
+  RELIGHT_RETURN_IF_ERROR(status);
+  // ?potrf stops at a non-positive pivot but lets NaN through; a factor with a
+  // non-finite diagonal must never be used.
+  for (int i = 0; i < n_; ++i) {
+    const T d = Get(i, i);
+    if (!(d > T(0)) || !std::isfinite(d)) {
+      if (failed_row != nullptr) *failed_row = i;
+      return FailedPreconditionError("factor diagonal " + std::to_string(i) + " is " +
+                                     std::to_string(d) + ": matrix is not positive definite");
+    }
+  }
+  factored_ = true;
+  hooks.Report(1.0);
+  return OkStatus();
+}
+
+template <typename T>
+void RfpCholesky<T>::Solve(T* x) const {
+  SolveMany(x, 1, std::max(1, n_));
+}
+
+template <typename T>
+void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb) const {
+  if (n_ == 0 || nrhs == 0) return;
+  const T* t1 = data_.data() + t1_;
+  const T* s = data_.data() + s_;
+  const T* t2 = data_.data() + t2_;
+  T* b1 = b;
+  T* b2 = b + n1_;
+  // L Y = B:   Y1 = L11^-1 B1;  B2 -= L21 Y1;  Y2 = L22^-1 B2  (L22 = T2^T)
+  TriangularSolve<T>('L', 'N', t1, n1_, ld_, b1, nrhs, ldb);
+  Update<T>('N', n2_, n1_, s, ld_, b1, b2, nrhs, ldb);
+  TriangularSolve<T>('U', 'T', t2, n2_, ld_, b2, nrhs, ldb);
+  // L^T X = Y: X2 = L22^-T Y2;  Y1 -= L21^T X2;  X1 = L11^-T Y1
+  TriangularSolve<T>('U', 'N', t2, n2_, ld_, b2, nrhs, ldb);
+  Update<T>('T', n2_, n1_, s, ld_, b2, b1, nrhs, ldb);
+  TriangularSolve<T>('L', 'T', t1, n1_, ld_, b1, nrhs, ldb);
+}
+
+template class RfpCholesky<float>;
+template class RfpCholesky<double>;
+
+std::string BlasCoreName() {
+  const char* name = openblas_get_corename();
+  return name != nullptr ? std::string(name) : std::string("unknown");
+}
+int BlasNumThreads() { return openblas_get_num_threads(); }
+void SetBlasNumThreads(int num_threads) { openblas_set_num_threads(num_threads); }
+
+}  // namespace relight::engine

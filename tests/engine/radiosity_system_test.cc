@@ -1,0 +1,365 @@
+#include "server/engine/radiosity_system.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+
+#include "tests/support/synthetic_system.h"
+
+namespace relight::engine {
+namespace {
+
+using testing::MakeSyntheticSystem;
+using testing::RandomEmission;
+using testing::SyntheticOptions;
+using testing::SyntheticSystem;
+
+// Dense LU of the original system (I - rho F) B = E, per channel, in double.
+std::vector<double> DenseLuSolve(const RadiosityInput& in, const std::vector<float>& e) {
+  const int n = in.coupling->n();
+  std::vector<double> b(e.size());
+  for (int c = 0; c < kNumChannels; ++c) {
+    Eigen::MatrixXd m(n, n);
+    Eigen::VectorXd rhs(n);
+    for (int i = 0; i < n; ++i) {
+      const double rho = in.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)];
+      for (int j = 0; j < n; ++j) {
+        m(i, j) = (i == j ? 1.0 : 0.0) - rho * in.coupling->get(i, j) / in.area_m2[static_cast<std::size_t>(i)];
+      }
+      rhs(i) = e[static_cast<std::size_t>(i) * 3 + static_cast<std::size_t>(c)];
+    }
+    const Eigen::VectorXd x = m.partialPivLu().solve(rhs);
+    for (int i = 0; i < n; ++i) b[static_cast<std::size_t>(i) * 3 + static_cast<std::size_t>(c)] = x(i);
+  }
+  return b;
+}
+
+template <typename A, typename B>
+double RelativeError(const std::vector<A>& got, const std::vector<B>& want) {
+  double d2 = 0, w2 = 0;
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    const double d = double(got[i]) - double(want[i]);
+    d2 += d * d;
+    w2 += double(want[i]) * double(want[i]);
+  }
+  return w2 > 0 ? std::sqrt(d2 / w2) : std::sqrt(d2);
+}
+
+// Random physically valid systems: rho in [0, 0.99), F >= 0, row sums <= 1
+// (open by up to 50%, never over, so assembly must not rescale anything).
+SyntheticOptions RandomOptions(int n, uint64_t seed) {
+  SyntheticOptions o;
+  o.num_patches = n;
+  o.rho_min = 0.0;
+  o.rho_max = 0.99;
+  o.closure_min = 0.5;
+  o.closure_max = 0.999;
+  o.zero_rho_fraction = 0.05;
+  o.seed = seed;
+  return o;
+}
+
+class DenseAgreementTest : public ::testing::TestWithParam<int> {};
+
+TEST_P(DenseAgreementTest, FloatFactorMatchesDenseLu) {
+  const int n = GetParam();
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 100 + static_cast<uint64_t>(n)));
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  EXPECT_EQ(solver->report().rows_rescaled, 0) << solver->report().ToString();
+  if (n > 10) {
+    EXPECT_EQ(solver->report().num_factors, 3);
+  }
+  const std::vector<float> e = RandomEmission(n, 0.2, 5);
+  std::vector<float> b(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  EXPECT_LT(RelativeError(b, DenseLuSolve(sys.input(), e)), 1e-5);
+}
+
+TEST_P(DenseAgreementTest, DoubleFactorMatchesDenseLu) {
+  const int n = GetParam();
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 200 + static_cast<uint64_t>(n)));
+  auto solver = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kDouble});
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  EXPECT_EQ(solver->report().rows_rescaled, 0);
+  const std::vector<float> ef = RandomEmission(n, 0.2, 6);
+  const std::vector<double> e(ef.begin(), ef.end());
+  std::vector<double> b(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  EXPECT_LT(RelativeError(b, DenseLuSolve(sys.input(), ef)), 1e-10);
+}
+
+INSTANTIATE_TEST_SUITE_P(Sizes, DenseAgreementTest, ::testing::Values(1, 2, 57, 300, 1000));
+
+TEST(RadiositySystemTest, FurnaceClosedUniform) {
+  SyntheticOptions o;
+  o.num_patches = 800;
+  o.rho_min = o.rho_max = 0.5;
+  o.distinct_channels = false;
+  const SyntheticSystem sys = MakeSyntheticSystem(o);
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  EXPECT_EQ(solver->report().num_factors, 1);
+  std::vector<float> e(static_cast<std::size_t>(o.num_patches) * 3, 1.0f), b(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  for (std::size_t v = 0; v < b.size(); ++v) ASSERT_NEAR(b[v], 2.0, 2.0 * 1e-5) << "value " << v;
+}
+
+TEST(RadiositySystemTest, FactorsAtRho0999WithClosedRows) {
+  SyntheticOptions o;
+  o.num_patches = 600;
+  o.rho_min = o.rho_max = 0.999;
+  o.distinct_channels = false;
+  const SyntheticSystem sys = MakeSyntheticSystem(o);
+  for (Scalar s : {Scalar::kFloat, Scalar::kDouble}) {
+    auto solver = RadiositySystem::Build(sys.input(), {.scalar = s});
+    ASSERT_TRUE(solver.ok()) << ScalarName(s) << ": " << solver.status().ToString();
+    // Furnace at kappa ~ 2000: B = E / (1 - rho) = 1000 E. G is stored in
+    // float, so rows close only to ~1e-8, which 1 / (1 - rho) amplifies to
+    // ~1e-5 in B even for a double factor; float adds kappa * 6e-8.
+    std::vector<float> e(static_cast<std::size_t>(o.num_patches) * 3, 1.0f), b(e.size());
+    ASSERT_TRUE(solver->Solve(e, b).ok());
+    for (float v : b) ASSERT_NEAR(v, 1000.0, 1000.0 * (s == Scalar::kFloat ? 1e-3 : 1e-4)) << solver->report().ToString();
+  }
+}
+
+TEST(RadiositySystemTest, BlackPatchesAreExactAndStillEmit) {
+  SyntheticOptions o = RandomOptions(400, 9);
+  o.zero_rho_fraction = 0.25;
+  SyntheticSystem sys = MakeSyntheticSystem(o);
+  sys.reflectance[3] = {0.5f, 0.0f, 0.2f};  // black in one channel only
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  std::vector<float> e(static_cast<std::size_t>(o.num_patches) * 3, 0.0f), b(e.size());
+  int lit = -1;
+  for (int i = 0; i < o.num_patches; ++i) {
+    if (sys.reflectance[static_cast<std::size_t>(i)] == Rgb{0, 0, 0}) {
+      lit = i;
+      break;
+    }
+  }
+  ASSERT_GE(lit, 0);
+  for (int c = 0; c < 3; ++c) e[static_cast<std::size_t>(lit) * 3 + static_cast<std::size_t>(c)] = 7.25f;
+  e[3 * 3 + 1] = 1.5f;
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  for (int i = 0; i < o.num_patches; ++i)
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t v = static_cast<std::size_t>(i) * 3 + static_cast<std::size_t>(c);
+      if (sys.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)] == 0.0f) {
+        ASSERT_EQ(b[v], e[v]) << "patch " << i << " channel " << c;  // bit-exact
+      }
+    }
+  EXPECT_LT(RelativeError(b, DenseLuSolve(sys.input(), e)), 1e-5);
+  // The black emitter lights its neighbours.
+  double others = 0;
+  for (int i = 0; i < o.num_patches; ++i)
+    if (i != lit) others += b[static_cast<std::size_t>(i) * 3];
+  EXPECT_GT(others, 0.0);
+}
+
+TEST(RadiositySystemTest, AllBlackSceneReturnsEmission) {
+  SyntheticOptions o = RandomOptions(20, 1);
+  o.zero_rho_fraction = 1.0;
+  const SyntheticSystem sys = MakeSyntheticSystem(o);
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok());
+  const std::vector<float> e = RandomEmission(20, 0.5, 2);
+  std::vector<float> b(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  EXPECT_EQ(b, e);
+}
+
+TEST(RadiositySystemTest, IdenticalChannelsShareAFactor) {
+  SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(100, 3));
+  for (Rgb& rho : sys.reflectance) rho[2] = rho[0];
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok());
+  const AssemblyReport& r = solver->report();
+  EXPECT_EQ(r.num_factors, 2);
+  EXPECT_EQ(r.channel_factor[0], r.channel_factor[2]);
+  EXPECT_NE(r.channel_factor[0], r.channel_factor[1]);
+  const std::vector<float> e = RandomEmission(100, 0.3, 4);
+  std::vector<float> b(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  EXPECT_LT(RelativeError(b, DenseLuSolve(sys.input(), e)), 1e-5);
+}
+
+TEST(RadiositySystemTest, BatchEqualsSingleSolves) {
+  const int n = 700, count = 9;
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 12));
+  for (Scalar s : {Scalar::kFloat, Scalar::kDouble}) {
+    auto solver = RadiositySystem::Build(sys.input(), {.scalar = s});
+    ASSERT_TRUE(solver.ok());
+    std::vector<float> all, single_b;
+    for (int k = 0; k < count; ++k) {
+      const std::vector<float> e = RandomEmission(n, 0.1 + 0.1 * k, 40 + static_cast<uint64_t>(k));
+      all.insert(all.end(), e.begin(), e.end());
+      std::vector<float> b(e.size());
+      ASSERT_TRUE(solver->Solve(e, b).ok());
+      single_b.insert(single_b.end(), b.begin(), b.end());
+    }
+    std::vector<float> batch_b(all.size());
+    ASSERT_TRUE(solver->SolveBatch(count, all, batch_b).ok());
+    const std::size_t stride = static_cast<std::size_t>(n) * 3;
+    for (int k = 0; k < count; ++k) {
+      std::vector<float> got(batch_b.begin() + static_cast<std::ptrdiff_t>(k * stride),
+                             batch_b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
+      std::vector<float> want(single_b.begin() + static_cast<std::ptrdiff_t>(k * stride),
+                              single_b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
+      EXPECT_LT(RelativeError(got, want), s == Scalar::kFloat ? 1e-6 : 1e-7) << "emission " << k;
+    }
+  }
+}
+
+TEST(RadiositySystemTest, ResidentFactorIsHalfStorage) {
+  const int n = 1001;
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 13));
+  for (Scalar s : {Scalar::kFloat, Scalar::kDouble}) {
+    auto solver = RadiositySystem::Build(sys.input(), {.scalar = s});
+    ASSERT_TRUE(solver.ok());
+    const std::size_t scalar_bytes = s == Scalar::kFloat ? 4 : 8;
+    for (int k = 0; k < solver->report().num_factors; ++k) {
+      const int na = solver->report().factor_active_patches[static_cast<std::size_t>(k)];
+      EXPECT_EQ(solver->factor_bytes(k), static_cast<std::size_t>(na) * (na + 1) / 2 * scalar_bytes);
+      EXPECT_LE(double(solver->factor_bytes(k)), 0.55 * n * n * double(scalar_bytes));
+    }
+  }
+}
+
+TEST(RadiositySystemTest, OverfullRowsAreRescaledAndReported) {
+  SyntheticOptions o = RandomOptions(200, 14);
+  o.closure_min = o.closure_max = 1.0;
+  o.rho_min = 0.9;
+  o.rho_max = 0.98;
+  SyntheticSystem sys = MakeSyntheticSystem(o);
+  // Row 17 sees 10% more than its hemisphere: non-physical, as numerical
+  // form factors can be. Spread the excess over its pairs symmetrically.
+  for (int j = 0; j < 200; ++j) {
+    if (j == 17) continue;
+    float& g = j < 17 ? sys.coupling.at(17, j) : sys.coupling.at(j, 17);
+    g *= 1.1f;
+  }
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  const AssemblyReport& r = solver->report();
+  EXPECT_GE(r.rows_rescaled, 1);
+  EXPECT_EQ(r.max_excess_patch, 17);
+  EXPECT_NEAR(r.max_row_excess, 0.1, 0.01);
+  EXPECT_NE(r.ToString().find("rows rescaled"), std::string::npos);
+  // The rescaled system is still a valid radiosity system: positive, finite.
+  const std::vector<float> e = RandomEmission(200, 0.3, 1);
+  std::vector<float> b(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  for (std::size_t v = 0; v < b.size(); ++v) ASSERT_GE(b[v], e[v]);
+}
+
+TEST(RadiositySystemTest, ProgressAndCancellation) {
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(1500, 15));
+  double last = -1;
+  JobHooks hooks;
+  hooks.progress = [&](double f) {
+    EXPECT_GE(f, last);
+    last = f;
+  };
+  ASSERT_TRUE(RadiositySystem::Build(sys.input(), {}, hooks).ok());
+  EXPECT_DOUBLE_EQ(last, 1.0);
+
+  CancellationToken token;
+  hooks.cancel = &token;
+  hooks.progress = [&](double f) {
+    if (f > 0.5) token.Cancel();  // during the second of three channel factors
+  };
+  auto cancelled = RadiositySystem::Build(sys.input(), {}, hooks);
+  EXPECT_EQ(cancelled.status().code(), StatusCode::kCancelled);
+}
+
+// --- Rejected input: every case names the element and its value. ---
+
+struct BadInputCase {
+  const char* name;
+  void (*mutate)(SyntheticSystem&);
+  const char* must_mention;
+};
+
+class RejectedInputTest : public ::testing::TestWithParam<BadInputCase> {};
+
+TEST_P(RejectedInputTest, IsInvalidArgumentNamingElement) {
+  SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(30, 16));
+  GetParam().mutate(sys);
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_FALSE(solver.ok());
+  EXPECT_EQ(solver.status().code(), StatusCode::kInvalidArgument) << solver.status().ToString();
+  EXPECT_NE(solver.status().message().find(GetParam().must_mention), std::string::npos)
+      << solver.status().message();
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, RejectedInputTest,
+    ::testing::Values(
+        BadInputCase{"RhoOne", [](SyntheticSystem& s) { s.reflectance[4][1] = 1.0f; },
+                     "patch 4: reflectance green = 1 is not in [0, 1)"},
+        BadInputCase{"RhoAboveOne", [](SyntheticSystem& s) { s.reflectance[5][0] = 1.5f; },
+                     "patch 5: reflectance red = 1.5"},
+        BadInputCase{"RhoNegative", [](SyntheticSystem& s) { s.reflectance[6][2] = -0.25f; },
+                     "patch 6: reflectance blue = -0.25"},
+        BadInputCase{"RhoNan",
+                     [](SyntheticSystem& s) { s.reflectance[7][0] = std::nanf(""); },
+                     "patch 7: reflectance red = nan"},
+        BadInputCase{"RhoInf",
+                     [](SyntheticSystem& s) { s.reflectance[8][0] = INFINITY; },
+                     "patch 8: reflectance red = inf"},
+        BadInputCase{"AreaZero", [](SyntheticSystem& s) { s.area_m2[9] = 0.0; },
+                     "patch 9: area_m2 = 0"},
+        BadInputCase{"AreaNegative", [](SyntheticSystem& s) { s.area_m2[10] = -2.0; },
+                     "patch 10: area_m2 = -2"},
+        BadInputCase{"AreaNan", [](SyntheticSystem& s) { s.area_m2[11] = std::nan(""); },
+                     "patch 11: area_m2 = nan"},
+        BadInputCase{"CouplingNegative", [](SyntheticSystem& s) { s.coupling.at(12, 3) = -0.5f; },
+                     "coupling G(12, 3) = -0.5"},
+        BadInputCase{"CouplingNan",
+                     [](SyntheticSystem& s) { s.coupling.at(13, 13) = std::nanf(""); },
+                     "coupling G(13, 13) = nan"},
+        BadInputCase{"ReflectanceCountMismatch",
+                     [](SyntheticSystem& s) { s.reflectance.pop_back(); },
+                     "reflectance has 29 patches, area has 30"},
+        BadInputCase{"CouplingSizeMismatch",
+                     [](SyntheticSystem& s) { s.coupling = SymmetricCoupling(29); },
+                     "coupling is 29 x 29, expected 30"}),
+    [](const ::testing::TestParamInfo<BadInputCase>& p) { return std::string(p.param.name); });
+
+TEST(RadiositySystemTest, MissingCouplingRejected) {
+  std::vector<double> area{1.0};
+  std::vector<Rgb> rho{{0.5f, 0.5f, 0.5f}};
+  auto solver = RadiositySystem::Build({area, rho, nullptr});
+  EXPECT_EQ(solver.status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(RadiositySystemTest, BadEmissionRejectedAndOutputUntouched) {
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(30, 17));
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok());
+  std::vector<float> e(90, 1.0f), b(90, -7.0f);
+  e[5 * 3 + 1] = -1.0f;
+  Status s = solver->Solve(e, b);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("patch 5: emission green = -1"), std::string::npos) << s.message();
+  e[5 * 3 + 1] = std::nanf("");
+  EXPECT_EQ(solver->Solve(e, b).code(), StatusCode::kInvalidArgument);
+  for (float v : b) EXPECT_EQ(v, -7.0f);
+
+  std::vector<float> short_e(89, 1.0f);
+  s = solver->Solve(short_e, b);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("emission has 89 values, expected 90"), std::string::npos);
+  std::vector<float> short_b(10);
+  EXPECT_EQ(solver->Solve(std::vector<float>(90, 1.0f), short_b).code(), StatusCode::kInvalidArgument);
+  std::vector<float> e2(180, 1.0f), b2(180);
+  e2[90 + 4 * 3] = INFINITY;
+  s = solver->SolveBatch(2, e2, b2);
+  EXPECT_NE(s.message().find("emission 1, patch 4: emission red = inf"), std::string::npos)
+      << s.message();
+}
+
+}  // namespace
+}  // namespace relight::engine
