@@ -1,5 +1,6 @@
 find_package(GTest REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+include(GoogleTest)
 
 # Test support: synthetic systems and the iterative baselines (used by the
 # tests and by relight-bench).
@@ -12,17 +13,17 @@ target_link_libraries(relight_testing
   PUBLIC relight_engine
   PRIVATE PkgConfig::OPENBLAS relight_warnings)
 
+# relight_test(NAME SOURCES... [LIBS libs...]): one GoogleTest binary, each
+# test case registered with CTest.
 function(relight_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
+  add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE relight_testing relight_engine GTest::gtest_main
-                        Eigen3::Eigen PkgConfig::OPENBLAS PkgConfig::LAPACKE relight_warnings)
+                        Eigen3::Eigen PkgConfig::OPENBLAS PkgConfig::LAPACKE relight_warnings
+                        ${ARG_LIBS})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-include(GoogleTest)
-relight_test(common_status_test common/status_test.cc)
-relight_test(engine_rfp_cholesky_test engine/rfp_cholesky_test.cc)
-relight_test(engine_radiosity_system_test engine/radiosity_system_test.cc)
-relight_test(engine_iterative_solvers_test engine/iterative_solvers_test.cc)
-
+add_subdirectory(common)
+add_subdirectory(engine)
 add_subdirectory(bench)

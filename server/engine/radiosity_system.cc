@@ -260,6 +260,64 @@ StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
   return out;
 }
 
+template <typename T>
+StatusOr<RadiositySystem> RadiositySystem::FromParts(int num_patches, AssemblyReport report,
+                                                     std::vector<ChannelSystem<T>> systems) {
+  auto bad = [](const std::string& what) {
+    return DataLossError("inconsistent radiosity system: " + what);
+  };
+  if (num_patches < 0) return bad("negative patch count");
+  if (report.num_factors != static_cast<int>(systems.size()) || systems.empty() ||
+      systems.size() > static_cast<std::size_t>(kNumChannels)) {
+    return bad(std::to_string(systems.size()) + " factors, report says " +
+               std::to_string(report.num_factors));
+  }
+  for (int c = 0; c < kNumChannels; ++c) {
+    const int k = report.channel_factor[static_cast<std::size_t>(c)];
+    if (k < 0 || k >= report.num_factors) return bad("channel " + std::to_string(c) + " maps to factor " + std::to_string(k));
+  }
+  report.factor_active_patches.clear();
+  for (std::size_t k = 0; k < systems.size(); ++k) {
+    const ChannelSystem<T>& sys = systems[k];
+    const std::string f = "factor " + std::to_string(k) + ": ";
+    const std::size_t na = sys.active.size(), np = sys.passive.size();
+    if (na + np != static_cast<std::size_t>(num_patches)) {
+      return bad(f + std::to_string(na) + " active + " + std::to_string(np) + " passive patches != " +
+                 std::to_string(num_patches));
+    }
+    std::vector<char> seen(static_cast<std::size_t>(num_patches), 0);
+    for (const std::vector<int32_t>* list : {&sys.active, &sys.passive}) {
+      for (std::size_t i = 0; i < list->size(); ++i) {
+        const int32_t p = (*list)[i];
+        if (p < 0 || p >= num_patches || seen[static_cast<std::size_t>(p)] ||
+            (i > 0 && (*list)[i - 1] >= p)) {
+          return bad(f + "patch lists are not an ascending partition (patch " + std::to_string(p) + ")");
+        }
+        seen[static_cast<std::size_t>(p)] = 1;
+      }
+    }
+    if (sys.sqrt_d.size() != na) return bad(f + "scaling vector has " + std::to_string(sys.sqrt_d.size()) + " entries, expected " + std::to_string(na));
+    for (T d : sys.sqrt_d) {
+      if (!(d > T(0)) || !std::isfinite(d)) return bad(f + "scaling entry " + Num(double(d)) + " is not positive and finite");
+    }
+    if (sys.passive_coupling.size() != na * np) return bad(f + "passive coupling has " + std::to_string(sys.passive_coupling.size()) + " entries, expected " + std::to_string(na * np));
+    if (sys.factor.n() != static_cast<int>(na) || !sys.factor.factored()) {
+      return bad(f + "Cholesky factor of order " + std::to_string(sys.factor.n()) +
+                 (sys.factor.factored() ? "" : " (not factored)") + ", expected " + std::to_string(na));
+    }
+    report.factor_active_patches.push_back(static_cast<int>(na));
+  }
+  RadiositySystem out;
+  out.num_patches_ = num_patches;
+  out.scalar_ = std::is_same_v<T, float> ? Scalar::kFloat : Scalar::kDouble;
+  out.report_ = std::move(report);
+  out.systems_ = std::move(systems);
+  return out;
+}
+
+template StatusOr<RadiositySystem> RadiositySystem::FromParts<float>(int, AssemblyReport, std::vector<ChannelSystem<float>>);
+template StatusOr<RadiositySystem> RadiositySystem::FromParts<double>(int, AssemblyReport, std::vector<ChannelSystem<double>>);
+
 std::size_t RadiositySystem::factor_bytes(int k) const {
   return std::visit([k](const auto& systems) { return systems.at(static_cast<std::size_t>(k)).factor.size_bytes(); },
                     systems_);

@@ -93,6 +93,15 @@ class RadiositySystem {
                                          const SolverOptions& options = {},
                                          const JobHooks& hooks = {});
 
+  // Reassembles a system from its parts, as storage reads them back. Checks
+  // that the parts are mutually consistent (factor count and channel map,
+  // active/passive lists partitioning [0, num_patches), vector and matrix
+  // sizes, factors factored); DATA_LOSS naming the first inconsistency if
+  // not, so a damaged record can never be solved with.
+  template <typename T>
+  static StatusOr<RadiositySystem> FromParts(int num_patches, AssemblyReport report,
+                                             std::vector<ChannelSystem<T>> systems);
+
   int num_patches() const { return num_patches_; }
   Scalar scalar() const { return scalar_; }
   const AssemblyReport& report() const { return report_; }

@@ -363,3 +363,68 @@ TEST(RadiositySystemTest, BadEmissionRejectedAndOutputUntouched) {
 
 }  // namespace
 }  // namespace relight::engine
+
+namespace relight::engine {
+namespace {
+
+// Copies every part of a built system (as storage would write and read it).
+template <typename T>
+std::vector<ChannelSystem<T>> CopyParts(const std::vector<ChannelSystem<T>>& in) {
+  std::vector<ChannelSystem<T>> out;
+  for (const ChannelSystem<T>& s : in) {
+    ChannelSystem<T> c;
+    c.active = s.active;
+    c.passive = s.passive;
+    c.sqrt_d = s.sqrt_d;
+    c.passive_coupling = HugeBuffer<T>(s.passive_coupling.size());
+    std::copy(s.passive_coupling.span().begin(), s.passive_coupling.span().end(), c.passive_coupling.data());
+    HugeBuffer<T> rfp(s.factor.data().size());
+    std::copy(s.factor.data().span().begin(), s.factor.data().span().end(), rfp.data());
+    c.factor = RfpCholesky<T>::FromRfpArray(s.factor.n(), true, std::move(rfp)).value();
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+TEST(RadiositySystemFromPartsTest, RoundTripSolvesIdentically) {
+  SyntheticOptions o = RandomOptions(300, 21);
+  o.zero_rho_fraction = 0.1;
+  const SyntheticSystem sys = MakeSyntheticSystem(o);
+  auto built = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(built.ok());
+  auto again = RadiositySystem::FromParts<float>(300, built->report(), CopyParts(*built->float_systems()));
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  const std::vector<float> e = RandomEmission(300, 0.3, 2);
+  std::vector<float> b1(e.size()), b2(e.size());
+  ASSERT_TRUE(built->Solve(e, b1).ok());
+  ASSERT_TRUE(again->Solve(e, b2).ok());
+  EXPECT_EQ(b1, b2);  // bit-identical
+}
+
+TEST(RadiositySystemFromPartsTest, InconsistentPartsAreDataLoss) {
+  SyntheticOptions o = RandomOptions(50, 22);
+  o.zero_rho_fraction = 0.2;
+  const SyntheticSystem sys = MakeSyntheticSystem(o);
+  auto built = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(built.ok());
+  using Mutation = void (*)(std::vector<ChannelSystem<float>>&, AssemblyReport&);
+  const Mutation mutations[] = {
+      [](auto& s, auto&) { s[0].active.pop_back(); },
+      [](auto& s, auto&) { std::swap(s[0].active[0], s[0].active[1]); },
+      [](auto& s, auto&) { s[1].sqrt_d[3] = -1.0f; },
+      [](auto& s, auto&) { s[2].sqrt_d.pop_back(); },
+      [](auto& s, auto&) { s[0].passive_coupling = HugeBuffer<float>(1); },
+      [](auto& s, auto&) { s.pop_back(); },
+      [](auto&, auto& r) { r.channel_factor[1] = 7; },
+  };
+  for (std::size_t m = 0; m < std::size(mutations); ++m) {
+    std::vector<ChannelSystem<float>> parts = CopyParts(*built->float_systems());
+    AssemblyReport report = built->report();
+    mutations[m](parts, report);
+    auto again = RadiositySystem::FromParts<float>(50, report, std::move(parts));
+    EXPECT_EQ(again.status().code(), StatusCode::kDataLoss) << "mutation " << m;
+  }
+}
+
+}  // namespace
+}  // namespace relight::engine

@@ -1,0 +1,1 @@
+relight_test(common_status_test status_test.cc)

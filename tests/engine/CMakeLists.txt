@@ -1,0 +1,3 @@
+relight_test(engine_rfp_cholesky_test rfp_cholesky_test.cc)
+relight_test(engine_radiosity_system_test radiosity_system_test.cc)
+relight_test(engine_iterative_solvers_test iterative_solvers_test.cc)
