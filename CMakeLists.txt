@@ -41,6 +41,7 @@ pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
 pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke)
 find_package(Threads REQUIRED)
 
+add_subdirectory(proto)
 add_subdirectory(server)
 
 if(RELIGHT_BUILD_TESTS)

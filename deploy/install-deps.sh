@@ -8,7 +8,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   clang clang-format libclang-rt-14-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
-  libeigen3-dev libembree-dev libsqlite3-dev sqlite3 libboost-dev libboost-system-dev
+  libeigen3-dev libembree-dev libsqlite3-dev sqlite3 libboost-dev
   libopenblas-dev liblapacke-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libtinyobjloader-dev libpng-dev
