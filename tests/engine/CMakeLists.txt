@@ -1,3 +1,7 @@
 relight_test(engine_rfp_cholesky_test rfp_cholesky_test.cc)
 relight_test(engine_radiosity_system_test radiosity_system_test.cc)
 relight_test(engine_iterative_solvers_test iterative_solvers_test.cc)
+relight_test(engine_form_factors_test form_factors_test.cc)
+relight_test(engine_scene_test scene_test.cc)
+relight_test(engine_mesher_test mesher_test.cc)
+relight_test(engine_scene_file_test scene_file_test.cc)

@@ -1,0 +1,562 @@
+#include "server/engine/form_factors.h"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <new>
+#include <thread>
+#include <vector>
+
+#include "server/engine/embree_scene.h"
+#include "server/engine/parallel.h"
+
+namespace relight::engine {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Faces beyond this count make the per-patch side bitsets too big to test per
+// pair (16 words); such scenes trace rays for every facing pair instead.
+constexpr int kMaxCullFaces = 1024;
+// Rays per rtcOccluded1M call: large enough to amortize the call (1024 and
+// 4096 measured the same), small enough (50 KB) to stay in L2 and keep the
+// per-thread buffers small next to G.
+constexpr std::size_t kFlushRays = 1024;
+
+struct Box {
+  Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
+  void Add(Vec3 p) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  }
+  bool Overlaps(const Box& b) const {
+    return lo.x <= b.hi.x && b.lo.x <= hi.x && lo.y <= b.hi.y && b.lo.y <= hi.y && lo.z <= b.hi.z &&
+           b.lo.z <= hi.z;
+  }
+};
+
+struct PatchGeom {
+  std::array<Vec3, 4> c;  // corners (triangles: c[3] == c[2])
+  int m = 4;
+  Vec3 n;
+  double d = 0;  // plane offset n . x
+  double area = 0;
+  Vec3 centroid;
+  double diameter = 0;
+};
+
+// One quadrature rule on [0,1]: Gauss-Legendre, exact for degree 2k-1.
+struct Rule1D {
+  int k;
+  double x[8];
+  double w[8];
+};
+
+Rule1D GaussRule(int k) {
+  // Nodes and weights on [-1, 1] by Newton iteration on the Legendre
+  // polynomial P_k (Golub-Welsch would be overkill for k <= 8).
+  Rule1D r{k, {}, {}};
+  for (int i = 0; i < k; ++i) {
+    double z = std::cos(kPi * (i + 0.75) / (k + 0.5));
+    double dp = 1;
+    for (int it = 0; it < 100; ++it) {
+      double p1 = 1, p2 = 0;  // P_j, P_{j-1}
+      for (int j = 1; j <= k; ++j) {
+        const double p3 = p2;
+        p2 = p1;
+        p1 = ((2 * j - 1) * z * p2 - (j - 1) * p3) / j;
+      }
+      dp = k * (z * p1 - p2) / (z * z - 1);
+      const double dz = p1 / dp;
+      z -= dz;
+      if (std::abs(dz) < 1e-15) break;
+    }
+    r.x[i] = 0.5 * (1 - z);
+    r.w[i] = 1.0 / ((1 - z * z) * dp * dp);  // 2 / ((1 - z^2) P_k'^2), halved for [0, 1]
+  }
+  return r;
+}
+
+Vec3 Bilinear(const PatchGeom& p, double u, double v) {
+  return ((1 - u) * (1 - v)) * p.c[0] + (u * (1 - v)) * p.c[1] + (u * v) * p.c[2] +
+         ((1 - u) * v) * p.c[3];
+}
+
+double Jacobian(const PatchGeom& p, double u, double v) {
+  const Vec3 pu = (1 - v) * (p.c[1] - p.c[0]) + v * (p.c[2] - p.c[3]);
+  const Vec3 pv = (1 - u) * (p.c[3] - p.c[0]) + u * (p.c[2] - p.c[1]);
+  return Length(Cross(pu, pv));
+}
+
+struct QuadPoint {
+  Vec3 x;
+  double w;
+};
+
+// Sutherland-Hodgman against n . (y - x) >= 0; out has room for m + 1.
+int ClipToHemisphere(Vec3 x, Vec3 n, const Vec3* p, int m, Vec3* out) {
+  int k = 0;
+  for (int a = 0; a < m; ++a) {
+    const Vec3 pa = p[a], pb = p[(a + 1) % m];
+    const double ha = Dot(n, pa - x), hb = Dot(n, pb - x);
+    if (ha >= 0) out[k++] = pa;
+    if ((ha >= 0) != (hb >= 0)) out[k++] = pa + (ha / (ha - hb)) * (pb - pa);
+  }
+  return k;
+}
+
+// The source of a pair: the smaller patch (the outer quadrature is then on
+// the patch where it is most accurate). Ties go by centroid, never by index,
+// so the choice, and G_ij bit for bit, depends on the two patches only and
+// not on their order in the mesh.
+bool SourceFirst(const PatchGeom& a, const PatchGeom& b) {
+  if (a.area != b.area) return a.area < b.area;
+  if (a.centroid.x != b.centroid.x) return a.centroid.x < b.centroid.x;
+  if (a.centroid.y != b.centroid.y) return a.centroid.y < b.centroid.y;
+  return a.centroid.z < b.centroid.z;
+}
+
+uint64_t SplitMix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+double Unit(uint64_t h) { return double(h >> 11) * (1.0 / 9007199254740992.0); }
+
+Status CheckOptions(const FormFactorOptions& o) {
+  if (o.visibility_grid < 1 || o.visibility_grid > 16) {
+    return InvalidArgumentError("form factors: visibility_grid " +
+                                std::to_string(o.visibility_grid) + " not in [1, 16]");
+  }
+  if (o.near_points < 1 || o.near_points > 8) {
+    return InvalidArgumentError("form factors: near_points " + std::to_string(o.near_points) +
+                                " not in [1, 8]");
+  }
+  if (!(o.near_ratio >= 0) || !(o.far_ratio >= o.near_ratio) || !std::isfinite(o.far_ratio)) {
+    return InvalidArgumentError("form factors: need 0 <= near_ratio <= far_ratio < inf");
+  }
+  if (o.num_threads < 0) return InvalidArgumentError("form factors: num_threads < 0");
+  return OkStatus();
+}
+
+// One worker's scratch for the rays of a row (kept per chunk of rows).
+struct RowBuffers {
+  std::vector<RTCRay> rays;                         // first pass, rays_per_pair per queued pair
+  std::vector<int> pair;                            // queued pairs' columns j
+  std::vector<double> pending;                      // their unoccluded G
+  std::vector<RTCRay> rays2;                        // second pass for partly occluded pairs
+  std::vector<std::pair<std::size_t, int>> refine;  // (queued index, first-pass visible)
+};
+
+class CouplingJob {
+ public:
+  CouplingJob(const Scene& scene, const Mesh& mesh, const FormFactorOptions& options, RTCScene rtc)
+      : scene_(scene), mesh_(mesh), o_(options), rtc_(rtc) {}
+
+  void Prepare();
+  // Row i: G(i, 0..i).
+  void Row(int i, std::span<float> row, RowBuffers& buffers);
+
+  std::atomic<int64_t> facing{0}, traced{0}, refined{0}, rays_traced{0};
+
+ private:
+  double Unoccluded(int s, int o) const;
+  bool MayOcclude(int i, int j) const;
+  void AddRays(int i, int j, int pass, std::vector<RTCRay>& rays) const;
+  void Trace(std::vector<RTCRay>& rays);
+  int Visible(const std::vector<RTCRay>& rays, std::size_t pair) const;
+  void Flush(int i, std::span<float> row, RowBuffers& b);
+
+  const Scene& scene_;
+  const Mesh& mesh_;
+  const FormFactorOptions& o_;
+  RTCScene rtc_;
+  int n_ = 0;
+  int rays_per_pair_ = 0;
+  double tol_ = 0;     // plane-side tolerance, m
+  double offset_ = 0;  // ray endpoints lifted off their surfaces, m
+  Rule1D mid_{}, near_{};
+  std::vector<PatchGeom> g_;
+  // rays_per_pair_ points per patch, in float: Embree's precision, and half
+  // the memory (the form-factor stage must stay within 1.2x of G's size).
+  std::vector<std::array<float, 3>> samples_;
+  bool cull_ = false;
+  int words_ = 0;
+  // words_ per patch: bit f set when some corner is strictly in front of
+  // (behind) face f's plane.
+  std::vector<uint64_t> front_, back_;
+  std::vector<Box> face_box_;
+};
+
+void CouplingJob::Prepare() {
+  n_ = mesh_.num_patches();
+  rays_per_pair_ = o_.visibility_grid * o_.visibility_grid;
+  Box scene_box;
+  for (const Vec3& v : scene_.vertices_m) scene_box.Add(v);
+  const double diag = Length(scene_box.hi - scene_box.lo);
+  // 1e-9 of the scene: far above double rounding of the mesher's grid points,
+  // far below any real gap between surfaces.
+  tol_ = 1e-9 * diag;
+  // Embree works in float (about 6e-8 relative): lift ray endpoints by 1e-5
+  // of the scene so they never start inside their own triangle.
+  offset_ = 1e-5 * diag;
+  mid_ = GaussRule(2);
+  near_ = GaussRule(o_.near_points);
+
+  g_.resize(static_cast<std::size_t>(n_));
+  for (int i = 0; i < n_; ++i) {
+    const Patch& p = mesh_.patches[static_cast<std::size_t>(i)];
+    PatchGeom& q = g_[static_cast<std::size_t>(i)];
+    q.c = p.corners_m;
+    q.m = p.num_corners;
+    q.n = p.normal;
+    q.d = Dot(p.normal, p.centroid_m);
+    q.area = p.area_m2;
+    q.centroid = p.centroid_m;
+    for (int a = 0; a < 4; ++a) {
+      for (int b = a + 1; b < 4; ++b) {
+        q.diameter = std::max(q.diameter, Length(q.c[static_cast<std::size_t>(a)] -
+                                                 q.c[static_cast<std::size_t>(b)]));
+      }
+    }
+  }
+
+  // Stratified, jittered visibility samples; the jitter is a hash of the
+  // patch and cell so results are deterministic.
+  const int k = o_.visibility_grid;
+  samples_.resize(static_cast<std::size_t>(n_) * static_cast<std::size_t>(rays_per_pair_));
+  for (int i = 0; i < n_; ++i) {
+    const PatchGeom& q = g_[static_cast<std::size_t>(i)];
+    for (int cy = 0; cy < k; ++cy) {
+      for (int cx = 0; cx < k; ++cx) {
+        const uint64_t h = SplitMix((uint64_t(i) << 16) ^ uint64_t(cy * k + cx));
+        // Jitter within the middle 80% of the cell: keeps points off the
+        // patch edges, where rays would graze neighbouring faces.
+        double u = (cx + 0.1 + 0.8 * Unit(h)) / k;
+        double v = (cy + 0.1 + 0.8 * Unit(SplitMix(h))) / k;
+        if (q.m == 3) v = 1 - std::sqrt(1 - v);  // area-uniform on the collapsed quad
+        const Vec3 x = Bilinear(q, u, v) + offset_ * q.n;
+        samples_[static_cast<std::size_t>(i * rays_per_pair_ + cy * k + cx)] = {
+            static_cast<float>(x.x), static_cast<float>(x.y), static_cast<float>(x.z)};
+      }
+    }
+  }
+
+  const int num_faces = static_cast<int>(scene_.faces.size());
+  cull_ = num_faces <= kMaxCullFaces;
+  if (cull_) {
+    words_ = (num_faces + 63) / 64;
+    front_.assign(static_cast<std::size_t>(n_) * static_cast<std::size_t>(words_), 0);
+    back_.assign(front_.size(), 0);
+    face_box_.resize(static_cast<std::size_t>(num_faces));
+    std::vector<Vec3> fn(static_cast<std::size_t>(num_faces));
+    std::vector<double> fd(fn.size());
+    for (int f = 0; f < num_faces; ++f) {
+      const Face& face = scene_.faces[static_cast<std::size_t>(f)];
+      Vec3 v[4];
+      for (int a = 0; a < face.num_vertices; ++a) {
+        v[a] =
+            scene_.vertices_m[static_cast<std::size_t>(face.vertex[static_cast<std::size_t>(a)])];
+        face_box_[static_cast<std::size_t>(f)].Add(v[a]);
+      }
+      Box& b = face_box_[static_cast<std::size_t>(f)];
+      b.lo = b.lo - Vec3{tol_, tol_, tol_};
+      b.hi = b.hi + Vec3{tol_, tol_, tol_};
+      fn[static_cast<std::size_t>(f)] = Normalize(NewellNormal(v, face.num_vertices));
+      fd[static_cast<std::size_t>(f)] = Dot(fn[static_cast<std::size_t>(f)], v[0]);
+    }
+    for (int i = 0; i < n_; ++i) {
+      const PatchGeom& q = g_[static_cast<std::size_t>(i)];
+      for (int f = 0; f < num_faces; ++f) {
+        bool front = false, back = false;
+        for (int a = 0; a < q.m; ++a) {
+          const double s = Dot(fn[static_cast<std::size_t>(f)], q.c[static_cast<std::size_t>(a)]) -
+                           fd[static_cast<std::size_t>(f)];
+          front |= s > tol_;
+          back |= s < -tol_;
+        }
+        const std::size_t w = static_cast<std::size_t>(i * words_ + f / 64);
+        const uint64_t bit = uint64_t{1} << (f % 64);
+        if (front) front_[w] |= bit;
+        if (back) back_[w] |= bit;
+      }
+    }
+  }
+}
+
+// A face can block a segment between the patches only if the two patches
+// have corners strictly on opposite sides of its plane and its box overlaps
+// the box of the pair.
+bool CouplingJob::MayOcclude(int i, int j) const {
+  if (!cull_) return true;
+  const uint64_t* fi = &front_[static_cast<std::size_t>(i * words_)];
+  const uint64_t* bi = &back_[static_cast<std::size_t>(i * words_)];
+  const uint64_t* fj = &front_[static_cast<std::size_t>(j * words_)];
+  const uint64_t* bj = &back_[static_cast<std::size_t>(j * words_)];
+  // The pair's box only when some plane separates the patches: most pairs
+  // stop at the bit test, and not storing boxes keeps memory near G's.
+  Box pair;
+  bool have_box = false;
+  for (int w = 0; w < words_; ++w) {
+    uint64_t m = (fi[w] & bj[w]) | (bi[w] & fj[w]);
+    while (m != 0) {
+      const int f = w * 64 + __builtin_ctzll(m);
+      m &= m - 1;
+      if (!have_box) {
+        for (const Vec3& c : g_[static_cast<std::size_t>(i)].c) pair.Add(c);
+        for (const Vec3& c : g_[static_cast<std::size_t>(j)].c) pair.Add(c);
+        have_box = true;
+      }
+      if (face_box_[static_cast<std::size_t>(f)].Overlaps(pair)) return true;
+    }
+  }
+  return false;
+}
+
+// A_s F(s -> o), unoccluded.
+double CouplingJob::Unoccluded(int s, int o) const {
+  const PatchGeom& ps = g_[static_cast<std::size_t>(s)];
+  const PatchGeom& po = g_[static_cast<std::size_t>(o)];
+  // Does o reach below s's tangent plane? Then clip per point.
+  double lo = INFINITY;
+  for (int a = 0; a < po.m; ++a)
+    lo = std::min(lo, Dot(ps.n, po.c[static_cast<std::size_t>(a)]) - ps.d);
+  const bool clip = lo < 0;
+  const double dist = Length(po.centroid - ps.centroid);
+  const double size = std::max(ps.diameter, po.diameter);
+
+  auto at_point = [&](Vec3 x) -> double {
+    if (Dot(po.n, x) - po.d <= tol_) return 0.0;  // x is behind o: o shows x its back
+    if (!clip) return PointToPolygonFactor(x, ps.n, po.c.data(), po.m);
+    Vec3 clipped[5];
+    const int k = ClipToHemisphere(x, ps.n, po.c.data(), po.m, clipped);
+    return k >= 3 ? PointToPolygonFactor(x, ps.n, clipped, k) : 0.0;
+  };
+  if (dist >= o_.far_ratio * size && !clip) return ps.area * at_point(ps.centroid);
+  const Rule1D& r = dist >= o_.near_ratio * size ? mid_ : near_;
+  double sum = 0;
+  for (int a = 0; a < r.k; ++a) {
+    for (int b = 0; b < r.k; ++b) {
+      const double u = r.x[a], v = r.x[b];
+      sum += r.w[a] * r.w[b] * Jacobian(ps, u, v) * at_point(Bilinear(ps, u, v));
+    }
+  }
+  return sum;
+}
+
+void CouplingJob::Trace(std::vector<RTCRay>& rays) {
+  if (rays.empty()) return;
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  if (o_.ray_api == RayApi::kStream) {
+    // Rays of one row start on one patch: coherent.
+    ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    rtcOccluded1M(rtc_, &ctx, rays.data(), static_cast<unsigned>(rays.size()), sizeof(RTCRay));
+  } else {
+    for (RTCRay& r : rays) rtcOccluded1(rtc_, &ctx, &r);
+  }
+  rays_traced.fetch_add(static_cast<int64_t>(rays.size()), std::memory_order_relaxed);
+}
+
+// Appends the rays_per_pair_ rays of pair (i, j): sample k of i to sample
+// (k + shift) of j, the shift a hash of the pair (and of the pass), so
+// neighbouring pairs do not reuse one alignment of the strata and a second
+// pass draws different segments between the same points.
+void CouplingJob::AddRays(int i, int j, int pass, std::vector<RTCRay>& rays) const {
+  const std::size_t per = static_cast<std::size_t>(rays_per_pair_);
+  const std::size_t shift = static_cast<std::size_t>(
+      (uint64_t(i) * 31 + uint64_t(j) * 17 + uint64_t(pass) * (per / 2 + 1)) % per);
+  const std::array<float, 3>* si = &samples_[static_cast<std::size_t>(i) * per];
+  const std::array<float, 3>* sj = &samples_[static_cast<std::size_t>(j) * per];
+  for (std::size_t k = 0; k < per; ++k) {
+    const std::array<float, 3>& x = si[k];
+    const std::array<float, 3>& y = sj[(k + shift) % per];
+    RTCRay r;
+    r.org_x = x[0];
+    r.org_y = x[1];
+    r.org_z = x[2];
+    r.dir_x = y[0] - x[0];
+    r.dir_y = y[1] - x[1];
+    r.dir_z = y[2] - x[2];
+    r.tnear = 0.0f;
+    r.tfar = 1.0f;  // the end point is lifted off j: reaching it means unoccluded
+    r.time = 0.0f;
+    r.mask = 0xffffffffu;
+    r.id = 0;
+    r.flags = 0;
+    rays.push_back(r);
+  }
+}
+
+int CouplingJob::Visible(const std::vector<RTCRay>& rays, std::size_t pair) const {
+  const std::size_t per = static_cast<std::size_t>(rays_per_pair_);
+  int visible = 0;
+  for (std::size_t r = pair * per; r < (pair + 1) * per; ++r) visible += rays[r].tfar >= 0 ? 1 : 0;
+  return visible;
+}
+
+void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
+  if (b.pair.empty()) return;
+  Trace(b.rays);
+  const double per = double(rays_per_pair_);
+  // Pairs seen partly occluded get a second pass of rays (the ray count
+  // adapts to the pair): their estimate has the largest variance, and they
+  // are a small fraction of the traced pairs.
+  b.refine.clear();
+  b.rays2.clear();
+  for (std::size_t p = 0; p < b.pair.size(); ++p) {
+    const int v = Visible(b.rays, p);
+    if (o_.refine_partial && v > 0 && v < rays_per_pair_ && rays_per_pair_ > 1) {
+      b.refine.push_back({p, v});
+      AddRays(i, b.pair[p], 1, b.rays2);
+    } else {
+      row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / per);
+    }
+  }
+  Trace(b.rays2);
+  for (std::size_t q = 0; q < b.refine.size(); ++q) {
+    const std::size_t p = b.refine[q].first;
+    const int v = b.refine[q].second + Visible(b.rays2, q);
+    row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / (2 * per));
+  }
+  refined.fetch_add(static_cast<int64_t>(b.refine.size()), std::memory_order_relaxed);
+  b.rays.clear();
+  b.pair.clear();
+  b.pending.clear();
+}
+
+void CouplingJob::Row(int i, std::span<float> row, RowBuffers& b) {
+  const PatchGeom& pi = g_[static_cast<std::size_t>(i)];
+  row[static_cast<std::size_t>(i)] = 0.0f;  // planar patches do not see themselves
+  int64_t facing_here = 0, traced_here = 0;
+  for (int j = 0; j < i; ++j) {
+    const PatchGeom& pj = g_[static_cast<std::size_t>(j)];
+    float& out = row[static_cast<std::size_t>(j)];
+    out = 0.0f;
+    // Back-facing or coplanar: no exchange.
+    double hi_j = -INFINITY, hi_i = -INFINITY;
+    for (int a = 0; a < 4; ++a) hi_j = std::max(hi_j, Dot(pi.n, pj.c[static_cast<std::size_t>(a)]));
+    if (hi_j - pi.d <= tol_) continue;
+    for (int a = 0; a < 4; ++a) hi_i = std::max(hi_i, Dot(pj.n, pi.c[static_cast<std::size_t>(a)]));
+    if (hi_i - pj.d <= tol_) continue;
+    ++facing_here;
+    const bool i_is_source = SourceFirst(pi, pj);
+    const double g = i_is_source ? Unoccluded(i, j) : Unoccluded(j, i);
+    if (!(g > 0)) continue;
+    if (!MayOcclude(i, j)) {
+      out = static_cast<float>(g);
+      continue;
+    }
+    ++traced_here;
+    AddRays(i, j, 0, b.rays);
+    b.pair.push_back(j);
+    b.pending.push_back(g);
+    if (b.rays.size() >= kFlushRays) Flush(i, row, b);
+  }
+  Flush(i, row, b);
+  facing.fetch_add(facing_here, std::memory_order_relaxed);
+  traced.fetch_add(traced_here, std::memory_order_relaxed);
+}
+
+}  // namespace
+
+double PointToPolygonFactor(Vec3 x, Vec3 n_x, const Vec3* p, int m) {
+  // F = 1/(2 pi) sum_k gamma_k (n_x . unit(a_k x a_k+1)), gamma_k the angle
+  // the edge subtends at x. The sign depends on the polygon's winding
+  // relative to x; a polygon facing x in x's upper hemisphere gives one sign
+  // for every edge sum, so the magnitude is the factor.
+  double sum = 0;
+  for (int k = 0; k < m; ++k) {
+    const Vec3 a = p[k] - x, b = p[(k + 1) % m] - x;
+    const Vec3 c = Cross(a, b);
+    const double cl = Length(c);
+    if (!(cl > 0)) continue;  // x on the edge's line: the edge contributes 0
+    sum += std::atan2(cl, Dot(a, b)) * Dot(n_x, c) / cl;
+  }
+  return std::abs(sum) / (2 * kPi);
+}
+
+std::string FormFactorOptions::ToString() const {
+  char buf[192];
+  std::snprintf(buf, sizeof(buf),
+                "visibility_grid=%d refine_partial=%d near_points=%d near_ratio=%g far_ratio=%g "
+                "ray_api=%s num_threads=%d",
+                visibility_grid, refine_partial ? 1 : 0, near_points, near_ratio, far_ratio,
+                ray_api == RayApi::kStream ? "stream" : "single", num_threads);
+  return buf;
+}
+
+std::string FormFactorStats::ToString() const {
+  char buf[192];
+  std::snprintf(buf, sizeof(buf),
+                "%lld pairs, %lld facing, %lld traced, %lld refined, %lld rays in %.3f s",
+                static_cast<long long>(pairs), static_cast<long long>(pairs_facing),
+                static_cast<long long>(pairs_traced), static_cast<long long>(pairs_refined),
+                static_cast<long long>(rays), seconds);
+  return buf;
+}
+
+StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh,
+                                            const FormFactorOptions& options, const JobHooks& hooks,
+                                            FormFactorStats* stats) {
+  const auto t0 = std::chrono::steady_clock::now();
+  RELIGHT_RETURN_IF_ERROR(CheckOptions(options));
+  const int n = mesh.num_patches();
+  RELIGHT_ASSIGN_OR_RETURN(EmbreeDevice device, EmbreeDevice::Create());
+  RELIGHT_ASSIGN_OR_RETURN(EmbreeScene rtc, EmbreeScene::Build(device, scene));
+
+  SymmetricCoupling g;
+  CouplingJob job(scene, mesh, options, rtc.get());
+  try {
+    g = SymmetricCoupling(n);
+    job.Prepare();
+  } catch (const std::bad_alloc&) {
+    return ResourceExhaustedError("form factors: cannot allocate G and its work arrays for " +
+                                  std::to_string(n) + " patches");
+  }
+
+  const int64_t total_pairs = int64_t(n) * (n - 1) / 2;
+  std::atomic<int64_t> pairs_done{0};
+  const std::thread::id caller = std::this_thread::get_id();
+  // Longest rows first (row i has i pairs) so the dynamic chunks even out.
+  constexpr int kGrain = 4;
+  ParallelFor(
+      0, n, kGrain,
+      [&](int begin, int end) {
+        if (hooks.cancelled()) return;
+        // Per chunk, not thread_local: a service thread must not keep the
+        // buffers after the job.
+        RowBuffers buffers;
+        buffers.rays.reserve(kFlushRays + 256);
+        int64_t done = 0;
+        for (int t = begin; t < end; ++t) {
+          const int i = n - 1 - t;
+          job.Row(i, g.row(i), buffers);
+          done += i;
+        }
+        const int64_t all = pairs_done.fetch_add(done, std::memory_order_relaxed) + done;
+        if (std::this_thread::get_id() == caller && total_pairs > 0) {
+          hooks.Report(double(all) / double(total_pairs));
+        }
+      },
+      options.num_threads);
+  if (hooks.cancelled()) return CancelledError("form factors cancelled");
+  RELIGHT_RETURN_IF_ERROR(device.TakeError());
+  hooks.Report(1.0);
+  if (stats != nullptr) {
+    stats->pairs = total_pairs;
+    stats->pairs_facing = job.facing.load();
+    stats->pairs_traced = job.traced.load();
+    stats->pairs_refined = job.refined.load();
+    stats->rays = job.rays_traced.load();
+    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  return g;
+}
+
+}  // namespace relight::engine

@@ -1,0 +1,78 @@
+// Meshing: subdivides a validated Scene's faces into the patches that the
+// form factors and the radiosity system work on.
+//
+// Each quad face becomes an a x b grid of planar quads (bilinear in the
+// face's corners), each triangle a k x k grid of similar triangles, so every
+// patch lies exactly in its face's plane and keeps its orientation. a, b and
+// k are the smallest counts whose edges are at most the target edge length.
+// Patches are emitted face by face, row by row: the same scene and options
+// always give the same patches in the same order (bit for bit).
+//
+// The vertex map: every patch corner is also a vertex of Mesh::vertices_m,
+// shared between the patches of one surface that meet there (corners of
+// different surfaces are never merged, so a colour edge stays sharp). A
+// client draws smooth per-vertex results with PatchToVertexValues.
+//
+// Thread-safety: functions are pure; a Mesh is a value, const access from
+// many threads is safe.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/engine/geometry.h"
+#include "server/engine/scene.h"
+
+namespace relight::engine {
+
+struct MeshOptions {
+  // Exactly one of the two must be > 0.
+  // Longest patch edge, metres.
+  double max_edge_m = 0;
+  // Aim: the largest patch count <= target_patches reachable with one common
+  // edge length for all faces (found by bisection on that length).
+  int64_t target_patches = 0;
+};
+
+struct Patch {
+  int32_t surface = 0;  // index into Scene::surfaces
+  int32_t face = 0;     // index into Scene::faces
+  double area_m2 = 0;
+  Vec3 centroid_m;
+  Vec3 normal;  // unit, towards the front
+  // Counter-clockwise seen from the front; corners_m[3] repeats corners_m[2]
+  // for triangles so a patch is always a (possibly collapsed) bilinear quad.
+  std::array<Vec3, 4> corners_m;
+  int32_t num_corners = 4;          // 3 or 4
+  std::array<int32_t, 4> vertex{};  // corners' indices in Mesh::vertices_m
+};
+
+struct Mesh {
+  std::vector<Patch> patches;
+  std::vector<Vec3> vertices_m;         // the vertex map's vertices
+  std::vector<int32_t> vertex_surface;  // surface of each vertex
+
+  int num_patches() const { return static_cast<int>(patches.size()); }
+  std::string ToString() const;  // counts, for logs
+};
+
+// REQUIRES: ValidateScene(scene, limits) is OK.
+// On success returns the mesh. INVALID_ARGUMENT when the options are not
+// exactly one positive value, when target_patches is below the face count
+// (every face is at least one patch), or when the result would exceed
+// limits.max_patches (naming both counts); nothing is returned then.
+StatusOr<Mesh> MeshScene(const Scene& scene, const MeshOptions& options,
+                         const SceneLimits& limits = {});
+
+// Area-weighted average of per-patch values at each vertex of the vertex
+// map: per_patch holds num_patches * components values (patch-major); the
+// result holds vertices_m.size() * components. REQUIRES: per_patch.size() ==
+// mesh.num_patches() * components.
+std::vector<float> PatchToVertexValues(const Mesh& mesh, std::span<const float> per_patch,
+                                       int components);
+
+}  // namespace relight::engine
