@@ -1,0 +1,27 @@
+// Internal to storage/: the SQLite schema, its version history and the
+// forward migrations (docs/storage.md, "Schema").
+//
+//   user_version 0: an empty file; the current schema is created.
+//   user_version 1: historical (relight 0.0): one `scenes` table with the
+//                   scene, patches and factor as single unchecksummed blobs.
+//   user_version 2: current: scenes + streams + chunks + quarantine.
+#pragma once
+
+#include <sqlite3.h>
+
+#include <cstdint>
+
+#include "server/common/status.h"
+
+namespace relight::storage::internal {
+
+inline constexpr int kCurrentSchemaVersion = 2;
+
+// Brings the database to kCurrentSchemaVersion in one transaction (BEGIN
+// IMMEDIATE): creates it if empty, else runs each migration in turn.
+// `chunk_bytes` is used for blobs rewritten by a migration.
+// Errors: FAILED_PRECONDITION if the version is newer than this binary's (the
+// file is untouched); SQLite's errors otherwise (the file is untouched too).
+Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes);
+
+}  // namespace relight::storage::internal

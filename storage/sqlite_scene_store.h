@@ -1,0 +1,168 @@
+// SqliteSceneStore: the SceneStore in one embedded SQLite database file.
+//
+// Layout and guarantees (docs/storage.md): WAL mode, 64 KiB pages; every blob
+// is split into chunk rows of about 1 MiB, each with an XXH3-64 checksum, and
+// every stream (blob) carries a checksum of its whole contents; a factor is
+// written in one BEGIN IMMEDIATE transaction, so after a crash it is whole or
+// absent. Reads stream chunk rows straight into the destination buffers
+// (sqlite3_blob_read into the HugeBuffer; no second full copy) and verify both
+// checksums before returning anything.
+//
+// Thread safety: thread-safe (see SceneStore). One write connection guarded by
+// a mutex, and a pool of read connections (one per concurrent reader, up to
+// Options::max_readers; further readers wait for a free one).
+//
+// Processes: by default Open takes an exclusive advisory lock (flock) on
+// "<path>-lock", so a second process opening the same cache fails at once
+// with FAILED_PRECONDITION instead of sharing it (pins and the pending
+// last-used times are per process). With exclusive_process = false several
+// processes may share the file: SQLite's own locking keeps it consistent, and
+// a writer that cannot get the write lock within busy_timeout_ms fails with
+// UNAVAILABLE.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/common/status.h"
+#include "storage/scene_store.h"
+
+struct sqlite3;
+
+namespace relight::storage {
+
+// Observation points inside the store, for tests and benchmarks (crash
+// injection, readers racing writers, timing). Called on the thread doing the
+// work. A read hook runs with no store lock held. A write hook runs inside
+// the write transaction, holding only the writer lock: it may read from the
+// store (a read never needs the writer unless it finds damage), but must not
+// write, which would deadlock.
+class StoreHooks {
+ public:
+  virtual ~StoreHooks() = default;
+  // Inside the write transaction, after chunk `seq` of stream `role` of
+  // `key` was inserted.
+  virtual void AfterChunkWritten(std::string_view key, std::string_view role, int64_t seq) {
+    (void)key, (void)role, (void)seq;
+  }
+  // Inside the write transaction, just before COMMIT.
+  virtual void BeforeCommit(std::string_view key) { (void)key; }
+  // Inside a read transaction, after chunk `seq` was read and verified.
+  virtual void AfterChunkRead(std::string_view key, std::string_view role, int64_t seq) {
+    (void)key, (void)role, (void)seq;
+  }
+};
+
+class SqliteSceneStore final : public SceneStore {
+ public:
+  struct Options {
+    // Size budget: after each write the sum of records' total_bytes() is at
+    // most this; least-recently-used unpinned records are evicted to make
+    // room. 0 = unlimited.
+    int64_t budget_bytes = 0;
+    // Hard cap on the database file (PRAGMA max_page_count on the writer);
+    // a write that would exceed it fails with RESOURCE_EXHAUSTED. 0 = none.
+    int64_t max_file_bytes = 0;
+    int64_t chunk_bytes = int64_t{1} << 20;  // chunk row payload size
+    int busy_timeout_ms = 5000;              // waits on another writer/process
+    int max_readers = 8;                     // read connections in the pool
+    bool sync = true;               // synchronous=FULL: a returned write survives power loss
+    bool exclusive_process = true;  // see the class comment
+    std::string vfs;                // SQLite VFS name ("" = default); tests wrap it
+    // Keep the kernel reading ahead of SQLite on the main file
+    // (storage/readahead_vfs.h): faster cold factor reads. Advisory only.
+    bool readahead = true;
+    StoreHooks* hooks = nullptr;  // not owned; must outlive the store
+  };
+
+  // Opens the cache at `path`, creating the file with the current schema if
+  // it is missing, and migrating an older schema forward (in one
+  // transaction). On success the store is ready. Errors:
+  //   FAILED_PRECONDITION if another process holds the cache (see above), or
+  //     the file's schema version is newer than this binary knows (it is left
+  //     untouched);
+  //   DATA_LOSS if the file is not a SQLite database or is corrupt;
+  //   UNAVAILABLE if the file cannot be opened or stays locked.
+  static StatusOr<std::unique_ptr<SqliteSceneStore>> Open(const std::string& path,
+                                                          const Options& options);
+
+  ~SqliteSceneStore() override;
+
+  // The schema version this binary writes (PRAGMA user_version).
+  static constexpr int kSchemaVersion = 2;
+
+  Status PutScene(const SceneRecord& record) override;
+  Status PutFactor(std::string_view key, const engine::RadiositySystem& system,
+                   std::span<const EmitterResponse> responses) override;
+  StatusOr<StoredScene> GetScene(std::string_view key) override;
+  StatusOr<StoredFactor> GetFactor(std::string_view key) override;
+  StatusOr<SceneInfo> Stat(std::string_view key) override;
+  StatusOr<std::vector<SceneInfo>> List() override;
+  Status Delete(std::string_view key) override;
+  StatusOr<int64_t> TotalBytes() override;
+
+  // Writes pending last-used times (reads record them in memory, so a reader
+  // never waits for the writer) and checkpoints the WAL into the main file.
+  // Also done by every write and by the destructor.
+  Status Flush();
+
+  // Rows of the quarantine log (key, time, reason) written when a damaged
+  // record was dropped; for operators and tests.
+  struct QuarantineEntry {
+    std::string key;
+    int64_t unix_ms = 0;
+    std::string reason;
+  };
+  StatusOr<std::vector<QuarantineEntry>> QuarantineLog();
+
+ private:
+  class Conn;
+  class ReadLease;
+  struct Touch {
+    int64_t unix_ms;
+    int64_t seq;
+  };
+
+  SqliteSceneStore(std::string path, Options options);
+
+  StatusOr<Conn*> AcquireReader();
+  void ReleaseReader(Conn* conn);
+  void Pin(const std::string& key);
+  void Unpin(const std::string& key);
+  void RecordTouch(const std::string& key);
+
+  // Writer-side helpers; REQUIRES: write_mu_ held, inside a transaction.
+  Status ApplyTouchesLocked();
+  Status EvictForLocked(const std::string& keep, int64_t incoming_bytes);
+  Status DeleteLocked(const std::string& key, bool factor_only);
+  // Drops a damaged record or factor after a failed read (takes write_mu_).
+  void Quarantine(const std::string& key, bool factor_only, const Status& why);
+
+  template <typename T>
+  StatusOr<StoredFactor> ReadFactor(Conn& conn, const std::string& key, const std::string& meta,
+                                    int num_patches);
+
+  // Constant after construction.
+  const std::string path_;
+  const Options options_;
+  int lock_fd_ = -1;
+
+  std::mutex write_mu_;  // serializes writes; guards writer_
+  std::unique_ptr<Conn> writer_;
+
+  std::mutex mu_;  // guards the members below; never held across SQLite calls
+  std::condition_variable reader_free_;
+  std::vector<std::unique_ptr<Conn>> idle_readers_;
+  int open_readers_ = 0;
+  std::map<std::string, int, std::less<>> pins_;
+  std::map<std::string, Touch, std::less<>> pending_touches_;
+  int64_t next_seq_ = 1;
+};
+
+}  // namespace relight::storage

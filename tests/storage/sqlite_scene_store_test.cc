@@ -1,0 +1,595 @@
+#include "storage/sqlite_scene_store.h"
+
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+#include <xxhash.h>
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <thread>
+
+#include "tests/storage/storage_test_util.h"
+
+namespace relight::storage {
+namespace {
+
+using engine::RadiositySystem;
+using engine::Scalar;
+using testing::FabricatedSystem;
+using testing::MakeRecord;
+using testing::RealSystem;
+using testing::SameSystem;
+using testing::SystemFingerprint;
+using testing::TempDir;
+
+using Options = SqliteSceneStore::Options;
+
+Options Opt(int64_t budget_bytes, int64_t chunk_bytes = int64_t{1} << 20,
+            int64_t max_file_bytes = 0, StoreHooks* hooks = nullptr) {
+  Options o;
+  o.budget_bytes = budget_bytes;
+  o.chunk_bytes = chunk_bytes;
+  o.max_file_bytes = max_file_bytes;
+  o.hooks = hooks;
+  return o;
+}
+
+std::unique_ptr<SqliteSceneStore> OpenOrDie(const std::string& path, const Options& o = {}) {
+  auto s = SqliteSceneStore::Open(path, o);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  return std::move(s).value();
+}
+
+// A second, independent connection for looking at (or damaging) the file.
+class RawDb {
+ public:
+  explicit RawDb(const std::string& path) {
+    EXPECT_EQ(sqlite3_open(path.c_str(), &db_), SQLITE_OK);
+    sqlite3_busy_timeout(db_, 5000);
+  }
+  ~RawDb() { sqlite3_close(db_); }
+  int64_t Int(const std::string& sql) {
+    sqlite3_stmt* s = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db_, sql.c_str(), -1, &s, nullptr), SQLITE_OK) << sql;
+    int64_t v = -1;
+    if (sqlite3_step(s) == SQLITE_ROW) v = sqlite3_column_int64(s, 0);
+    sqlite3_finalize(s);
+    return v;
+  }
+  std::string Text(const std::string& sql) {
+    sqlite3_stmt* s = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db_, sql.c_str(), -1, &s, nullptr), SQLITE_OK) << sql;
+    std::string v;
+    if (sqlite3_step(s) == SQLITE_ROW) v = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+    sqlite3_finalize(s);
+    return v;
+  }
+  void Exec(const std::string& sql) {
+    char* err = nullptr;
+    EXPECT_EQ(sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err), SQLITE_OK)
+        << sql << ": " << (err ? err : "");
+    sqlite3_free(err);
+  }
+  sqlite3* get() { return db_; }
+
+ private:
+  sqlite3* db_ = nullptr;
+};
+
+void ExpectSame(const RadiositySystem& a, const RadiositySystem& b) {
+  std::string why;
+  EXPECT_TRUE(SameSystem(a, b, &why)) << "differs in " << why;
+}
+
+std::vector<EmitterResponse> Responses(int n, int count) {
+  std::vector<EmitterResponse> out;
+  for (int k = 0; k < count; ++k) {
+    EmitterResponse r{"circuit " + std::to_string(k), std::vector<float>(std::size_t(n) * 3)};
+    for (std::size_t i = 0; i < r.radiosity.size(); ++i)
+      r.radiosity[i] = float(i) * 0.5f + float(k);
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+TEST(SqliteSceneStore, RoundTripRealFloatSystemSolvesIdentically) {
+  TempDir dir;
+  const RadiositySystem sys = RealSystem(300, Scalar::kFloat, 11);
+  const std::vector<EmitterResponse> resp = Responses(300, 2);
+  {
+    auto store = OpenOrDie(dir.File("cache.db"));
+    ASSERT_TRUE(store->PutScene(MakeRecord("abc123", 5000, 7000, 1)).ok());
+    ASSERT_TRUE(store->PutFactor("abc123", sys, resp).ok());
+  }
+  auto store = OpenOrDie(dir.File("cache.db"));
+  auto got = store->GetFactor("abc123");
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ExpectSame(sys, got->system);
+  ASSERT_EQ(got->responses.size(), 2u);
+  EXPECT_EQ(got->responses[1].name, "circuit 1");
+  EXPECT_EQ(got->responses[1].radiosity, resp[1].radiosity);
+  // The rebuilt system answers exactly as the original one.
+  std::vector<float> e(900, 0.f), b1(900), b2(900);
+  for (int i = 0; i < 900; i += 37) e[std::size_t(i)] = 3.f;
+  ASSERT_TRUE(sys.Solve(e, b1).ok());
+  ASSERT_TRUE(got->system.Solve(e, b2).ok());
+  EXPECT_EQ(b1, b2);
+}
+
+TEST(SqliteSceneStore, RoundTripRealDoubleSystem) {
+  TempDir dir;
+  const RadiositySystem sys = RealSystem(200, Scalar::kDouble, 12);
+  auto store = OpenOrDie(dir.File("cache.db"));
+  ASSERT_TRUE(store->PutScene(MakeRecord("d0", 10, 10, 2)).ok());
+  ASSERT_TRUE(store->PutFactor("d0", sys, {}).ok());
+  auto got = store->GetFactor("d0");
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ExpectSame(sys, got->system);
+  EXPECT_TRUE(got->responses.empty());
+  auto info = store->Stat("d0");
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->scalar, Scalar::kDouble);
+  EXPECT_EQ(info->num_patches, 200);
+}
+
+TEST(SqliteSceneStore, RoundTripFactorOfManyChunksOver64MiB) {
+  TempDir dir;
+  // n = 6000 float: 18,003,000 scalars = 72 MB in ~69 chunk rows of 1 MiB.
+  const RadiositySystem sys = FabricatedSystem<float>(6040, 40, 1, 3);
+  ASSERT_GT(sys.factor_bytes(0), std::size_t{64} << 20);
+  {
+    auto store = OpenOrDie(dir.File("cache.db"));
+    ASSERT_TRUE(store->PutScene(MakeRecord("big", 100, 100, 3)).ok());
+    ASSERT_TRUE(store->PutFactor("big", sys, {}).ok());
+  }
+  {
+    RawDb raw(dir.File("cache.db"));
+    EXPECT_GT(raw.Int("SELECT num_chunks FROM streams WHERE role = 'factor/0/rfp'"), 64);
+    EXPECT_EQ(raw.Int("SELECT chunk_bytes FROM streams WHERE role = 'factor/0/rfp'"), 1 << 20);
+  }
+  auto store = OpenOrDie(dir.File("cache.db"));
+  auto got = store->GetFactor("big");
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ExpectSame(sys, got->system);
+}
+
+TEST(SqliteSceneStore, RoundTripSeveralFactorsAndChannelMap) {
+  TempDir dir;
+  const RadiositySystem sys = FabricatedSystem<double>(500, 30, 3, 4);
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(0, 64 << 10));
+  ASSERT_TRUE(store->PutScene(MakeRecord("three", 1, 1, 4)).ok());
+  ASSERT_TRUE(store->PutFactor("three", sys, {}).ok());
+  auto got = store->GetFactor("three");
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ExpectSame(sys, got->system);
+  EXPECT_EQ(got->system.report().num_factors, 3);
+}
+
+TEST(SqliteSceneStore, SceneIsStoredBeforeItsFactor) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"));
+  const SceneRecord rec = MakeRecord("queued", 3 << 20, 1 << 20, 5);  // several chunks each
+  ASSERT_TRUE(store->PutScene(rec).ok());
+  auto scene = store->GetScene("queued");
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  EXPECT_EQ(scene->scene_blob, rec.scene_blob);
+  EXPECT_EQ(scene->patch_blob, rec.patch_blob);
+  EXPECT_EQ(scene->info.name, rec.name);
+  EXPECT_FALSE(scene->info.has_factor);
+  EXPECT_EQ(store->GetFactor("queued").status().code(), StatusCode::kNotFound);
+  ASSERT_TRUE(store->PutFactor("queued", FabricatedSystem<float>(100, 0, 1, 5), {}).ok());
+  EXPECT_TRUE(store->GetFactor("queued").ok());
+  EXPECT_TRUE(store->Stat("queued")->has_factor);
+}
+
+TEST(SqliteSceneStore, PutFactorWithoutSceneIsNotFound) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"));
+  EXPECT_EQ(store->PutFactor("nope", FabricatedSystem<float>(10, 0, 1, 1), {}).code(),
+            StatusCode::kNotFound);
+  EXPECT_EQ(store->GetScene("nope").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->Delete("nope").code(), StatusCode::kNotFound);
+}
+
+TEST(SqliteSceneStore, RejectsMalformedKeysAndResponses) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"));
+  EXPECT_EQ(store->PutScene(MakeRecord("", 1, 1, 1)).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->PutScene(MakeRecord("a b", 1, 1, 1)).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->GetScene("x'; DROP TABLE scenes").status().code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(store->PutScene(MakeRecord("k", 1, 1, 1)).ok());
+  std::vector<EmitterResponse> bad = {{"short", std::vector<float>(5)}};
+  EXPECT_EQ(store->PutFactor("k", FabricatedSystem<float>(10, 0, 1, 1), bad).code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST(SqliteSceneStore, CloseAndReopenKeepsEverything) {
+  TempDir dir;
+  const RadiositySystem a = FabricatedSystem<float>(400, 10, 2, 6);
+  {
+    auto store = OpenOrDie(dir.File("cache.db"));
+    ASSERT_TRUE(store->PutScene(MakeRecord("aa", 100, 200, 6)).ok());
+    ASSERT_TRUE(store->PutScene(MakeRecord("bb", 300, 400, 7)).ok());
+    ASSERT_TRUE(store->PutFactor("aa", a, Responses(400, 1)).ok());
+  }
+  auto store = OpenOrDie(dir.File("cache.db"));
+  auto list = store->List();
+  ASSERT_TRUE(list.ok());
+  ASSERT_EQ(list->size(), 2u);
+  EXPECT_EQ((*list)[0].key, "aa");  // most recently used first
+  EXPECT_TRUE((*list)[0].has_factor);
+  EXPECT_EQ((*list)[0].scene_bytes, 100);
+  EXPECT_EQ((*list)[0].patch_bytes, 200);
+  EXPECT_GT((*list)[0].factor_bytes, int64_t(a.factor_bytes(0) + a.factor_bytes(1)));
+  EXPECT_EQ((*list)[0].response_bytes, int64_t(4 + 4 + 9 + 8 + 400 * 3 * 4));
+  EXPECT_EQ((*list)[1].key, "bb");
+  EXPECT_FALSE((*list)[1].has_factor);
+  EXPECT_GT((*list)[1].created_unix_ms, 0);
+  EXPECT_EQ(store->GetScene("bb")->scene_blob, MakeRecord("bb", 300, 400, 7).scene_blob);
+  auto f = store->GetFactor("aa");
+  ASSERT_TRUE(f.ok());
+  ExpectSame(a, f->system);
+  int64_t sum = 0;
+  for (const SceneInfo& i : *list) sum += i.total_bytes();
+  EXPECT_EQ(*store->TotalBytes(), sum);
+}
+
+TEST(SqliteSceneStore, CreatesTheCurrentSchemaWithWalAndLargePages) {
+  TempDir dir;
+  { auto store = OpenOrDie(dir.File("cache.db")); }
+  RawDb raw(dir.File("cache.db"));
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
+  EXPECT_EQ(raw.Int("PRAGMA page_size"), 65536);
+  EXPECT_EQ(raw.Text("PRAGMA journal_mode"), "wal");
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM sqlite_schema WHERE name IN "
+                    "('scenes', 'streams', 'chunks', 'quarantine')"),
+            4);
+}
+
+TEST(SqliteSceneStore, RefusesANewerSchemaAndLeavesItAlone) {
+  TempDir dir;
+  {
+    RawDb raw(dir.File("cache.db"));
+    raw.Exec("CREATE TABLE future(x); PRAGMA user_version = 99;");
+  }
+  auto s = SqliteSceneStore::Open(dir.File("cache.db"), {});
+  EXPECT_EQ(s.status().code(), StatusCode::kFailedPrecondition) << s.status().ToString();
+  RawDb raw(dir.File("cache.db"));
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), 99);
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM sqlite_schema WHERE name = 'scenes'"), 0);
+}
+
+TEST(SqliteSceneStore, NotADatabaseIsDataLoss) {
+  TempDir dir;
+  {
+    std::ofstream f(dir.File("cache.db"), std::ios::binary);
+    f << std::string(8192, 'x');
+  }
+  auto s = SqliteSceneStore::Open(dir.File("cache.db"), {});
+  EXPECT_EQ(s.status().code(), StatusCode::kDataLoss) << s.status().ToString();
+}
+
+// Version 1 (relight 0.0) kept whole blobs in one table, factor unchecksummed.
+TEST(SqliteSceneStore, MigratesSchemaVersion1) {
+  TempDir dir;
+  const SceneRecord r1 = MakeRecord("old1", 2 << 20, 5000, 8);  // scene spans 2+ chunks
+  const SceneRecord r2 = MakeRecord("old2", 10, 0, 9);
+  {
+    RawDb raw(dir.File("cache.db"));
+    raw.Exec(
+        "CREATE TABLE scenes(key TEXT PRIMARY KEY NOT NULL, name TEXT NOT NULL, "
+        "created_unix_ms INTEGER NOT NULL, last_used_unix_ms INTEGER NOT NULL, "
+        "scene BLOB NOT NULL, patches BLOB NOT NULL, factor BLOB); PRAGMA user_version = 1;");
+    for (const SceneRecord* r : {&r1, &r2}) {
+      sqlite3_stmt* s = nullptr;
+      ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "INSERT INTO scenes VALUES(?, ?, 1000, ?, ?, ?, ?)",
+                                   -1, &s, nullptr),
+                SQLITE_OK);
+      sqlite3_bind_text(s, 1, r->key.c_str(), -1, SQLITE_TRANSIENT);
+      sqlite3_bind_text(s, 2, r->name.c_str(), -1, SQLITE_TRANSIENT);
+      sqlite3_bind_int64(s, 3, r == &r1 ? 2000 : 3000);
+      sqlite3_bind_blob(s, 4, r->scene_blob.data(), int(r->scene_blob.size()), SQLITE_TRANSIENT);
+      sqlite3_bind_blob(s, 5, r->patch_blob.data(), int(r->patch_blob.size()), SQLITE_TRANSIENT);
+      sqlite3_bind_blob(s, 6, "oldfactor", 9, SQLITE_STATIC);
+      ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);
+      sqlite3_finalize(s);
+    }
+  }
+  auto store = OpenOrDie(dir.File("cache.db"));
+  for (const SceneRecord* r : {&r1, &r2}) {
+    auto got = store->GetScene(r->key);
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    EXPECT_EQ(got->scene_blob, r->scene_blob);
+    EXPECT_EQ(got->patch_blob, r->patch_blob);
+    EXPECT_EQ(got->info.name, r->name);
+    EXPECT_EQ(got->info.created_unix_ms, 1000);
+    EXPECT_FALSE(got->info.has_factor);  // untrusted v1 factors are a cache miss
+  }
+  store.reset();
+  RawDb raw(dir.File("cache.db"));
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), 2);
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM sqlite_schema WHERE name = 'scenes_v1'"), 0);
+  EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+}
+
+std::string ReadFile(const std::string& path) {
+  std::string out;
+  if (FILE* f = std::fopen(path.c_str(), "rb")) {
+    char buf[1 << 16];
+    for (std::size_t got; (got = std::fread(buf, 1, sizeof buf, f)) > 0;) out.append(buf, got);
+    std::fclose(f);
+  }
+  return out;
+}
+
+TEST(SqliteSceneStore, FlippedByteInAFactorChunkIsDataLossAndDropsTheFactor) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const RadiositySystem sys = FabricatedSystem<float>(1500, 0, 1, 10);  // 4.5 MB, 5 chunks
+  {
+    auto store = OpenOrDie(db);
+    ASSERT_TRUE(store->PutScene(MakeRecord("victim", 100, 100, 10)).ok());
+    ASSERT_TRUE(store->PutFactor("victim", sys, {}).ok());
+  }  // the last close checkpoints the WAL into the main file
+  // Find bytes of chunk 2 of the RFP array in the file and flip one of them,
+  // as a bad sector would; SQLite itself has no checksum to notice.
+  // The bytes 128 KiB into chunk 2 sit in an overflow page (a chunk's first
+  // ~8 KiB live in its b-tree leaf cell, and stale copies of leaf cells can
+  // remain in free pages); overflow pages are never moved or copied.
+  std::string file = ReadFile(db);
+  const char* rfp = reinterpret_cast<const char*>(sys.float_systems()->at(0).factor.data().data());
+  const std::string_view pattern(rfp + (2u << 20) + (128u << 10), 64);
+  const std::size_t at = file.find(pattern);
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(file.find(pattern, at + 1), std::string::npos);  // the only copy
+  {
+    std::fstream f(db, std::ios::binary | std::ios::in | std::ios::out);
+    f.seekp(std::streamoff(at + 10));
+    f.put(static_cast<char>(file[at + 10] ^ 0x01));
+  }
+  auto store = OpenOrDie(db);
+  auto got = store->GetFactor("victim");
+  EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
+  EXPECT_FALSE(got.ok());  // no data
+  // Quarantined: the factor is gone (a miss, to be recomputed), the scene stays.
+  EXPECT_EQ(store->GetFactor("victim").status().code(), StatusCode::kNotFound);
+  EXPECT_FALSE(store->Stat("victim")->has_factor);
+  EXPECT_TRUE(store->GetScene("victim").ok());
+  auto log = store->QuarantineLog();
+  ASSERT_TRUE(log.ok());
+  ASSERT_EQ(log->size(), 1u);
+  EXPECT_EQ((*log)[0].key, "victim");
+  EXPECT_NE((*log)[0].reason.find("checksum"), std::string::npos) << (*log)[0].reason;
+  // A recomputed factor can be stored again.
+  EXPECT_TRUE(store->PutFactor("victim", sys, {}).ok());
+  EXPECT_TRUE(store->GetFactor("victim").ok());
+}
+
+// A factor written by a future binary (another format version, checksums
+// intact) is a cache miss: NOT_FOUND, dropped, the scene kept.
+TEST(SqliteSceneStore, FactorOfAnotherFormatVersionIsACacheMiss) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db);
+  ASSERT_TRUE(store->PutScene(MakeRecord("v", 10, 10, 15)).ok());
+  ASSERT_TRUE(store->PutFactor("v", FabricatedSystem<float>(300, 3, 1, 15), {}).ok());
+  {
+    RawDb raw(db);
+    sqlite3_stmt* s = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(raw.get(),
+                                 "SELECT c.rowid, c.data FROM chunks c JOIN streams s ON "
+                                 "c.stream_id = s.id WHERE s.role = 'factor/meta'",
+                                 -1, &s, nullptr),
+              SQLITE_OK);
+    ASSERT_EQ(sqlite3_step(s), SQLITE_ROW);
+    const int64_t rowid = sqlite3_column_int64(s, 0);
+    std::string meta(static_cast<const char*>(sqlite3_column_blob(s, 1)),
+                     static_cast<std::size_t>(sqlite3_column_bytes(s, 1)));
+    ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);  // one chunk
+    sqlite3_finalize(s);
+    ASSERT_EQ(meta.substr(0, 8), "RLFACTOR");
+    const uint32_t version = 99;
+    std::memcpy(meta.data() + 8, &version, 4);
+    const uint64_t trailer = XXH3_64bits(meta.data(), meta.size() - 8);
+    std::memcpy(meta.data() + meta.size() - 8, &trailer, 8);
+    const int64_t sum = std::bit_cast<int64_t>(XXH3_64bits(meta.data(), meta.size()));
+    ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "UPDATE chunks SET data = ?, xxh3 = ? WHERE rowid = ?",
+                                 -1, &s, nullptr),
+              SQLITE_OK);
+    sqlite3_bind_blob(s, 1, meta.data(), int(meta.size()), SQLITE_STATIC);
+    sqlite3_bind_int64(s, 2, sum);
+    sqlite3_bind_int64(s, 3, rowid);
+    ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);
+    sqlite3_finalize(s);
+    raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(sum) + " WHERE role = 'factor/meta'");
+  }
+  auto got = store->GetFactor("v");
+  EXPECT_EQ(got.status().code(), StatusCode::kNotFound) << got.status().ToString();
+  EXPECT_NE(got.status().message().find("format"), std::string::npos) << got.status().ToString();
+  EXPECT_FALSE(store->Stat("v")->has_factor);
+  EXPECT_TRUE(store->GetScene("v").ok());
+}
+
+TEST(SqliteSceneStore, DamagedSceneBlobIsDataLossAndDropsTheRecord) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db);
+  ASSERT_TRUE(store->PutScene(MakeRecord("s1", 3000, 10, 11)).ok());
+  {
+    RawDb raw(db);  // overwrite one byte in place, leaving the checksum as it was
+    raw.Exec(
+        "UPDATE chunks SET data = substr(data, 1, 99) || x'00' || substr(data, 101) "
+        "WHERE stream_id = (SELECT id FROM streams WHERE role = 'scene')");
+  }
+  auto got = store->GetScene("s1");
+  EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
+  EXPECT_EQ(store->Stat("s1").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(*store->TotalBytes(), 0);
+}
+
+TEST(SqliteSceneStore, TruncatedChunkIsDataLoss) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db, Opt(0, 4096));
+  ASSERT_TRUE(store->PutScene(MakeRecord("t", 10, 10, 12)).ok());
+  ASSERT_TRUE(store->PutFactor("t", FabricatedSystem<float>(200, 5, 1, 12), {}).ok());
+  {
+    RawDb raw(db);
+    raw.Exec(
+        "DELETE FROM chunks WHERE seq = 3 AND stream_id = "
+        "(SELECT id FROM streams WHERE role = 'factor/0/rfp')");
+  }
+  EXPECT_EQ(store->GetFactor("t").status().code(), StatusCode::kDataLoss);
+  EXPECT_EQ(store->GetFactor("t").status().code(), StatusCode::kNotFound);
+}
+
+TEST(SqliteSceneStore, DiskFullIsResourceExhaustedAndKeepsOlderData) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const RadiositySystem a = FabricatedSystem<float>(2100, 0, 1, 13);  // 8.8 MB
+  const RadiositySystem b = FabricatedSystem<float>(2500, 0, 1, 14);  // 12.5 MB
+  auto store = OpenOrDie(db, Opt(0, 1 << 20, 20 << 20));
+  ASSERT_TRUE(store->PutScene(MakeRecord("a", 1000, 1000, 13)).ok());
+  ASSERT_TRUE(store->PutFactor("a", a, {}).ok());
+  ASSERT_TRUE(store->PutScene(MakeRecord("b", 1000, 1000, 14)).ok());
+  const Status full = store->PutFactor("b", b, {});
+  EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
+  // Older data intact, the failed factor absent, the file consistent.
+  auto got = store->GetFactor("a");
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  ExpectSame(a, got->system);
+  EXPECT_FALSE(store->Stat("b")->has_factor);
+  EXPECT_EQ(RawDb(db).Text("PRAGMA integrity_check"), "ok");
+  // Once space is freed, the same write succeeds.
+  ASSERT_TRUE(store->Delete("a").ok());
+  const Status retry = store->PutFactor("b", b, {});
+  ASSERT_TRUE(retry.ok()) << retry.ToString();
+  got = store->GetFactor("b");
+  ASSERT_TRUE(got.ok());
+  ExpectSame(b, got->system);
+}
+
+TEST(SqliteSceneStore, EvictsLeastRecentlyUsedUnderTheBudget) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(350'000));
+  for (const char* k : {"a", "b", "c"}) {
+    ASSERT_TRUE(store->PutScene(MakeRecord(k, 50'000, 50'000, 1)).ok());
+  }
+  ASSERT_TRUE(store->GetScene("a").ok());  // a is now the most recently used
+  ASSERT_TRUE(store->PutScene(MakeRecord("d", 50'000, 50'000, 1)).ok());
+  EXPECT_EQ(store->Stat("b").status().code(), StatusCode::kNotFound);  // evicted first
+  ASSERT_TRUE(store->PutScene(MakeRecord("e", 50'000, 50'000, 1)).ok());
+  EXPECT_EQ(store->Stat("c").status().code(), StatusCode::kNotFound);
+  std::vector<std::string> keys;
+  const auto list = store->List();
+  ASSERT_TRUE(list.ok());
+  for (const SceneInfo& i : *list) keys.push_back(i.key);
+  EXPECT_EQ(keys, (std::vector<std::string>{"e", "d", "a"}));
+  EXPECT_LE(*store->TotalBytes(), 350'000);
+  // A factor that pushes past the budget evicts too, never its own scene.
+  ASSERT_TRUE(store->PutFactor("a", FabricatedSystem<float>(250, 0, 1, 1), {}).ok());  // ~126 KB
+  EXPECT_TRUE(store->Stat("a").ok());
+  EXPECT_LE(*store->TotalBytes(), 350'000);
+  EXPECT_EQ(store->List()->size(), 2u);
+  // A record larger than the whole budget is refused.
+  EXPECT_EQ(store->PutScene(MakeRecord("huge", 400'000, 1, 1)).code(),
+            StatusCode::kResourceExhausted);
+}
+
+TEST(SqliteSceneStore, LastUsedOrderSurvivesReopen) {
+  TempDir dir;
+  {
+    auto store = OpenOrDie(dir.File("cache.db"));
+    for (const char* k : {"a", "b", "c"}) ASSERT_TRUE(store->PutScene(MakeRecord(k, 1, 1, 1)).ok());
+    ASSERT_TRUE(store->GetScene("a").ok());  // recorded in memory, written on close
+  }
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(6));
+  ASSERT_TRUE(store->PutScene(MakeRecord("d", 1, 1, 1)).ok());
+  EXPECT_EQ(store->Stat("b").status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(store->Stat("a").ok());
+}
+
+// Runs a callback the first time a chunk of `role` is read or written.
+class OnceHooks : public StoreHooks {
+ public:
+  std::string role;
+  std::function<void()> on_read, on_write;
+  void AfterChunkRead(std::string_view, std::string_view r, int64_t seq) override {
+    if (on_read && r == role && seq == 1) std::exchange(on_read, nullptr)();
+  }
+  void AfterChunkWritten(std::string_view, std::string_view r, int64_t seq) override {
+    if (on_write && r == role && seq == 2) std::exchange(on_write, nullptr)();
+  }
+};
+
+TEST(SqliteSceneStore, RecordBeingReadIsNotEvicted) {
+  TempDir dir;
+  OnceHooks hooks;
+  hooks.role = "scene";
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(300'000, 16 << 10, 0, &hooks));
+  for (const char* k : {"a", "b", "c"}) {
+    ASSERT_TRUE(store->PutScene(MakeRecord(k, 50'000, 50'000, 1)).ok());
+  }
+  Status put;
+  hooks.on_read = [&] { put = store->PutScene(MakeRecord("d", 50'000, 50'000, 1)); };
+  auto a = store->GetScene("a");  // a is the LRU record, but pinned while it is read
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  EXPECT_EQ(a->scene_blob, MakeRecord("a", 50'000, 50'000, 1).scene_blob);
+  ASSERT_TRUE(put.ok()) << put.ToString();
+  EXPECT_TRUE(store->Stat("a").ok());
+  EXPECT_EQ(store->Stat("b").status().code(), StatusCode::kNotFound);
+}
+
+TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
+  TempDir dir;
+  OnceHooks hooks;
+  hooks.role = "factor/0/rfp";
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(0, 64 << 10, 0, &hooks));
+  const RadiositySystem v1 = FabricatedSystem<float>(800, 20, 1, 21);
+  const RadiositySystem v2 = FabricatedSystem<float>(800, 20, 1, 22);
+  const uint64_t f1 = SystemFingerprint(v1), f2 = SystemFingerprint(v2);
+  ASSERT_TRUE(store->PutScene(MakeRecord("k", 10, 10, 1)).ok());
+  ASSERT_TRUE(store->PutFactor("k", v1, {}).ok());
+
+  // Deterministic: in the middle of writing v2, a read sees all of v1.
+  uint64_t mid = 0;
+  hooks.on_write = [&] {
+    auto got = store->GetFactor("k");
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    mid = SystemFingerprint(got->system);
+  };
+  // And racing readers on other threads see one version or the other.
+  std::atomic<bool> stop{false};
+  std::atomic<int> reads{0}, bad{0};
+  std::vector<std::thread> readers;
+  for (int t = 0; t < 3; ++t) {
+    readers.emplace_back([&] {
+      while (!stop.load()) {
+        auto got = store->GetFactor("k");
+        if (!got.ok()) {
+          ++bad;
+          continue;
+        }
+        const uint64_t f = SystemFingerprint(got->system);
+        if (f != f1 && f != f2) ++bad;
+        ++reads;
+      }
+    });
+  }
+  ASSERT_TRUE(store->PutFactor("k", v2, {}).ok());
+  ASSERT_TRUE(store->PutFactor("k", v1, {}).ok());
+  ASSERT_TRUE(store->PutFactor("k", v2, {}).ok());
+  while (reads.load() < 6) std::this_thread::yield();
+  stop = true;
+  for (auto& t : readers) t.join();
+  EXPECT_EQ(mid, f1);
+  EXPECT_EQ(bad.load(), 0);
+  EXPECT_EQ(SystemFingerprint(store->GetFactor("k")->system), f2);
+}
+
+}  // namespace
+}  // namespace relight::storage

@@ -1,0 +1,51 @@
+// Helpers for the storage tests and the crash-writer helper: temporary
+// directories, deterministic systems to store, and bit-exact comparison.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "server/engine/radiosity_system.h"
+#include "storage/scene_store.h"
+
+namespace relight::storage::testing {
+
+// A fresh directory from mkdtemp, removed (recursively) on destruction.
+class TempDir {
+ public:
+  TempDir();
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::string& path() const { return path_; }
+  std::string File(const std::string& name) const { return path_ + "/" + name; }
+
+ private:
+  std::string path_;
+};
+
+// A consistent system with random (not physically meaningful) contents that
+// FromParts accepts: `num_factors` channel factors over `num_patches`
+// patches, of which the last `num_passive` are passive. Deterministic in
+// `seed`; fast at any size (no factorization), so multi-chunk factors of
+// > 64 MiB cost only their memory.
+template <typename T>
+engine::RadiositySystem FabricatedSystem(int num_patches, int num_passive, int num_factors,
+                                         uint64_t seed);
+
+// A real factored system of a synthetic room (tests/support), n patches.
+engine::RadiositySystem RealSystem(int n, engine::Scalar scalar, uint64_t seed);
+
+// Deterministic scene half for `key`.
+SceneRecord MakeRecord(const std::string& key, std::size_t scene_bytes, std::size_t patch_bytes,
+                       uint64_t seed);
+
+// True if every stored part of a and b is bit-identical; else false with the
+// first difference in *why.
+bool SameSystem(const engine::RadiositySystem& a, const engine::RadiositySystem& b,
+                std::string* why);
+
+// XXH3-64 of every factor array of s (to compare without keeping a copy).
+uint64_t SystemFingerprint(const engine::RadiositySystem& s);
+
+}  // namespace relight::storage::testing
