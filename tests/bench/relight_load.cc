@@ -1,0 +1,371 @@
+// relight-load: the serving benchmark. A C++ client over loopback TCP against
+// a relightd (given with --server, or started in this process with --spawn on
+// a fresh database in a temporary directory).
+//
+//   relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]
+//                [--seconds S] [--streams K] [--quick] [--json FILE]
+//
+// It uploads the built-in Cornell box at N patches, with three more emitter
+// groups (the red and green walls and the floor made faintly emissive) so
+// group requests combine 4 groups, waits for READY with a progress line, then
+// measures, each for S seconds:
+//   dense_1     one stream, one request in flight, dense emission: relights/s
+//   dense_K     K streams at once: relights/s, and the ratio to dense_1
+//   groups_1    one stream of group-scale requests (the fast path): relights/s
+//   single      one dense relight, end to end, against the engine's own solve
+//               time plus the payload transfer time measured in the same run
+// with p50/p99 latencies. The JSON object's keys are in docs/benchmark.md
+// (section "serving").
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include "client/client.h"
+#include "server/common/log.h"
+#include "server/engine/scene_file.h"
+#include "server/service/server.h"
+#include "tests/bench/json_writer.h"
+
+namespace relight::bench {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct Flags {
+  std::string server;
+  bool spawn = false;
+  std::string token_file;
+  int patches = 8000;
+  double seconds = 10;
+  int streams = 8;
+  std::string json_path;
+};
+
+[[noreturn]] void Usage(const std::string& why) {
+  std::fprintf(stderr,
+               "relight-load: %s\n"
+               "usage: relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]\n"
+               "                    [--seconds S] [--streams K] [--quick] [--json FILE]\n",
+               why.c_str());
+  std::exit(2);
+}
+
+Flags ParseFlags(int argc, char** argv) {
+  Flags f;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) Usage("missing value for " + a);
+      return argv[++i];
+    };
+    if (a == "--server") f.server = value();
+    else if (a == "--spawn") f.spawn = true;
+    else if (a == "--token-file") f.token_file = value();
+    else if (a == "--patches") f.patches = std::atoi(value().c_str());
+    else if (a == "--seconds") f.seconds = std::atof(value().c_str());
+    else if (a == "--streams") f.streams = std::atoi(value().c_str());
+    else if (a == "--json") f.json_path = value();
+    else if (a == "--quick") {
+      f.patches = 2000;
+      f.seconds = 2;
+    } else if (a == "--help" || a == "-h") Usage("help");
+    else Usage("unknown flag " + a);
+  }
+  if (f.server.empty() && !f.spawn) f.server = "127.0.0.1:50051";
+  if (f.patches <= 0 || f.seconds <= 0 || f.streams <= 0) Usage("values must be positive");
+  return f;
+}
+
+v1::Surface WireSurface(const engine::Surface& s, const engine::Rgb& emission, const std::string& group) {
+  v1::Surface w;
+  w.set_name(s.name);
+  w.mutable_reflectance()->set_r(s.reflectance[0]);
+  w.mutable_reflectance()->set_g(s.reflectance[1]);
+  w.mutable_reflectance()->set_b(s.reflectance[2]);
+  w.mutable_emission()->set_r(emission[0]);
+  w.mutable_emission()->set_g(emission[1]);
+  w.mutable_emission()->set_b(emission[2]);
+  w.set_emitter_group(group);
+  return w;
+}
+
+// The Cornell box with the walls and floor in their own (faint) groups.
+client::SceneData CornellWithGroups() {
+  StatusOr<engine::Scene> scene = engine::LoadCornellBox();
+  if (!scene.ok()) {
+    std::fprintf(stderr, "relight-load: %s\n", scene.status().ToString().c_str());
+    std::exit(1);
+  }
+  client::SceneData d;
+  for (const engine::Surface& s : scene->surfaces) {
+    if (!s.emitter_group.empty()) {
+      d.surfaces.push_back(WireSurface(s, s.emission_w_m2, s.emitter_group));
+    } else if (s.name == "red_wall" || s.name == "green_wall" || s.name == "floor") {
+      d.surfaces.push_back(WireSurface(s, {0.2f, 0.2f, 0.2f}, s.name + "_glow"));
+    } else {
+      d.surfaces.push_back(WireSurface(s, s.emission_w_m2, ""));
+    }
+  }
+  for (const engine::Vec3& v : scene->vertices_m) {
+    d.vertices.push_back(static_cast<float>(v.x));
+    d.vertices.push_back(static_cast<float>(v.y));
+    d.vertices.push_back(static_cast<float>(v.z));
+  }
+  for (const engine::Face& f : scene->faces) {
+    d.faces.push_back(static_cast<uint32_t>(f.surface));
+    for (int k = 0; k < 4; ++k) {
+      d.faces.push_back(k < f.num_vertices ? static_cast<uint32_t>(f.vertex[static_cast<std::size_t>(k)])
+                                           : client::SceneData::kTriangle);
+    }
+  }
+  return d;
+}
+
+struct Phase {
+  uint64_t requests = 0, errors = 0;
+  double seconds = 0;
+  std::vector<double> latency_ms;
+  double rate() const { return double(requests) / seconds; }
+  double Percentile(double q) const {
+    if (latency_ms.empty()) return 0;
+    std::vector<double> v = latency_ms;
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size())))];
+  }
+};
+
+// `streams` threads, each with its own stream and one request in flight,
+// for `seconds`.
+Phase Run(client::Client& c, int streams, double seconds,
+          const std::function<v1::RelightRequest(int, uint64_t)>& make) {
+  Phase total;
+  std::mutex mu;
+  std::vector<std::thread> threads;
+  const Clock::time_point t0 = Clock::now();
+  const Clock::time_point end = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  for (int t = 0; t < streams; ++t) {
+    threads.emplace_back([&, t] {
+      Phase local;
+      auto stream = c.OpenRelightStream();
+      for (uint64_t k = 0; Clock::now() < end; ++k) {
+        const v1::RelightRequest req = make(t, k);
+        const Clock::time_point s = Clock::now();
+        v1::RelightResponse resp;
+        if (!stream->Write(req) || !stream->Read(&resp)) {
+          ++local.errors;
+          break;
+        }
+        local.latency_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+        if (resp.error().code() != 0 || resp.request_id() != req.request_id()) ++local.errors;
+        ++local.requests;
+      }
+      if (!stream->Close().ok()) ++local.errors;
+      std::lock_guard<std::mutex> lock(mu);
+      total.requests += local.requests;
+      total.errors += local.errors;
+      total.latency_ms.insert(total.latency_ms.end(), local.latency_ms.begin(), local.latency_ms.end());
+    });
+  }
+  for (auto& th : threads) th.join();
+  total.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  return total;
+}
+
+void Report(const char* name, const Phase& p, Json& j) {
+  std::printf("  %-10s %8.1f relights/s  p50 %7.2f ms  p99 %7.2f ms  (%llu requests, %llu errors)\n", name,
+              p.rate(), p.Percentile(0.5), p.Percentile(0.99), static_cast<unsigned long long>(p.requests),
+              static_cast<unsigned long long>(p.errors));
+  Json& o = j.Set(name, Json());
+  o.Set("relights_per_s", p.rate());
+  o.Set("p50_ms", p.Percentile(0.5));
+  o.Set("p99_ms", p.Percentile(0.99));
+  o.Set("requests", static_cast<std::size_t>(p.requests));
+  o.Set("errors", static_cast<std::size_t>(p.errors));
+}
+
+int Main(int argc, char** argv) {
+  const Flags flags = ParseFlags(argc, argv);
+  std::string token;
+  if (!flags.token_file.empty()) {
+    std::ifstream in(flags.token_file);
+    std::getline(in, token);
+  }
+  std::unique_ptr<service::RelightServer> spawned;
+  std::filesystem::path tmp;
+  std::string address = flags.server;
+  if (flags.spawn) {
+    char tmpl[] = "/tmp/relight-load-XXXXXX";
+    tmp = mkdtemp(tmpl);
+    service::ServerOptions o;
+    o.listen_address = "127.0.0.1:0";
+    o.db_path = (tmp / "relight.db").string();
+    o.token = token;
+    SetLogEnabled(false);
+    auto s = service::RelightServer::Create(o);
+    if (!s.ok()) {
+      std::fprintf(stderr, "relight-load: %s\n", s.status().ToString().c_str());
+      return 1;
+    }
+    spawned = std::move(*s);
+    address = "127.0.0.1:" + std::to_string(spawned->port());
+  }
+  client::ConnectOptions co;
+  co.address = address;
+  co.token = token;
+  auto c = client::Client::Connect(co);
+
+  const client::SceneData scene = CornellWithGroups();
+  client::UploadOptions uo;
+  uo.name = "cornell-box";
+  uo.meshing.set_target_patches(static_cast<uint32_t>(flags.patches));
+  const Clock::time_point t_up = Clock::now();
+  auto up = c->Upload(scene, uo);
+  if (!up.ok()) {
+    std::fprintf(stderr, "relight-load: upload: %s\n", up.status().ToString().c_str());
+    return 1;
+  }
+  std::fprintf(stderr, "uploaded %s: %u patches, %s\n", up->scene_id().c_str(), up->num_patches(),
+               up->cache_hit() ? "cache hit" : "factorizing");
+  auto ready = c->WaitReady(up->scene_id(), [](const v1::SceneStatus& s) {
+    std::fprintf(stderr, "\r  %-12s %5.1f%%  ETA %5.0f s   ", v1::SceneState_Name(s.state()).c_str(),
+                 100 * s.progress(), s.eta_s());
+  });
+  std::fprintf(stderr, "\n");
+  if (!ready.ok()) {
+    std::fprintf(stderr, "relight-load: %s\n", ready.status().ToString().c_str());
+    return 1;
+  }
+  const double ready_s = std::chrono::duration<double>(Clock::now() - t_up).count();
+  const int n = static_cast<int>(ready->num_patches());
+  const std::string id = up->scene_id();
+  std::printf("Cornell box, %d patches, READY in %.1f s (form factors %.1f s, factoring %.1f s), %d groups\n",
+              n, ready_s, ready->timings().form_factors_s(), ready->timings().factoring_s(),
+              ready->emitter_groups_size());
+
+  std::mt19937 rng(1);
+  std::vector<std::vector<float>> emissions(16);
+  for (auto& e : emissions) {
+    e.assign(3 * static_cast<std::size_t>(n), 0.0f);
+    for (int k = 0; k < 20; ++k) {
+      const std::size_t p = rng() % static_cast<std::size_t>(n);
+      for (int ch = 0; ch < 3; ++ch) e[3 * p + ch] = float(rng() % 100);
+    }
+  }
+  auto dense = [&](int t, uint64_t k) {
+    v1::RelightRequest r;
+    r.set_scene_id(id);
+    r.set_request_id(k);
+    r.set_encoding(v1::FLOAT_LE_BYTES);
+    const auto& e = emissions[(static_cast<std::size_t>(t) * 7 + k) % emissions.size()];
+    r.mutable_dense()->mutable_rgb()->Add(e.begin(), e.end());
+    return r;
+  };
+  auto groups = [&](int, uint64_t k) {
+    v1::RelightRequest r;
+    r.set_scene_id(id);
+    r.set_request_id(k);
+    r.set_encoding(v1::FLOAT_LE_BYTES);
+    for (const std::string& g : ready->emitter_groups()) {
+      v1::Rgb s;
+      const float v = float((k + g.size()) % 10) / 10.0f;
+      s.set_r(v);
+      s.set_g(v);
+      s.set_b(v);
+      (*r.mutable_groups()->mutable_scales())[g] = s;
+    }
+    return r;
+  };
+
+  Json json;
+  json.Set("version", 1);
+  Json& serving = json.Set("serving", Json());
+  serving.Set("patches", n);
+  serving.Set("streams", flags.streams);
+  serving.Set("seconds_per_phase", flags.seconds);
+  serving.Set("ready_s", ready_s);
+  const Phase d1 = Run(*c, 1, flags.seconds, dense);
+  Report("dense_1", d1, serving);
+  const Phase dk = Run(*c, flags.streams, flags.seconds, dense);
+  Report("dense_k", dk, serving);
+  std::printf("  %d streams / 1 stream throughput: %.2fx\n", flags.streams, dk.rate() / d1.rate());
+  serving.Set("dense_k_over_1", dk.rate() / d1.rate());
+  const Phase g1 = Run(*c, 1, flags.seconds, groups);
+  Report("groups_1", g1, serving);
+
+  // Single request end to end vs engine solve + payload transfer, same run.
+  // Transfer: a group request moves the same response bytes with no solve;
+  // a dense request rejected by the server for a NaN in its last value moves
+  // the same request bytes, fully parsed and validated, with no solve.
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  std::vector<double> e2e, up_bytes, down_bytes, engine_ms;
+  for (int k = 0; k < 15; ++k) {
+    v1::RelightRequest r = dense(0, static_cast<uint64_t>(k));
+    Clock::time_point s = Clock::now();
+    auto resp = c->Solve(r);
+    e2e.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+    v1::RelightRequest bad = r;
+    bad.mutable_dense()->set_rgb(3 * n - 1, NAN);
+    s = Clock::now();
+    (void)c->Solve(bad);
+    up_bytes.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+    s = Clock::now();
+    (void)c->Solve(groups(0, static_cast<uint64_t>(k)));
+    down_bytes.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+  }
+  if (spawned) {  // the engine's own time for the same solve
+    auto scene_ptr = spawned->manager()->Acquire(id);
+    if (scene_ptr.ok()) {
+      const auto& e = emissions[0];
+      std::vector<float> b(e.size());
+      for (int k = 0; k < 15; ++k) {
+        const Clock::time_point s = Clock::now();
+        (void)(*scene_ptr)->system->Solve(e, b);
+        engine_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+      }
+    }
+  }
+  const double e2e_ms = median(e2e), transfer_ms = median(up_bytes) + median(down_bytes);
+  serving.Set("single_e2e_ms", e2e_ms);
+  serving.Set("payload_transfer_ms", transfer_ms);
+  std::printf("  single dense relight end to end %.2f ms; payload transfer %.2f ms", e2e_ms, transfer_ms);
+  if (!engine_ms.empty()) {
+    const double eng = median(engine_ms);
+    serving.Set("engine_solve_ms", eng);
+    serving.Set("single_over_engine_plus_transfer", e2e_ms / (eng + transfer_ms));
+    std::printf("; engine solve %.2f ms => %.2fx of (engine + transfer)", eng, e2e_ms / (eng + transfer_ms));
+  }
+  std::printf("\n");
+  auto stats = c->GetServerStats();
+  if (stats.ok()) {
+    serving.Set("mean_batch_size", stats->mean_batch_size());
+    serving.Set("max_batch_size", static_cast<int>(stats->max_batch_size()));
+    serving.Set("resident_memory_mb", double(stats->resident_memory_bytes()) / 1e6);
+    std::printf("  server: mean batch %.2f, max batch %u, %llu errors, RSS %.0f MB\n", stats->mean_batch_size(),
+                stats->max_batch_size(), static_cast<unsigned long long>(stats->relight_errors()),
+                double(stats->resident_memory_bytes()) / 1e6);
+  }
+  if (!flags.json_path.empty()) {
+    std::ofstream out(flags.json_path);
+    out << json.Dump() << "\n";
+  }
+  c.reset();
+  spawned.reset();
+  if (!tmp.empty()) std::filesystem::remove_all(tmp);
+  return (d1.errors + dk.errors + g1.errors) == 0 ? 0 : 1;
+}
+
+}  // namespace
+}  // namespace relight::bench
+
+int main(int argc, char** argv) { return relight::bench::Main(argc, argv); }
