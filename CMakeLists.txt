@@ -2,9 +2,14 @@ cmake_minimum_required(VERSION 3.25)
 project(relight VERSION 0.1.0 LANGUAGES CXX)
 
 # relight: a relighting server. One library per folder (see docs/architecture.md):
-#   server/common  relight_common   Status, small shared utilities
-#   server/engine  relight_engine   radiosity numerics (no gRPC)
-#   tests/         unit tests, the relight-bench benchmark
+#   proto/           relight_proto     generated relight.v1 Protobuf + gRPC code
+#   server/common    relight_common    Status, logging
+#   server/engine    relight_engine    radiosity numerics, scenes, form factors (no gRPC)
+#   server/service   relight_service   gRPC handlers, scene registry, batching
+#   server/relightd  relightd          the server executable (flags, signals)
+#   storage/         relight_storage   SQLite cache of scenes and factors
+#   client/          relight_client    C++ client library
+#   tests/           unit/integration tests, the relight-bench benchmark
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -23,7 +28,9 @@ option(RELIGHT_BUILD_TESTS "Build the tests and the benchmark" ON)
 add_library(relight_warnings INTERFACE)
 target_compile_options(relight_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
                        -Wnon-virtual-dtor -Wcast-align -Wunused -Woverloaded-virtual
-                       -Wnull-dereference -Wimplicit-fallthrough)
+                       -Wimplicit-fallthrough)
+# Not -Wnull-dereference: GCC 12 reports false positives inside Boost.Asio's
+# inlined headers.
 if(RELIGHT_WERROR)
   target_compile_options(relight_warnings INTERFACE -Werror)
 endif()
@@ -40,9 +47,14 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(OPENBLAS REQUIRED IMPORTED_TARGET openblas)
 pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke)
 find_package(Threads REQUIRED)
+find_package(Protobuf REQUIRED)
+# Needs protobuf-compiler-grpc installed: gRPC's config checks for its plugins.
+find_package(gRPC CONFIG REQUIRED)
 
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(storage)
+add_subdirectory(client)
 
 if(RELIGHT_BUILD_TESTS)
   enable_testing()

@@ -11,7 +11,7 @@ packages=(
   libeigen3-dev libembree-dev libsqlite3-dev sqlite3 libboost-dev
   libopenblas-dev liblapacke-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libtinyobjloader-dev libpng-dev
+  libtinyobjloader-dev libpng-dev openssl
   python3-grpcio python3-protobuf
 )
 

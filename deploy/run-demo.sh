@@ -1,11 +1,28 @@
 #!/usr/bin/env bash
-# Installs dependencies, builds relight in release mode and runs its main job.
-# Until the relighting server exists this is the engine benchmark's quick mode:
-# it factors synthetic room-like systems, relights them, and prints the table
-# (solve times, ratios to the machine's SGEMM peak and memory bandwidth, and
-# to the iterative solvers).
+# Installs dependencies, builds relight in release mode and runs its main job
+# on the embedded default: relightd on loopback (127.0.0.1:50051) with the
+# SQLite cache ./relight.db, driven by the C++ load client: it uploads the
+# built-in Cornell box (2000 patches), shows the factorization progress, then
+# relights it over streams (dense emission, 8 concurrent streams, emitter
+# groups) and prints throughput and latency; finally it stops the server with
+# SIGTERM (graceful shutdown). A second run is a cache hit.
+# Extra arguments go to relight-load (e.g. --patches 8000 --seconds 10).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
 ./deploy/build.sh build -DCMAKE_BUILD_TYPE=Release
-exec ./build/tests/bench/relight-bench --quick "$@"
+
+port=${RELIGHT_DEMO_PORT:-50051}
+./build/server/relightd/relightd --listen="127.0.0.1:${port}" --db=./relight.db &
+server=$!
+trap 'kill -TERM "$server" 2>/dev/null || true; wait "$server" 2>/dev/null || true' EXIT
+# Wait until the port answers (the server logs "listening on ...").
+for _ in $(seq 1 100); do
+  if (exec 3<>"/dev/tcp/127.0.0.1/${port}") 2>/dev/null; then break; fi
+  sleep 0.1
+done
+./build/tests/bench/relight-load --server "127.0.0.1:${port}" --quick "$@"
+kill -TERM "$server"
+wait "$server"
+trap - EXIT
+echo "run-demo: relightd stopped cleanly; cache kept in ./relight.db"

@@ -1,14 +1,14 @@
 # relight_proto: the generated Protobuf and gRPC code of relight.v1, its own
 # target so nothing else is compiled with the generated code's warnings.
-find_package(Protobuf REQUIRED)
-find_package(gRPC CONFIG REQUIRED)
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 
-set(proto_src ${CMAKE_CURRENT_SOURCE_DIR}/relight/v1/relight.proto)
+set(api_proto ${CMAKE_CURRENT_SOURCE_DIR}/relight/v1/relight.proto)
+set(stored_proto ${CMAKE_CURRENT_SOURCE_DIR}/relight/internal/stored.proto)
 set(gen_dir ${CMAKE_CURRENT_BINARY_DIR}/gen)
 set(gen_files
   ${gen_dir}/relight/v1/relight.pb.cc ${gen_dir}/relight/v1/relight.pb.h
-  ${gen_dir}/relight/v1/relight.grpc.pb.cc ${gen_dir}/relight/v1/relight.grpc.pb.h)
+  ${gen_dir}/relight/v1/relight.grpc.pb.cc ${gen_dir}/relight/v1/relight.grpc.pb.h
+  ${gen_dir}/relight/internal/stored.pb.cc ${gen_dir}/relight/internal/stored.pb.h)
 add_custom_command(
   OUTPUT ${gen_files}
   COMMAND ${CMAKE_COMMAND} -E make_directory ${gen_dir}
@@ -17,8 +17,12 @@ add_custom_command(
     --cpp_out=${gen_dir}
     --grpc_out=${gen_dir}
     --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
-    ${proto_src}
-  DEPENDS ${proto_src}
+    ${api_proto}
+  COMMAND protobuf::protoc
+    --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+    --cpp_out=${gen_dir}
+    ${stored_proto}
+  DEPENDS ${api_proto} ${stored_proto}
   COMMENT "Generating relight.v1 Protobuf and gRPC code")
 
 add_library(relight_proto ${gen_files})

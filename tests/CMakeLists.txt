@@ -26,4 +26,6 @@ endfunction()
 
 add_subdirectory(common)
 add_subdirectory(engine)
+add_subdirectory(storage)
+add_subdirectory(service)
 add_subdirectory(bench)

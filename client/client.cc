@@ -1,0 +1,195 @@
+#include "client/client.h"
+
+#include <cstring>
+
+#include "server/service/grpc_status.h"
+
+namespace relight::client {
+
+using service::FromGrpcStatus;
+
+std::unique_ptr<Client> Client::Connect(const ConnectOptions& o) {
+  std::shared_ptr<grpc::ChannelCredentials> creds;
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  args.SetMaxSendMessageSize(64 << 20);
+  if (o.tls) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = o.root_cert_pem;
+    creds = grpc::SslCredentials(ssl);
+    if (!o.tls_server_name.empty()) args.SetSslTargetNameOverride(o.tls_server_name);
+  } else {
+    creds = grpc::InsecureChannelCredentials();
+  }
+  return std::make_unique<Client>(grpc::CreateCustomChannel(o.address, creds, args), o.token);
+}
+
+Client::Client(std::shared_ptr<grpc::Channel> channel, std::string token)
+    : channel_(std::move(channel)), stub_(v1::Relight::NewStub(channel_)), token_(std::move(token)) {}
+
+void Client::Prepare(grpc::ClientContext* ctx) const {
+  if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
+}
+
+StatusOr<v1::UploadSceneResponse> Client::Upload(const SceneData& scene, const UploadOptions& o) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::UploadSceneResponse response;
+  auto writer = stub_->UploadScene(&ctx, &response);
+  v1::UploadSceneRequest msg;
+  v1::SceneHeader* h = msg.mutable_header();
+  h->set_name(o.name);
+  *h->mutable_meshing() = o.meshing;
+  *h->mutable_quality() = o.quality;
+  for (const v1::Surface& s : scene.surfaces) *h->add_surfaces() = s;
+  h->set_num_vertices(scene.vertices.size() / 3);
+  h->set_num_faces(scene.faces.size() / 5);
+  h->set_total_bytes(4 * (scene.vertices.size() + scene.faces.size()));
+  bool ok = writer->Write(msg);
+  // Whole vertices and faces per chunk, about chunk_bytes each.
+  const std::size_t vertex_floats = std::max<std::size_t>(3, o.chunk_bytes / 12 * 3);
+  const std::size_t face_values = std::max<std::size_t>(5, o.chunk_bytes / 20 * 5);
+  uint64_t seq = 0;
+  for (std::size_t v = 0; ok && v < scene.vertices.size(); v += vertex_floats) {
+    msg.Clear();
+    v1::SceneChunk* c = msg.mutable_chunk();
+    c->set_sequence(seq++);
+    const std::size_t end = std::min(scene.vertices.size(), v + vertex_floats);
+    c->mutable_vertices()->Add(scene.vertices.begin() + static_cast<std::ptrdiff_t>(v),
+                               scene.vertices.begin() + static_cast<std::ptrdiff_t>(end));
+    ok = writer->Write(msg);
+  }
+  for (std::size_t f = 0; ok && f < scene.faces.size(); f += face_values) {
+    msg.Clear();
+    v1::SceneChunk* c = msg.mutable_chunk();
+    c->set_sequence(seq++);
+    const std::size_t end = std::min(scene.faces.size(), f + face_values);
+    c->mutable_faces()->Add(scene.faces.begin() + static_cast<std::ptrdiff_t>(f),
+                            scene.faces.begin() + static_cast<std::ptrdiff_t>(end));
+    ok = writer->Write(msg);
+  }
+  writer->WritesDone();
+  grpc::Status s = writer->Finish();
+  if (!s.ok()) return FromGrpcStatus(s);
+  return response;
+}
+
+StatusOr<v1::SceneStatus> Client::WaitReady(const std::string& id,
+                                            const std::function<void(const v1::SceneStatus&)>& progress,
+                                            std::chrono::seconds timeout) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  ctx.set_deadline(std::chrono::system_clock::now() + timeout);
+  v1::WatchSceneRequest req;
+  req.set_scene_id(id);
+  auto reader = stub_->WatchScene(&ctx, req);
+  v1::SceneStatus st, last;
+  bool seen = false;
+  while (reader->Read(&st)) {
+    if (progress) progress(st);
+    last = st;
+    seen = true;
+  }
+  grpc::Status s = reader->Finish();
+  if (!s.ok()) return FromGrpcStatus(s);
+  if (!seen) return InternalError("WatchScene ended without a status");
+  if (last.state() == v1::FAILED) return FailedPreconditionError("scene " + id + " FAILED: " + last.failure());
+  return last;
+}
+
+StatusOr<v1::SceneStatus> Client::GetScene(const std::string& id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::GetSceneRequest req;
+  req.set_scene_id(id);
+  v1::SceneStatus out;
+  grpc::Status s = stub_->GetScene(&ctx, req, &out);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return out;
+}
+
+StatusOr<std::vector<v1::SceneStatus>> Client::ListScenes() {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::ListScenesResponse out;
+  grpc::Status s = stub_->ListScenes(&ctx, v1::ListScenesRequest(), &out);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return std::vector<v1::SceneStatus>(out.scenes().begin(), out.scenes().end());
+}
+
+StatusOr<bool> Client::DeleteScene(const std::string& id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::DeleteSceneRequest req;
+  req.set_scene_id(id);
+  v1::DeleteSceneResponse out;
+  grpc::Status s = stub_->DeleteScene(&ctx, req, &out);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return out.existed();
+}
+
+StatusOr<std::vector<v1::PatchChunk>> Client::GetPatches(const std::string& id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::GetPatchesRequest req;
+  req.set_scene_id(id);
+  auto reader = stub_->GetPatches(&ctx, req);
+  std::vector<v1::PatchChunk> chunks;
+  v1::PatchChunk c;
+  while (reader->Read(&c)) chunks.push_back(c);
+  grpc::Status s = reader->Finish();
+  if (!s.ok()) return FromGrpcStatus(s);
+  return chunks;
+}
+
+StatusOr<v1::RelightResponse> Client::Solve(const v1::RelightRequest& request,
+                                            std::chrono::milliseconds timeout) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  if (timeout.count() > 0) ctx.set_deadline(std::chrono::system_clock::now() + timeout);
+  v1::RelightResponse out;
+  grpc::Status s = stub_->Solve(&ctx, request, &out);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return out;
+}
+
+StatusOr<v1::ServerStats> Client::GetServerStats() {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  v1::ServerStats out;
+  grpc::Status s = stub_->GetServerStats(&ctx, v1::GetServerStatsRequest(), &out);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return out;
+}
+
+std::unique_ptr<RelightStream> Client::OpenRelightStream() {
+  auto stream = std::unique_ptr<RelightStream>(new RelightStream());
+  stream->ctx_ = std::make_unique<grpc::ClientContext>();
+  Prepare(stream->ctx_.get());
+  stream->stream_ = stub_->Relight(stream->ctx_.get());
+  return stream;
+}
+
+bool RelightStream::Write(const v1::RelightRequest& request) { return stream_->Write(request); }
+bool RelightStream::Read(v1::RelightResponse* response) { return stream_->Read(response); }
+Status RelightStream::Close() {
+  if (!writes_done_) {
+    stream_->WritesDone();
+    writes_done_ = true;
+  }
+  v1::RelightResponse drain;
+  while (stream_->Read(&drain)) {
+  }
+  return FromGrpcStatus(stream_->Finish());
+}
+
+std::vector<float> Radiosity(const v1::RelightResponse& r) {
+  if (!r.radiosity_le().empty()) {
+    std::vector<float> out(r.radiosity_le().size() / sizeof(float));
+    std::memcpy(out.data(), r.radiosity_le().data(), out.size() * sizeof(float));
+    return out;
+  }
+  return std::vector<float>(r.radiosity().begin(), r.radiosity().end());
+}
+
+}  // namespace relight::client

@@ -1,0 +1,100 @@
+// relight::client::Client: the C++ client library of the relight server.
+//
+// Connects (address, optional bearer token, optional TLS), uploads a scene
+// from memory in chunks, watches its progress, lists/gets/deletes scenes,
+// relights (unary and streaming) and fetches patches. Errors are
+// relight::Status values carrying the server's code and message.
+//
+// Thread safety: a Client may be used from many threads at once (gRPC
+// channels and stubs are thread-safe). A RelightStream is not: one thread
+// writes and reads it (or one writer and one reader thread).
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "relight/v1/relight.grpc.pb.h"
+#include "server/common/status.h"
+
+namespace relight::client {
+
+// A scene as the wire carries it: see relight.proto (SceneChunk) for layout.
+struct SceneData {
+  std::vector<v1::Surface> surfaces;
+  std::vector<float> vertices;   // x y z per vertex, metres
+  std::vector<uint32_t> faces;   // surface, v0, v1, v2, v3 (0xFFFFFFFF: triangle)
+  static constexpr uint32_t kTriangle = 0xFFFFFFFFu;
+};
+
+struct ConnectOptions {
+  std::string address = "127.0.0.1:50051";
+  std::string token;            // sent as "authorization: Bearer <token>" if set
+  bool tls = false;
+  std::string root_cert_pem;    // TLS: trusted roots ("" = system roots)
+  std::string tls_server_name;  // TLS: expected server name override ("" = host)
+};
+
+struct UploadOptions {
+  std::string name;
+  v1::MeshingOptions meshing;
+  v1::QualityOptions quality;
+  std::size_t chunk_bytes = 1 << 20;  // payload per SceneChunk
+};
+
+class RelightStream;
+
+class Client {
+ public:
+  static std::unique_ptr<Client> Connect(const ConnectOptions& options);
+  Client(std::shared_ptr<grpc::Channel> channel, std::string token);
+
+  StatusOr<v1::UploadSceneResponse> Upload(const SceneData& scene, const UploadOptions& options);
+  // Watches until READY (returns its status) or FAILED (FAILED_PRECONDITION
+  // with the failure); `progress` sees every status update.
+  StatusOr<v1::SceneStatus> WaitReady(const std::string& scene_id,
+                                      const std::function<void(const v1::SceneStatus&)>& progress = {},
+                                      std::chrono::seconds timeout = std::chrono::seconds(3600));
+  StatusOr<v1::SceneStatus> GetScene(const std::string& scene_id);
+  StatusOr<std::vector<v1::SceneStatus>> ListScenes();
+  StatusOr<bool> DeleteScene(const std::string& scene_id);
+  StatusOr<std::vector<v1::PatchChunk>> GetPatches(const std::string& scene_id);
+  // Unary relight; the server's error comes back as the Status.
+  StatusOr<v1::RelightResponse> Solve(const v1::RelightRequest& request,
+                                      std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
+  StatusOr<v1::ServerStats> GetServerStats();
+  std::unique_ptr<RelightStream> OpenRelightStream();
+
+  v1::Relight::Stub* stub() { return stub_.get(); }
+  // Adds the token (if any) to a context.
+  void Prepare(grpc::ClientContext* ctx) const;
+
+ private:
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Relight::Stub> stub_;
+  std::string token_;
+};
+
+// A bidirectional Relight stream. Write requests, Read responses (in request
+// order); Close() half-closes and returns the final status.
+class RelightStream {
+ public:
+  bool Write(const v1::RelightRequest& request);
+  bool Read(v1::RelightResponse* response);
+  Status Close();
+
+ private:
+  friend class Client;
+  std::unique_ptr<grpc::ClientContext> ctx_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::RelightRequest, v1::RelightResponse>> stream_;
+  bool writes_done_ = false;
+};
+
+// Radiosity of a response as n x 3 floats, whichever encoding it used.
+std::vector<float> Radiosity(const v1::RelightResponse& response);
+
+}  // namespace relight::client

@@ -1,0 +1,559 @@
+#include "server/service/scene_manager.h"
+
+#include <utility>
+
+#include <boost/asio/post.hpp>
+
+#include <algorithm>
+#include <cstdio>
+
+#include "server/common/log.h"
+#include "server/engine/content_hash.h"
+#include "server/engine/form_factors.h"
+
+namespace relight::service {
+namespace {
+
+// Share of the pipeline's progress bar per stage (form factors dominate).
+constexpr double kFormFactorShare = 0.8;
+constexpr auto kNotifyEvery = std::chrono::milliseconds(100);
+
+int64_t UnixMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+double Seconds(std::chrono::steady_clock::duration d) {
+  return std::chrono::duration<double>(d).count();
+}
+
+std::string SceneKey(const UploadedScene& s) {
+  std::string id = engine::ContentHash(s.scene, s.mesh_options, s.form_factor_options);
+  if (s.solver_options.scalar == engine::Scalar::kDouble) id += "-f64";
+  return id;
+}
+
+}  // namespace
+
+SceneManager::SceneManager(const SceneManagerOptions& options, storage::SceneStore* store)
+    : options_(options),
+      store_(store),
+      pool_(static_cast<std::size_t>(std::max(1, options.factor_workers))) {}
+
+StatusOr<std::unique_ptr<SceneManager>> SceneManager::Create(const SceneManagerOptions& options,
+                                                             storage::SceneStore* store) {
+  std::unique_ptr<SceneManager> m(new SceneManager(options, store));
+  RELIGHT_RETURN_IF_ERROR(m->Restore());
+  return m;
+}
+
+SceneManager::~SceneManager() { Shutdown(); }
+
+void SceneManager::Shutdown() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shut_down_) return;
+    shut_down_ = true;
+    for (auto& [id, e] : entries_) {
+      if (e.cancel) e.cancel->Cancel();
+    }
+  }
+  pool_.join();
+}
+
+Status SceneManager::Restore() {
+  RELIGHT_ASSIGN_OR_RETURN(std::vector<storage::SceneInfo> infos, store_->List());
+  int ready = 0, requeued = 0;
+  for (const storage::SceneInfo& info : infos) {
+    if (info.has_factor) {
+      std::lock_guard<std::mutex> lock(mu_);
+      Entry& e = entries_[info.key];
+      e.id = info.key;
+      e.name = info.name;
+      e.state = v1::READY;
+      e.progress = 1;
+      e.num_patches = static_cast<uint32_t>(info.num_patches);
+      e.created_unix_ms = info.created_unix_ms;
+      e.factor_bytes = static_cast<uint64_t>(info.factor_bytes);
+      e.factor_stored = true;
+      ++ready;
+    } else {
+      Status s = RequeueFromStore(info.key);
+      if (!s.ok()) {
+        RELIGHT_LOG("scene %s: stored source unusable, not restored: %s", info.key.c_str(),
+                    s.ToString().c_str());
+      } else {
+        ++requeued;
+      }
+    }
+  }
+  RELIGHT_LOG("restored %d ready scene(s) from the cache, re-queued %d unfinished", ready, requeued);
+  return OkStatus();
+}
+
+StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
+  const std::string id = SceneKey(scene);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++stats_.uploads;
+    auto it = entries_.find(id);
+    if (it != entries_.end() && it->second.state != v1::FAILED) {
+      const Entry& e = it->second;
+      const bool hit = e.state == v1::READY;
+      if (hit) ++stats_.cache_hits;
+      return SubmitResult{id, e.state, hit, e.num_patches};
+    }
+    if (it != entries_.end()) entries_.erase(it);  // a failed scene is retried
+  }
+  // A factor already in the store: READY now, loaded on first use.
+  StatusOr<storage::SceneInfo> info = store_->Stat(id);
+  if (info.ok() && info->has_factor) {
+    std::lock_guard<std::mutex> lock(mu_);
+    Entry& e = entries_[id];
+    e.id = id;
+    e.name = scene.name;
+    e.state = v1::READY;
+    e.progress = 1;
+    e.num_patches = static_cast<uint32_t>(info->num_patches);
+    e.num_surfaces = static_cast<uint32_t>(scene.scene.surfaces.size());
+    e.created_unix_ms = info->created_unix_ms;
+    e.factor_bytes = static_cast<uint64_t>(info->factor_bytes);
+    e.factor_stored = true;
+    ++stats_.cache_hits;
+    RELIGHT_LOG("scene %s (%s): upload is a cache hit (stored factor)", id.c_str(), scene.name.c_str());
+    return SubmitResult{id, v1::READY, true, e.num_patches};
+  }
+  if (!info.ok() && info.status().code() != StatusCode::kNotFound) return info.status();
+
+  RELIGHT_ASSIGN_OR_RETURN(engine::Mesh mesh,
+                           engine::MeshScene(scene.scene, scene.mesh_options, options_.limits.scene));
+  if (!info.ok()) {  // acknowledged uploads are durable before the reply
+    storage::SceneRecord record;
+    record.key = id;
+    record.name = scene.name;
+    record.scene_blob = scene.stored.SerializeAsString();
+    record.patch_blob = MeshToStored(mesh).SerializeAsString();
+    RELIGHT_RETURN_IF_ERROR(store_->PutScene(record));
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  if (auto it = entries_.find(id); it != entries_.end()) {  // a concurrent upload won
+    return SubmitResult{id, it->second.state, it->second.state == v1::READY, it->second.num_patches};
+  }
+  Entry& e = entries_[id];
+  e.id = id;
+  e.name = scene.name;
+  e.num_patches = static_cast<uint32_t>(mesh.num_patches());
+  e.num_surfaces = static_cast<uint32_t>(scene.scene.surfaces.size());
+  e.created_unix_ms = UnixMs();
+  const uint32_t patches = e.num_patches;
+  Job job{id, std::move(scene), std::move(mesh), nullptr};
+  if (Status s = EnqueueLocked(e, std::move(job)); !s.ok()) {
+    entries_.erase(id);
+    return s;
+  }
+  ++stats_.cache_misses;
+  RELIGHT_LOG("scene %s (%s): uploaded, %u patches, queued", id.c_str(), e.name.c_str(), patches);
+  return SubmitResult{id, v1::QUEUED, false, patches};
+}
+
+Status SceneManager::EnqueueLocked(Entry& e, Job job) {
+  if (shut_down_) return UnavailableError("server is shutting down");
+  if (stats_.queued_jobs + stats_.running_jobs >= static_cast<uint32_t>(options_.max_queued_jobs)) {
+    return ResourceExhaustedError("factorization queue is full (" +
+                                  std::to_string(options_.max_queued_jobs) + " jobs)");
+  }
+  e.state = v1::QUEUED;
+  e.progress = 0;
+  e.failure.clear();
+  e.enqueued = Clock::now();
+  e.cancel = std::make_shared<engine::CancellationToken>();
+  job.cancel = e.cancel;
+  ++stats_.queued_jobs;
+  auto shared = std::make_shared<Job>(std::move(job));
+  boost::asio::post(pool_, [this, shared] { RunJob(std::move(*shared)); });
+  return OkStatus();
+}
+
+void SceneManager::RunJob(Job job) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    --stats_.queued_jobs;
+    ++stats_.running_jobs;
+  }
+  std::shared_ptr<ServedScene> served;
+  Status status = job.cancel->cancelled() ? CancelledError("cancelled before it started")
+                                          : RunPipeline(job, &served);
+  if (status.ok()) {
+    std::vector<storage::EmitterResponse> responses;
+    for (std::size_t g = 0; g < served->group_names.size(); ++g) {
+      responses.push_back({served->group_names[g], served->group_responses[g]});
+    }
+    Status stored = store_->PutFactor(job.id, *served->system, responses);
+    if (!stored.ok()) {
+      // Still servable from memory; a restart will recompute it.
+      RELIGHT_LOG("scene %s: factor not cached: %s", job.id.c_str(), stored.ToString().c_str());
+    }
+    std::size_t bytes = 0;
+    for (int k = 0; k < served->system->report().num_factors; ++k) bytes += served->system->factor_bytes(k);
+    Update(job.id, [&](Entry& e) {
+      e.state = v1::READY;
+      e.progress = 1;
+      e.served = served;
+      e.factor_stored = stored.ok();
+      e.factor_bytes = bytes;
+      e.groups = served->group_names;
+      e.last_used = ++lru_tick_;
+      e.timings.set_total_s(Seconds(Clock::now() - e.enqueued));
+    }, true);
+    const engine::AssemblyReport& r = served->system->report();
+    const StatusOr<v1::SceneStatus> now = Get(job.id);
+    const v1::StageTimings t = now.ok() ? now->timings() : v1::StageTimings();
+    RELIGHT_LOG("scene %s: READY, %d patches; form factors %.2f s, factoring %.2f s; %s",
+                job.id.c_str(), served->num_patches(), t.form_factors_s(), t.factoring_s(),
+                r.ToString().c_str());
+  } else {
+    Update(job.id, [&](Entry& e) {
+      e.state = v1::FAILED;
+      e.failure = status.ToString();
+      e.cancel.reset();
+    }, true);
+    RELIGHT_LOG("scene %s: FAILED: %s", job.id.c_str(), status.ToString().c_str());
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  --stats_.running_jobs;
+  if (status.ok()) {
+    ++stats_.factorizations;
+    EvictLocked(job.id);
+  } else if (status.code() != StatusCode::kCancelled) {
+    ++stats_.factorizations_failed;
+  }
+}
+
+Status SceneManager::RunPipeline(Job& job, std::shared_ptr<ServedScene>* out) {
+  const std::string& id = job.id;
+  auto stage = [&](v1::SceneState state) {
+    Update(id, [&](Entry& e) {
+      const Clock::time_point now = Clock::now();
+      if (e.state == v1::QUEUED) {
+        e.timings.set_queued_s(Seconds(now - e.enqueued));
+        e.job_started = now;
+      } else if (e.state == v1::FORM_FACTORS) {
+        e.timings.set_form_factors_s(Seconds(now - e.stage_started));
+      }
+      e.state = state;
+      e.stage_started = now;
+    }, true);
+  };
+  auto progress_hooks = [&](double begin, double share) {
+    engine::JobHooks hooks;
+    hooks.cancel = job.cancel.get();
+    hooks.progress = [this, &id, begin, share](double f) {
+      Update(id, [&](Entry& e) { e.progress = std::max(e.progress, begin + share * f); }, false);
+    };
+    return hooks;
+  };
+
+  stage(v1::FORM_FACTORS);
+  engine::FormFactorStats ff_stats;
+  RELIGHT_ASSIGN_OR_RETURN(
+      engine::SymmetricCoupling coupling,
+      engine::ComputeCoupling(job.scene.scene, job.mesh, job.scene.form_factor_options,
+                              progress_hooks(0, kFormFactorShare), &ff_stats));
+  stage(v1::FACTORING);
+  const int n = job.mesh.num_patches();
+  std::vector<double> area(static_cast<std::size_t>(n));
+  std::vector<engine::Rgb> rho(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) {
+    const engine::Patch& p = job.mesh.patches[static_cast<std::size_t>(i)];
+    area[static_cast<std::size_t>(i)] = p.area_m2;
+    rho[static_cast<std::size_t>(i)] = job.scene.scene.surfaces[static_cast<std::size_t>(p.surface)].reflectance;
+  }
+  const auto t0 = Clock::now();
+  RELIGHT_ASSIGN_OR_RETURN(
+      engine::RadiositySystem system,
+      engine::RadiositySystem::Build({area, rho, &coupling}, job.scene.solver_options,
+                                     progress_hooks(kFormFactorShare, 1 - kFormFactorShare)));
+  coupling = engine::SymmetricCoupling();  // release G before the responses
+
+  auto served = std::make_shared<ServedScene>();
+  served->id = id;
+  served->name = job.scene.name;
+  served->system = std::make_shared<const engine::RadiositySystem>(std::move(system));
+  served->mesh = std::move(job.mesh);
+  served->surfaces = job.scene.scene.surfaces;
+  DeriveEmitters(served.get());
+  const int groups = static_cast<int>(served->group_names.size());
+  if (groups > 0) {  // one multi-RHS solve for every group's response
+    const std::vector<float> e = GroupEmissions(*served);
+    std::vector<float> b(e.size());
+    RELIGHT_RETURN_IF_ERROR(served->system->SolveBatch(groups, e, b));
+    const std::size_t stride = 3 * static_cast<std::size_t>(n);
+    for (int g = 0; g < groups; ++g) {
+      served->group_responses.emplace_back(b.begin() + static_cast<std::ptrdiff_t>(g * stride),
+                                           b.begin() + static_cast<std::ptrdiff_t>((g + 1) * stride));
+    }
+  }
+  Update(id, [&](Entry& e) { e.timings.set_factoring_s(Seconds(Clock::now() - t0)); }, false);
+  *out = std::move(served);
+  return OkStatus();
+}
+
+StatusOr<v1::SceneStatus> SceneManager::Get(const std::string& id) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = entries_.find(id);
+  if (it == entries_.end()) return NotFoundError("unknown scene " + id);
+  return ToStatus(it->second);
+}
+
+std::vector<v1::SceneStatus> SceneManager::List() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<v1::SceneStatus> out;
+  for (const auto& [id, e] : entries_) out.push_back(ToStatus(e));
+  return out;
+}
+
+StatusOr<bool> SceneManager::Delete(const std::string& id) {
+  std::map<uint64_t, Watcher> watchers;
+  bool existed = false;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = entries_.find(id);
+    if (it != entries_.end()) {
+      existed = true;
+      if (it->second.cancel) it->second.cancel->Cancel();
+      watchers = std::move(it->second.watchers);
+      for (const auto& [token, fn] : watchers) token_scene_.erase(token);
+      entries_.erase(it);
+    }
+  }
+  Status s = store_->Delete(id);
+  if (!s.ok() && s.code() != StatusCode::kNotFound) return s;
+  existed = existed || s.ok();
+  v1::SceneStatus gone;
+  gone.set_scene_id(id);
+  gone.set_state(v1::FAILED);
+  gone.set_failure("CANCELLED: scene deleted");
+  for (auto& [token, fn] : watchers) fn(gone);
+  if (existed) RELIGHT_LOG("scene %s: deleted", id.c_str());
+  return existed;
+}
+
+std::shared_ptr<const ServedScene> SceneManager::TryAcquireResident(const std::string& id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = entries_.find(id);
+  if (it == entries_.end() || it->second.state != v1::READY || !it->second.served) return nullptr;
+  it->second.last_used = ++lru_tick_;
+  return it->second.served;
+}
+
+StatusOr<std::shared_ptr<const ServedScene>> SceneManager::Acquire(const std::string& id) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = entries_.find(id);
+    if (it == entries_.end()) return NotFoundError("unknown scene " + id);
+    Entry& e = it->second;
+    if (e.state != v1::READY) {
+      return FailedPreconditionError("scene " + id + " is " + v1::SceneState_Name(e.state) +
+                                     (e.state == v1::FAILED ? " (" + e.failure + ")" : ""));
+    }
+    if (e.served) {
+      e.last_used = ++lru_tick_;
+      return e.served;
+    }
+  }
+  return LoadFromStore(id);
+}
+
+StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const std::string& id) {
+  StatusOr<storage::StoredScene> stored = store_->GetScene(id);
+  if (!stored.ok()) {
+    const StatusCode code = stored.status().code();
+    if (code != StatusCode::kNotFound && code != StatusCode::kDataLoss) return stored.status();
+    // Gone or corrupt (the store dropped it): only a new upload can help.
+    std::lock_guard<std::mutex> lock(mu_);
+    entries_.erase(id);
+    return NotFoundError("scene " + id + " is no longer usable (" + stored.status().ToString() +
+                         "); upload it again");
+  }
+  internal::StoredScene scene_pb;
+  internal::StoredMesh mesh_pb;
+  if (!scene_pb.ParseFromString(stored->scene_blob) || !mesh_pb.ParseFromString(stored->patch_blob)) {
+    (void)store_->Delete(id);
+    std::lock_guard<std::mutex> lock(mu_);
+    entries_.erase(id);
+    return NotFoundError("stored scene " + id + " does not parse; upload it again");
+  }
+  StatusOr<storage::StoredFactor> factor = store_->GetFactor(id);
+  if (!factor.ok()) {
+    if (factor.status().code() == StatusCode::kResourceExhausted) return factor.status();
+    RELIGHT_LOG("scene %s: stored factor unusable (%s): recomputing", id.c_str(),
+                factor.status().ToString().c_str());
+    Status requeued = RequeueFromStore(id);
+    return FailedPreconditionError("scene " + id + " is QUEUED: its stored factor was unusable (" +
+                                   factor.status().ToString() + ") and is being recomputed" +
+                                   (requeued.ok() ? "" : " failed: " + requeued.ToString()));
+  }
+  auto served = std::make_shared<ServedScene>();
+  served->id = id;
+  served->name = scene_pb.name();
+  for (const v1::Surface& s : scene_pb.surfaces()) {
+    served->surfaces.push_back({s.name(), {s.reflectance().r(), s.reflectance().g(), s.reflectance().b()},
+                                {s.emission().r(), s.emission().g(), s.emission().b()}, s.emitter_group()});
+  }
+  RELIGHT_ASSIGN_OR_RETURN(served->mesh, MeshFromStored(mesh_pb, static_cast<int>(served->surfaces.size())));
+  if (served->mesh.num_patches() != factor->system.num_patches()) {
+    return DataLossError("scene " + id + ": mesh has " + std::to_string(served->mesh.num_patches()) +
+                         " patches, factor " + std::to_string(factor->system.num_patches()));
+  }
+  served->system = std::make_shared<const engine::RadiositySystem>(std::move(factor->system));
+  DeriveEmitters(served.get());
+  served->group_responses.resize(served->group_names.size());
+  for (storage::EmitterResponse& r : factor->responses) {
+    auto it = std::lower_bound(served->group_names.begin(), served->group_names.end(), r.name);
+    if (it != served->group_names.end() && *it == r.name) {
+      served->group_responses[static_cast<std::size_t>(it - served->group_names.begin())] = std::move(r.radiosity);
+    }
+  }
+  for (std::size_t g = 0; g < served->group_names.size(); ++g) {
+    if (served->group_responses[g].size() != served->own_emission.size()) {
+      return DataLossError("scene " + id + ": stored response of group " + served->group_names[g] +
+                           " is missing or of the wrong size");
+    }
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = entries_.find(id);
+  if (it == entries_.end()) return NotFoundError("scene " + id + " was deleted");
+  Entry& e = it->second;
+  if (!e.served) e.served = served;  // a concurrent load may have won
+  e.groups = served->group_names;
+  e.num_surfaces = static_cast<uint32_t>(served->surfaces.size());
+  e.last_used = ++lru_tick_;
+  EvictLocked(id);
+  return e.served;
+}
+
+Status SceneManager::RequeueFromStore(const std::string& id) {
+  RELIGHT_ASSIGN_OR_RETURN(storage::StoredScene stored, store_->GetScene(id));
+  internal::StoredScene scene_pb;
+  internal::StoredMesh mesh_pb;
+  if (!scene_pb.ParseFromString(stored.scene_blob) || !mesh_pb.ParseFromString(stored.patch_blob)) {
+    return DataLossError("stored scene " + id + " does not parse");
+  }
+  RELIGHT_ASSIGN_OR_RETURN(UploadedScene scene, SceneFromStored(scene_pb, options_.limits));
+  RELIGHT_ASSIGN_OR_RETURN(engine::Mesh mesh,
+                           MeshFromStored(mesh_pb, static_cast<int>(scene.scene.surfaces.size())));
+  std::lock_guard<std::mutex> lock(mu_);
+  Entry& e = entries_[id];
+  e.id = id;
+  e.name = scene.name;
+  e.served.reset();
+  e.factor_stored = false;
+  e.num_patches = static_cast<uint32_t>(mesh.num_patches());
+  e.num_surfaces = static_cast<uint32_t>(scene.scene.surfaces.size());
+  if (e.created_unix_ms == 0) e.created_unix_ms = stored.info.created_unix_ms;
+  return EnqueueLocked(e, Job{id, std::move(scene), std::move(mesh), nullptr});
+}
+
+void SceneManager::EvictLocked(const std::string& keep) {
+  uint64_t resident = 0;
+  for (const auto& [id, e] : entries_) {
+    if (e.served) resident += e.served->resident_bytes();
+  }
+  while (resident > options_.memory_budget_bytes) {
+    Entry* victim = nullptr;
+    for (auto& [id, e] : entries_) {
+      if (!e.served || id == keep || !e.factor_stored) continue;  // unstored factors stay
+      if (victim == nullptr || e.last_used < victim->last_used) victim = &e;
+    }
+    if (victim == nullptr) break;
+    resident -= victim->served->resident_bytes();
+    RELIGHT_LOG("scene %s: evicted from memory (budget %llu bytes)", victim->id.c_str(),
+                static_cast<unsigned long long>(options_.memory_budget_bytes));
+    victim->served.reset();
+  }
+}
+
+StatusOr<uint64_t> SceneManager::Subscribe(const std::string& id, Watcher fn) {
+  v1::SceneStatus now;
+  uint64_t token = 0;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = entries_.find(id);
+    if (it == entries_.end()) return NotFoundError("unknown scene " + id);
+    token = next_token_++;
+    it->second.watchers[token] = fn;
+    token_scene_[token] = id;
+    now = ToStatus(it->second);
+  }
+  fn(now);
+  return token;
+}
+
+void SceneManager::Unsubscribe(uint64_t token) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = token_scene_.find(token);
+  if (it == token_scene_.end()) return;
+  auto e = entries_.find(it->second);
+  if (e != entries_.end()) e->second.watchers.erase(token);
+  token_scene_.erase(it);
+}
+
+void SceneManager::Update(const std::string& id, const std::function<void(Entry&)>& change,
+                          bool force_notify) {
+  std::vector<Watcher> notify;
+  v1::SceneStatus status;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = entries_.find(id);
+    if (it == entries_.end()) return;  // deleted meanwhile
+    Entry& e = it->second;
+    change(e);
+    const Clock::time_point now = Clock::now();
+    if (!force_notify && now - e.last_notified < kNotifyEvery) return;
+    e.last_notified = now;
+    if (e.watchers.empty()) return;
+    status = ToStatus(e);
+    for (const auto& [token, fn] : e.watchers) notify.push_back(fn);
+  }
+  for (const Watcher& fn : notify) fn(status);
+}
+
+v1::SceneStatus SceneManager::ToStatus(const Entry& e) {
+  v1::SceneStatus s;
+  s.set_scene_id(e.id);
+  s.set_name(e.name);
+  s.set_state(e.state);
+  s.set_failure(e.failure);
+  s.set_progress(e.progress);
+  double eta = -1;
+  if (e.state == v1::READY) {
+    eta = 0;
+  } else if ((e.state == v1::FORM_FACTORS || e.state == v1::FACTORING) && e.progress > 0.01) {
+    const double elapsed = Seconds(Clock::now() - e.job_started);
+    eta = elapsed * (1 - e.progress) / e.progress;
+  }
+  s.set_eta_s(eta);
+  s.set_num_patches(e.num_patches);
+  s.set_num_surfaces(e.num_surfaces);
+  for (const std::string& g : e.groups) s.add_emitter_groups(g);
+  *s.mutable_timings() = e.timings;
+  s.set_resident(e.served != nullptr);
+  s.set_factor_bytes(e.factor_bytes);
+  s.set_created_unix_ms(e.created_unix_ms);
+  return s;
+}
+
+SceneManager::Stats SceneManager::stats() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stats s = stats_;
+  for (const auto& [id, e] : entries_) {
+    if (e.served) {
+      ++s.resident_scenes;
+      s.resident_bytes += e.served->resident_bytes();
+    }
+  }
+  return s;
+}
+
+}  // namespace relight::service

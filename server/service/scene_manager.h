@@ -1,0 +1,167 @@
+// SceneManager: the registry of scenes and the pipeline that makes them
+// servable, independent of gRPC.
+//
+// Lifecycle of a scene (ids are content hashes, so the same scene with the
+// same options is the same entry):
+//   Submit: meshes the validated scene (milliseconds), writes scene + mesh to
+//     the store durably, and queues its factorization; or finds it in memory
+//     or in the store (cache hit, READY at once).
+//   Job (on the manager's own Boost.Asio pool, factor_workers threads):
+//     FORM_FACTORS -> FACTORING (assembly, Cholesky per channel, emitter-group
+//     responses) -> store the factor -> READY; or FAILED with the reason.
+//   Acquire: a READY scene for serving; loads the factor from the store if it
+//     is not resident, keeping resident factors under the memory budget
+//     (least recently used out; requests in flight keep theirs alive). A
+//     stored factor that is missing or corrupt is recomputed from the stored
+//     scene automatically.
+//   Delete: cancels running work and removes the scene and its cached data.
+// On Create, every stored scene is registered: READY (loaded on first use) if
+// its factor is stored, else re-queued from its stored source.
+//
+// Thread safety: every method may be called from any thread. Submit, Acquire
+// of a non-resident scene, and Delete do store I/O: call them from the
+// service's own executors, not from gRPC reactions. Watchers are called
+// without the manager's lock held, from the thread that made the change.
+#pragma once
+
+#include <utility>  // before Boost.Asio: Boost 1.74 + g++ 12 in C++20 need it
+
+#include <boost/asio/thread_pool.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "relight/v1/relight.pb.h"
+#include "server/common/status.h"
+#include "server/engine/factor_hooks.h"
+#include "server/service/served_scene.h"
+#include "server/service/upload_assembler.h"
+#include "storage/scene_store.h"
+
+namespace relight::service {
+
+struct SceneManagerOptions {
+  UploadLimits limits;
+  int factor_workers = 1;           // concurrent factorizations (each uses all BLAS threads)
+  int max_queued_jobs = 16;         // QUEUED + running; more is RESOURCE_EXHAUSTED
+  uint64_t memory_budget_bytes = uint64_t{8} << 30;  // resident factors and responses
+};
+
+class SceneManager {
+ public:
+  struct Stats {
+    uint64_t uploads = 0, cache_hits = 0, cache_misses = 0;
+    uint64_t factorizations = 0, factorizations_failed = 0;
+    uint32_t queued_jobs = 0, running_jobs = 0;
+    uint32_t resident_scenes = 0;
+    uint64_t resident_bytes = 0;
+  };
+
+  // `store` is not owned and must outlive the manager. Registers every
+  // stored scene (see above). Errors: those of store->List().
+  static StatusOr<std::unique_ptr<SceneManager>> Create(const SceneManagerOptions& options,
+                                                        storage::SceneStore* store);
+  ~SceneManager();  // Shutdown()
+  SceneManager(const SceneManager&) = delete;
+  SceneManager& operator=(const SceneManager&) = delete;
+
+  struct SubmitResult {
+    std::string id;
+    v1::SceneState state = v1::SCENE_STATE_UNSPECIFIED;
+    bool cache_hit = false;
+    uint32_t num_patches = 0;
+  };
+  // Registers an uploaded, validated scene. Returns at once (never waits for
+  // form factors or factorization). Errors: INVALID_ARGUMENT from meshing
+  // (too many patches, bad options); RESOURCE_EXHAUSTED when the job queue
+  // is full or the store is full; the store's errors.
+  StatusOr<SubmitResult> Submit(UploadedScene scene);
+
+  // NOT_FOUND for an unknown id.
+  StatusOr<v1::SceneStatus> Get(const std::string& id) const;
+  std::vector<v1::SceneStatus> List() const;
+  // Cancels and removes; returns whether the scene existed.
+  StatusOr<bool> Delete(const std::string& id);
+
+  // The scene if it is READY and resident (no I/O); nullptr otherwise.
+  std::shared_ptr<const ServedScene> TryAcquireResident(const std::string& id);
+  // The READY scene, loading it from the store if needed. NOT_FOUND (unknown
+  // id), FAILED_PRECONDITION naming the state when it is not READY (or the
+  // stored factor was bad and is being recomputed).
+  StatusOr<std::shared_ptr<const ServedScene>> Acquire(const std::string& id);
+
+  // Calls `fn` with the current status and after every change (progress at
+  // most every 100 ms). Returns a token for Unsubscribe; NOT_FOUND if unknown.
+  using Watcher = std::function<void(const v1::SceneStatus&)>;
+  StatusOr<uint64_t> Subscribe(const std::string& id, Watcher fn);
+  void Unsubscribe(uint64_t token);
+
+  Stats stats() const;
+
+  // Cancels running jobs, waits for the pool. Idempotent.
+  void Shutdown();
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  struct Entry {
+    std::string id, name;
+    v1::SceneState state = v1::QUEUED;
+    std::string failure;
+    double progress = 0;
+    Clock::time_point enqueued, stage_started, job_started;
+    v1::StageTimings timings;
+    uint32_t num_patches = 0, num_surfaces = 0;
+    std::vector<std::string> groups;
+    int64_t created_unix_ms = 0;
+    uint64_t factor_bytes = 0;
+    std::shared_ptr<engine::CancellationToken> cancel;
+    std::shared_ptr<const ServedScene> served;  // resident factor, if any
+    bool factor_stored = false;                 // loadable from the store
+    uint64_t last_used = 0;                     // LRU tick
+    Clock::time_point last_notified;
+    std::map<uint64_t, Watcher> watchers;
+  };
+  struct Job {
+    std::string id;
+    UploadedScene scene;
+    engine::Mesh mesh;
+    std::shared_ptr<engine::CancellationToken> cancel;
+  };
+
+  SceneManager(const SceneManagerOptions& options, storage::SceneStore* store);
+  Status Restore();
+  // REQUIRES: mu_ held. Queues the job; RESOURCE_EXHAUSTED when full.
+  Status EnqueueLocked(Entry& e, Job job);
+  void RunJob(Job job);
+  Status RunPipeline(Job& job, std::shared_ptr<ServedScene>* served);
+  StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id);
+  // Re-queues a READY-on-disk scene whose stored factor is unusable.
+  Status RequeueFromStore(const std::string& id);
+  // Updates state/progress under the lock and notifies watchers outside it.
+  void Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify);
+  static v1::SceneStatus ToStatus(const Entry& e);
+  // REQUIRES: mu_ held. Drops least-recently-used resident scenes (not `keep`).
+  void EvictLocked(const std::string& keep);
+
+  const SceneManagerOptions options_;
+  storage::SceneStore* const store_;
+  boost::asio::thread_pool pool_;
+
+  mutable std::mutex mu_;
+  std::map<std::string, Entry> entries_;  // guarded by mu_
+  Stats stats_;                           // guarded by mu_ (resident fields derived)
+  uint64_t next_token_ = 1;               // guarded by mu_
+  std::map<uint64_t, std::string> token_scene_;  // guarded by mu_
+  uint64_t lru_tick_ = 0;                 // guarded by mu_
+  bool shut_down_ = false;                // guarded by mu_
+};
+
+}  // namespace relight::service

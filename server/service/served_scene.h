@@ -1,0 +1,84 @@
+// ServedScene: everything the service needs to answer relight requests for
+// one READY scene, and the request/response conversions around it.
+//
+// A ServedScene is immutable once built and shared (shared_ptr<const>) by
+// every request that uses it; eviction from memory only drops the registry's
+// reference, so a request in flight keeps its scene alive.
+//
+// Emitter groups: at factor time the response of each group (the radiosity
+// when that group emits its surfaces' own emission and nothing else does) is
+// computed in one multi-right-hand-side solve. A request that only sets group
+// scales is then answered by B = sum_g scale_g * R_g, O(n * groups), without
+// touching the factor (exact by linearity of B in E).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "relight/internal/stored.pb.h"
+#include "relight/v1/relight.pb.h"
+#include "server/common/status.h"
+#include "server/engine/mesher.h"
+#include "server/engine/radiosity_system.h"
+#include "server/engine/scene.h"
+
+namespace relight::service {
+
+struct ServedScene {
+  std::string id;
+  std::string name;
+  std::shared_ptr<const engine::RadiositySystem> system;
+  engine::Mesh mesh;
+  std::vector<engine::Surface> surfaces;
+  std::vector<std::string> group_names;       // sorted, unique
+  std::vector<int> surface_group;             // per surface: index into group_names, or -1
+  std::vector<std::vector<float>> group_responses;  // per group: n x 3 radiosity
+  std::vector<float> own_emission;            // n x 3: each patch's surface emission
+
+  int num_patches() const { return mesh.num_patches(); }
+  // Resident bytes (factors + responses + mesh), for the memory budget.
+  std::size_t resident_bytes() const;
+};
+
+// Fills the derived fields (groups, surface_group, own_emission) from
+// surfaces and mesh. REQUIRES: mesh patches' surface ids index `surfaces`.
+void DeriveEmitters(ServedScene* scene);
+
+// The group's own emission (n x 3) for every group, stacked group-major:
+// the right-hand sides of the group-response solve.
+std::vector<float> GroupEmissions(const ServedScene& scene);
+
+// How a request is answered.
+struct EmissionPlan {
+  bool group_fast_path = false;
+  std::vector<float> dense;               // n x 3, when !group_fast_path
+  std::vector<engine::Rgb> group_scales;  // per group, when group_fast_path
+};
+
+// Turns a request's emission (dense, sparse or by group) into a plan.
+// Errors name the element: INVALID_ARGUMENT for wrong lengths, patch indices
+// out of range, negative or non-finite values, no emission at all;
+// NOT_FOUND for an unknown group or surface name.
+StatusOr<EmissionPlan> PlanEmission(const ServedScene& scene, const v1::RelightRequest& request);
+
+// B = sum_g scale_g * R_g. REQUIRES: plan.group_fast_path.
+std::vector<float> CombineGroupResponses(const ServedScene& scene, const EmissionPlan& plan);
+
+// Writes radiosity (n x 3) into `response` as the request asks: encoding,
+// patch subset (INVALID_ARGUMENT for an index out of range), per-vertex
+// values.
+Status FillResponse(const ServedScene& scene, const v1::RelightRequest& request,
+                    std::span<const float> radiosity, v1::RelightResponse* response);
+
+// The mesh in its stored form and back (DATA_LOSS if inconsistent).
+internal::StoredMesh MeshToStored(const engine::Mesh& mesh);
+StatusOr<engine::Mesh> MeshFromStored(const internal::StoredMesh& stored, int num_surfaces);
+
+// Patches [first, first + count) as a PatchChunk; the first chunk (first ==
+// 0) also carries the vertex map and surface names.
+v1::PatchChunk MakePatchChunk(const ServedScene& scene, int first, int count);
+
+}  // namespace relight::service

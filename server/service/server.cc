@@ -1,0 +1,120 @@
+#include "server/service/server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <thread>
+
+#include "server/common/log.h"
+#include "server/engine/parallel.h"
+#include "server/engine/rfp_cholesky.h"
+
+namespace relight::service {
+
+bool IsLoopbackAddress(const std::string& address) {
+  if (address.rfind("unix:", 0) == 0) return true;
+  std::string host = address;
+  if (host.rfind("ipv4:", 0) == 0) host = host.substr(5);
+  if (host.rfind("ipv6:", 0) == 0) host = host.substr(5);
+  if (!host.empty() && host[0] == '[') return host.rfind("[::1]", 0) == 0;
+  host = host.substr(0, host.rfind(':'));
+  return host == "localhost" || host.rfind("127.", 0) == 0;
+}
+
+StatusOr<std::unique_ptr<RelightServer>> RelightServer::Create(const ServerOptions& options) {
+  if (options.listen_address.empty()) return InvalidArgumentError("listen address is empty");
+  const bool tls = !options.tls_cert_pem.empty() || !options.tls_key_pem.empty();
+  if (tls && (options.tls_cert_pem.empty() || options.tls_key_pem.empty())) {
+    return InvalidArgumentError("TLS needs both a certificate and a key");
+  }
+  if (!tls && !options.allow_insecure_remote && !IsLoopbackAddress(options.listen_address)) {
+    return InvalidArgumentError("refusing plaintext on non-loopback address " +
+                                options.listen_address +
+                                ": configure TLS, or force it with --allow-insecure-remote");
+  }
+  std::unique_ptr<RelightServer> s(new RelightServer());
+  s->options_ = options;
+  // One factorization worker and one solve worker, each driving every BLAS
+  // thread: the cores are shared by BLAS calls, not split between pools.
+  const int cores = options.threads > 0 ? options.threads : engine::HardwareThreads();
+  engine::SetBlasNumThreads(cores);
+
+  storage::SqliteSceneStore::Options store_options;
+  store_options.budget_bytes = options.cache_budget_bytes;
+  store_options.sync = options.store_sync;
+  RELIGHT_ASSIGN_OR_RETURN(s->store_, storage::SqliteSceneStore::Open(options.db_path, store_options));
+  RELIGHT_ASSIGN_OR_RETURN(s->manager_, SceneManager::Create(options.scenes, s->store_.get()));
+  s->batcher_ = std::make_unique<SolveBatcher>(options.batching);
+  RelightService::Options service_options;
+  service_options.token = options.token;
+  service_options.limits = options.scenes.limits;
+  s->service_ = std::make_unique<RelightService>(service_options, s->manager_.get(),
+                                                  s->batcher_.get(), s->store_.get());
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  std::shared_ptr<grpc::ServerCredentials> creds;
+  if (tls) {
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({options.tls_key_pem, options.tls_cert_pem});
+    creds = grpc::SslServerCredentials(ssl);
+  } else {
+    creds = grpc::InsecureServerCredentials();
+  }
+  builder.AddListeningPort(options.listen_address, creds, &s->port_);
+  builder.RegisterService(s->service_.get());
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  // Keepalive: detect dead clients of long Relight streams within a minute.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 30000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  s->server_ = builder.BuildAndStart();
+  if (!s->server_ || s->port_ == 0) {
+    return UnavailableError("cannot listen on " + options.listen_address);
+  }
+  s->server_->GetHealthCheckService()->SetServingStatus(true);
+  RELIGHT_LOG("listening on %s (port %d, %s%s), database %s, %d cores, BLAS %s",
+              options.listen_address.c_str(), s->port_, tls ? "TLS" : "plaintext",
+              options.token.empty() ? "" : ", token auth", options.db_path.c_str(), cores,
+              engine::BlasCoreName().c_str());
+  return s;
+}
+
+RelightServer::~RelightServer() { Shutdown(); }
+
+std::shared_ptr<grpc::Channel> RelightServer::InProcessChannel() {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(options_.max_message_bytes);
+  args.SetMaxSendMessageSize(options_.max_message_bytes);
+  return server_->InProcessChannel(args);
+}
+
+void RelightServer::Wait() {
+  if (server_) server_->Wait();
+}
+
+void RelightServer::Shutdown(std::chrono::milliseconds grace) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shut_down_) return;
+    shut_down_ = true;
+  }
+  RELIGHT_LOG("shutting down: draining RPCs for up to %lld ms", static_cast<long long>(grace.count()));
+  if (server_) {
+    server_->GetHealthCheckService()->SetServingStatus(false);
+    server_->Shutdown(std::chrono::system_clock::now() + grace);
+  }
+  if (batcher_) batcher_->Shutdown();
+  if (service_) service_->Shutdown();
+  if (manager_) manager_->Shutdown();
+  service_.reset();
+  manager_.reset();
+  batcher_.reset();
+  store_.reset();  // closes the database (WAL checkpointed by SQLite)
+  RELIGHT_LOG("shut down");
+}
+
+}  // namespace relight::service

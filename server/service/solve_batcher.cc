@@ -1,0 +1,144 @@
+#include "server/service/solve_batcher.h"
+
+#include <algorithm>
+
+namespace relight::service {
+
+SolveBatcher::SolveBatcher(const Options& options) : options_(options) {
+  const int workers = std::max(1, options_.num_workers);
+  for (int i = 0; i < workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+}
+
+SolveBatcher::~SolveBatcher() { Shutdown(); }
+
+void SolveBatcher::Submit(std::shared_ptr<const engine::RadiositySystem> system,
+                          std::vector<float> emission, Clock::time_point deadline, Done done) {
+  std::unique_lock<std::mutex> lock(mu_);
+  if (stopping_) {
+    lock.unlock();
+    done({CancelledError("server is shutting down"), {}, 0});
+    return;
+  }
+  Queue& q = queues_[system.get()];
+  if (!q.system) q.system = std::move(system);
+  q.pending.push_back({std::move(emission), Clock::now(), deadline, std::move(done)});
+  ++stats_.pending;
+  lock.unlock();
+  cv_.notify_one();
+}
+
+SolveBatcher::Queue* SolveBatcher::PickDue(Clock::time_point now, Clock::time_point* wake_at) {
+  Queue* due = nullptr;
+  for (auto& [key, q] : queues_) {
+    if (q.running || q.pending.empty()) continue;
+    const Clock::time_point ready_at = q.pending.front().enqueued + options_.window;
+    const bool full = q.pending.size() >= static_cast<std::size_t>(options_.max_batch);
+    if (full || ready_at <= now) {
+      // Oldest first, so a busy scene cannot starve another.
+      if (due == nullptr || q.pending.front().enqueued < due->pending.front().enqueued) due = &q;
+    } else {
+      *wake_at = std::min(*wake_at, ready_at);
+    }
+  }
+  return due;
+}
+
+void SolveBatcher::WorkerLoop() {
+  std::unique_lock<std::mutex> lock(mu_);
+  for (;;) {
+    if (stopping_) return;
+    const Clock::time_point now = Clock::now();
+    Clock::time_point wake_at = Clock::time_point::max();
+    Queue* q = PickDue(now, &wake_at);
+    if (q == nullptr) {
+      if (wake_at == Clock::time_point::max()) {
+        cv_.wait(lock);
+      } else {
+        cv_.wait_until(lock, wake_at);
+      }
+      continue;
+    }
+    // Take the batch; expired requests leave it here.
+    std::vector<Pending> batch, expired;
+    while (!q->pending.empty() && batch.size() < static_cast<std::size_t>(options_.max_batch)) {
+      Pending p = std::move(q->pending.front());
+      q->pending.pop_front();
+      (p.deadline <= now ? expired : batch).push_back(std::move(p));
+    }
+    stats_.pending -= batch.size() + expired.size();
+    stats_.deadline_dropped += expired.size();
+    std::shared_ptr<const engine::RadiositySystem> system = q->system;
+    const engine::RadiositySystem* key = system.get();
+    q->running = true;
+    if (!batch.empty()) {
+      ++stats_.batches;
+      stats_.requests += batch.size();
+      stats_.max_batch = std::max<uint64_t>(stats_.max_batch, batch.size());
+    }
+    lock.unlock();
+
+    for (Pending& p : expired) {
+      p.done({Status(StatusCode::kDeadlineExceeded, "deadline passed before the solve started"), {}, 0});
+    }
+    if (!batch.empty()) {
+      const std::size_t stride = static_cast<std::size_t>(system->num_patches()) * engine::kNumChannels;
+      std::vector<float> e, b;
+      Status status;
+      for (const Pending& p : batch) {
+        if (p.emission.size() != stride) {
+          status = InvalidArgumentError("emission has " + std::to_string(p.emission.size()) +
+                                        " values, expected " + std::to_string(stride));
+        }
+      }
+      if (status.ok()) {
+        e.reserve(stride * batch.size());
+        for (const Pending& p : batch) e.insert(e.end(), p.emission.begin(), p.emission.end());
+        b.resize(e.size());
+        status = system->SolveBatch(static_cast<int>(batch.size()), e, b);
+      }
+      const int size = static_cast<int>(batch.size());
+      for (std::size_t k = 0; k < batch.size(); ++k) {
+        Result r{status, {}, size};
+        if (status.ok()) {
+          r.radiosity.assign(b.begin() + static_cast<std::ptrdiff_t>(k * stride),
+                             b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
+        }
+        batch[k].done(std::move(r));
+      }
+    }
+
+    lock.lock();
+    auto it = queues_.find(key);
+    if (it != queues_.end()) {
+      it->second.running = false;
+      // Drop idle queues so a deleted scene's system is released.
+      if (it->second.pending.empty()) queues_.erase(it);
+    }
+    if (!queues_.empty()) cv_.notify_one();
+  }
+}
+
+void SolveBatcher::Shutdown() {
+  std::vector<Pending> cancelled;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_ && workers_.empty()) return;
+    stopping_ = true;
+    for (auto& [key, q] : queues_) {
+      for (Pending& p : q.pending) cancelled.push_back(std::move(p));
+      q.pending.clear();
+    }
+    stats_.pending = 0;
+  }
+  cv_.notify_all();
+  for (std::thread& t : workers_) t.join();
+  workers_.clear();
+  for (Pending& p : cancelled) p.done({CancelledError("server is shutting down"), {}, 0});
+}
+
+SolveBatcher::Stats SolveBatcher::stats() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return stats_;
+}
+
+}  // namespace relight::service

@@ -1,0 +1,105 @@
+// SolveBatcher: dynamic batching of relight solves.
+//
+// Requests for the same scene (the same RadiositySystem) that arrive within a
+// short window are coalesced into one multi-right-hand-side solve
+// (RadiositySystem::SolveBatch), which reads each channel's factor once for
+// the whole batch instead of once per request: at n = 8000 a batch of 64 costs
+// about 0.15x of 64 single solves per request. A batch is closed when it is
+// full (max_batch) or when its oldest request has waited `window`; the window
+// is a latency ceiling, not a delay floor, for a full batch.
+//
+// Threading: Submit may be called from any thread (gRPC reactors). Solves run
+// on the batcher's own worker threads, never on the caller's; `done` runs on a
+// worker thread and must not block for long. A request whose deadline passes
+// before its batch runs is answered DEADLINE_EXCEEDED and leaves the batch.
+// The destructor (or Shutdown) answers every pending request CANCELLED and
+// joins the workers. Not copyable.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/engine/radiosity_system.h"
+
+namespace relight::service {
+
+class SolveBatcher {
+ public:
+  using Clock = std::chrono::steady_clock;
+
+  struct Options {
+    std::chrono::microseconds window{1000};
+    int max_batch = 64;
+    int num_workers = 1;  // each solve already uses every BLAS thread
+  };
+
+  // Outcome of one request: radiosity (n x 3, patch-major) when OK.
+  struct Result {
+    Status status;
+    std::vector<float> radiosity;
+    int batch_size = 0;
+  };
+  using Done = std::function<void(Result)>;
+
+  explicit SolveBatcher(const Options& options);
+  ~SolveBatcher();
+  SolveBatcher(const SolveBatcher&) = delete;
+  SolveBatcher& operator=(const SolveBatcher&) = delete;
+
+  // Queues `emission` (n x 3 for system->num_patches()) for solving with
+  // `system`. `done` is called exactly once, on a worker thread.
+  // REQUIRES: emission.size() == 3 * system->num_patches() (validated by the
+  // caller; a mismatch is answered INVALID_ARGUMENT by the solve).
+  void Submit(std::shared_ptr<const engine::RadiositySystem> system, std::vector<float> emission,
+              Clock::time_point deadline, Done done);
+
+  // Answers everything pending CANCELLED and stops the workers. Idempotent.
+  void Shutdown();
+
+  struct Stats {
+    uint64_t batches = 0;
+    uint64_t requests = 0;
+    uint64_t max_batch = 0;
+    uint64_t deadline_dropped = 0;
+    uint64_t pending = 0;
+  };
+  Stats stats() const;
+
+ private:
+  struct Pending {
+    std::vector<float> emission;
+    Clock::time_point enqueued;
+    Clock::time_point deadline;
+    Done done;
+  };
+  struct Queue {
+    std::shared_ptr<const engine::RadiositySystem> system;
+    std::deque<Pending> pending;
+    bool running = false;  // a worker is solving a batch of this queue
+  };
+
+  void WorkerLoop();
+  // REQUIRES: mu_ held. The queue to run now, or null; sets *wake_at to the
+  // next time a queue becomes due.
+  Queue* PickDue(Clock::time_point now, Clock::time_point* wake_at);
+
+  const Options options_;
+
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  bool stopping_ = false;                                  // guarded by mu_
+  std::map<const engine::RadiositySystem*, Queue> queues_;  // guarded by mu_
+  Stats stats_;                                            // guarded by mu_
+  std::vector<std::thread> workers_;
+};
+
+}  // namespace relight::service
