@@ -239,6 +239,41 @@ void RfpCholesky<T>::Solve(T* x) const {
 template <typename T>
 void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb) const {
   if (n_ == 0 || nrhs == 0) return;
+  // OpenBLAS's ?gemm/?trsm (0.3.21, Haswell kernels) are efficient only when
+  // the number of right-hand sides is a multiple of 16: at n = 8000 one
+  // factor takes 26 ms for 8 columns, 41 ms for 12 and 21 ms for 16 (the
+  // edge kernels run near single-core speed), while one column through the
+  // ?gemv path takes 4.7 ms. So up to kLoopColumns columns are solved one by
+  // one, and other counts are padded with zero columns to a multiple of 16.
+  constexpr int kLoopColumns = 4;
+  constexpr int kPadTo = 16;
+  if (nrhs > 1 && nrhs <= kLoopColumns) {
+    for (int c = 0; c < nrhs; ++c) SolvePieces(b + static_cast<std::size_t>(c) * ldb, 1, ldb);
+    return;
+  }
+  if (nrhs > 1 && nrhs % kPadTo != 0) {
+    const int padded = (nrhs + kPadTo - 1) / kPadTo * kPadTo;
+    thread_local HugeBuffer<T> scratch;
+    const std::size_t size = static_cast<std::size_t>(n_) * padded;
+    if (scratch.size() < size) scratch = HugeBuffer<T>(size);
+    for (int c = 0; c < nrhs; ++c) {
+      std::copy(b + static_cast<std::size_t>(c) * ldb, b + static_cast<std::size_t>(c) * ldb + n_,
+                scratch.data() + static_cast<std::size_t>(c) * n_);
+    }
+    std::fill(scratch.data() + static_cast<std::size_t>(nrhs) * n_, scratch.data() + size, T(0));
+    SolvePieces(scratch.data(), padded, n_);
+    for (int c = 0; c < nrhs; ++c) {
+      std::copy(scratch.data() + static_cast<std::size_t>(c) * n_,
+                scratch.data() + static_cast<std::size_t>(c + 1) * n_,
+                b + static_cast<std::size_t>(c) * ldb);
+    }
+    return;
+  }
+  SolvePieces(b, nrhs, ldb);
+}
+
+template <typename T>
+void RfpCholesky<T>::SolvePieces(T* b, int nrhs, int ldb) const {
   const T* t1 = data_.data() + t1_;
   const T* s = data_.data() + s_;
   const T* t2 = data_.data() + t2_;

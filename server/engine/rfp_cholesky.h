@@ -74,7 +74,9 @@ class RfpCholesky {
   // REQUIRES: factored().
   void Solve(T* x) const;
   // Solves for `nrhs` right-hand sides stored column-major in b (n x nrhs,
-  // leading dimension ldb >= n), in place. REQUIRES: factored().
+  // leading dimension ldb >= n), in place. REQUIRES: factored(). Small
+  // counts are solved column by column, others padded to a multiple of 16
+  // (where OpenBLAS's level-3 kernels are fast); see the .cc for figures.
   void SolveMany(T* b, int nrhs, int ldb) const;
 
   // The raw RFP array (n(n+1)/2 scalars), for storage and tests.
@@ -87,6 +89,8 @@ class RfpCholesky {
 
  private:
   void InitLayout();
+  // The L L^T solve of SolveMany on the three pieces, for any nrhs.
+  void SolvePieces(T* b, int nrhs, int ldb) const;
 
   int n_ = 0;
   int n1_ = 0;  // order of T1

@@ -182,6 +182,7 @@ void SceneManager::RunJob(Job job) {
     ++stats_.running_jobs;
   }
   std::shared_ptr<ServedScene> served;
+  bool counted = false;
   Status status = job.cancel->cancelled() ? CancelledError("cancelled before it started")
                                           : RunPipeline(job, &served);
   if (status.ok()) {
@@ -196,7 +197,9 @@ void SceneManager::RunJob(Job job) {
     }
     std::size_t bytes = 0;
     for (int k = 0; k < served->system->report().num_factors; ++k) bytes += served->system->factor_bytes(k);
-    Update(job.id, [&](Entry& e) {
+    // Counters change in the same critical section as the state, so whoever
+    // sees READY also sees the factorization counted.
+    counted = Update(job.id, [&](Entry& e) {
       e.state = v1::READY;
       e.progress = 1;
       e.served = served;
@@ -205,6 +208,9 @@ void SceneManager::RunJob(Job job) {
       e.groups = served->group_names;
       e.last_used = ++lru_tick_;
       e.timings.set_total_s(Seconds(Clock::now() - e.enqueued));
+      --stats_.running_jobs;
+      ++stats_.factorizations;
+      EvictLocked(job.id);
     }, true);
     const engine::AssemblyReport& r = served->system->report();
     const StatusOr<v1::SceneStatus> now = Get(job.id);
@@ -213,20 +219,18 @@ void SceneManager::RunJob(Job job) {
                 job.id.c_str(), served->num_patches(), t.form_factors_s(), t.factoring_s(),
                 r.ToString().c_str());
   } else {
-    Update(job.id, [&](Entry& e) {
+    counted = Update(job.id, [&](Entry& e) {
       e.state = v1::FAILED;
       e.failure = status.ToString();
       e.cancel.reset();
+      --stats_.running_jobs;
+      if (status.code() != StatusCode::kCancelled) ++stats_.factorizations_failed;
     }, true);
     RELIGHT_LOG("scene %s: FAILED: %s", job.id.c_str(), status.ToString().c_str());
   }
-  std::lock_guard<std::mutex> lock(mu_);
-  --stats_.running_jobs;
-  if (status.ok()) {
-    ++stats_.factorizations;
-    EvictLocked(job.id);
-  } else if (status.code() != StatusCode::kCancelled) {
-    ++stats_.factorizations_failed;
+  if (!counted) {  // the scene was deleted meanwhile
+    std::lock_guard<std::mutex> lock(mu_);
+    --stats_.running_jobs;
   }
 }
 
@@ -499,24 +503,25 @@ void SceneManager::Unsubscribe(uint64_t token) {
   token_scene_.erase(it);
 }
 
-void SceneManager::Update(const std::string& id, const std::function<void(Entry&)>& change,
+bool SceneManager::Update(const std::string& id, const std::function<void(Entry&)>& change,
                           bool force_notify) {
   std::vector<Watcher> notify;
   v1::SceneStatus status;
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = entries_.find(id);
-    if (it == entries_.end()) return;  // deleted meanwhile
+    if (it == entries_.end()) return false;  // deleted meanwhile
     Entry& e = it->second;
     change(e);
     const Clock::time_point now = Clock::now();
-    if (!force_notify && now - e.last_notified < kNotifyEvery) return;
+    if (!force_notify && now - e.last_notified < kNotifyEvery) return true;
     e.last_notified = now;
-    if (e.watchers.empty()) return;
+    if (e.watchers.empty()) return true;
     status = ToStatus(e);
     for (const auto& [token, fn] : e.watchers) notify.push_back(fn);
   }
   for (const Watcher& fn : notify) fn(status);
+  return true;
 }
 
 v1::SceneStatus SceneManager::ToStatus(const Entry& e) {

@@ -145,8 +145,9 @@ class SceneManager {
   StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id);
   // Re-queues a READY-on-disk scene whose stored factor is unusable.
   Status RequeueFromStore(const std::string& id);
-  // Updates state/progress under the lock and notifies watchers outside it.
-  void Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify);
+  // Runs `change` on the entry under the lock and notifies watchers outside
+  // it. Returns false (and runs nothing) if the scene was deleted.
+  bool Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify);
   static v1::SceneStatus ToStatus(const Entry& e);
   // REQUIRES: mu_ held. Drops least-recently-used resident scenes (not `keep`).
   void EvictLocked(const std::string& keep);

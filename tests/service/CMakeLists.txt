@@ -34,3 +34,5 @@ add_test(NAME service_python_client
                  --proto-dir ${PROJECT_SOURCE_DIR}/proto
                  --grpc-python-plugin /usr/bin/grpc_python_plugin)
 set_tests_properties(service_python_client PROPERTIES TIMEOUT 120)
+
+relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)

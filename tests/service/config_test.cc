@@ -1,0 +1,80 @@
+#include "server/relightd/config.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "tests/service/service_fixture.h"
+
+namespace relight::relightd {
+namespace {
+
+using testing::TempDir;
+
+TEST(ConfigTest, DefaultsAreLoopbackAndLocalDatabase) {
+  service::ServerOptions o;
+  std::string help;
+  ASSERT_TRUE(ParseConfig({}, &o, &help).ok());
+  EXPECT_TRUE(help.empty());
+  EXPECT_EQ(o.listen_address, "127.0.0.1:50051");
+  EXPECT_EQ(o.db_path, "./relight.db");
+  EXPECT_TRUE(o.token.empty());
+}
+
+TEST(ConfigTest, FlagsOverrideTheConfigFile) {
+  TempDir dir;
+  {
+    std::ofstream f(dir.File("relightd.conf"));
+    f << "# comment\nlisten = 127.0.0.1:6000\ndb = /tmp/a.db  # trailing comment\n"
+         "max-batch = 8\nbatch-window-us = 250\nmemory-budget-mb = 16\n";
+    std::ofstream t(dir.File("token"));
+    t << "abc123\n";
+  }
+  service::ServerOptions o;
+  std::string help;
+  const Status s = ParseConfig({"--config=" + dir.File("relightd.conf"), "--db", "/tmp/b.db",
+                                "--token-file=" + dir.File("token"), "--allow-insecure-remote"},
+                               &o, &help);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(o.listen_address, "127.0.0.1:6000");
+  EXPECT_EQ(o.db_path, "/tmp/b.db");
+  EXPECT_EQ(o.batching.max_batch, 8);
+  EXPECT_EQ(o.batching.window.count(), 250);
+  EXPECT_EQ(o.scenes.memory_budget_bytes, uint64_t{16} << 20);
+  EXPECT_EQ(o.token, "abc123");  // trailing newline stripped
+  EXPECT_TRUE(o.allow_insecure_remote);
+}
+
+TEST(ConfigTest, ErrorsNameTheFlagOrTheLine) {
+  service::ServerOptions o;
+  std::string help;
+  Status s = ParseConfig({"--max-batch=zero"}, &o, &help);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("--max-batch=zero"), std::string::npos) << s.message();
+  s = ParseConfig({"--no-such-flag=1"}, &o, &help);
+  EXPECT_NE(s.message().find("unknown option --no-such-flag"), std::string::npos) << s.message();
+  s = ParseConfig({"--token-file=/nonexistent/token"}, &o, &help);
+  EXPECT_NE(s.message().find("cannot read token file"), std::string::npos) << s.message();
+  TempDir dir;
+  {
+    std::ofstream f(dir.File("bad.conf"));
+    f << "listen = 127.0.0.1:1\n\nthreads = -3\n";
+  }
+  s = ParseConfig({"--config=" + dir.File("bad.conf")}, &o, &help);
+  EXPECT_NE(s.message().find("bad.conf:3"), std::string::npos) << s.message();
+  s = ParseConfig({"--db"}, &o, &help);
+  EXPECT_NE(s.message().find("--db needs a value"), std::string::npos) << s.message();
+}
+
+TEST(ConfigTest, HelpListsEveryKey) {
+  service::ServerOptions o;
+  std::string help;
+  ASSERT_TRUE(ParseConfig({"--help"}, &o, &help).ok());
+  for (const char* key : {"--listen", "--db", "--token-file", "--tls-cert", "--max-batch",
+                          "--memory-budget-mb", "--cache-budget-mb", "--allow-insecure-remote"}) {
+    EXPECT_NE(help.find(key), std::string::npos) << key;
+  }
+}
+
+}  // namespace
+}  // namespace relight::relightd
