@@ -46,6 +46,7 @@ struct Flags {
   int patches = 8000;
   double seconds = 10;
   int streams = 8;
+  int batch_window_us = -1;  // --spawn: the server's batching window (-1: default)
   std::string json_path;
 };
 
@@ -53,7 +54,8 @@ struct Flags {
   std::fprintf(stderr,
                "relight-load: %s\n"
                "usage: relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]\n"
-               "                    [--seconds S] [--streams K] [--quick] [--json FILE]\n",
+               "                    [--seconds S] [--streams K] [--quick] [--json FILE]\n"
+               "                    [--batch-window-us US]   (with --spawn)\n",
                why.c_str());
   std::exit(2);
 }
@@ -73,6 +75,7 @@ Flags ParseFlags(int argc, char** argv) {
     else if (a == "--seconds") f.seconds = std::atof(value().c_str());
     else if (a == "--streams") f.streams = std::atoi(value().c_str());
     else if (a == "--json") f.json_path = value();
+    else if (a == "--batch-window-us") f.batch_window_us = std::atoi(value().c_str());
     else if (a == "--quick") {
       f.patches = 2000;
       f.seconds = 2;
@@ -208,6 +211,7 @@ int Main(int argc, char** argv) {
     o.listen_address = "127.0.0.1:0";
     o.db_path = (tmp / "relight.db").string();
     o.token = token;
+    if (flags.batch_window_us >= 0) o.batching.window = std::chrono::microseconds(flags.batch_window_us);
     SetLogEnabled(false);
     auto s = service::RelightServer::Create(o);
     if (!s.ok()) {
