@@ -68,6 +68,14 @@ Status RelightService::Authorize(const grpc::CallbackServerContext* ctx) const {
   return OkStatus();
 }
 
+bool RelightService::RejectUnauthorized(grpc::CallbackServerContext* ctx,
+                                        grpc::ServerUnaryReactor* reactor) const {
+  Status s = Authorize(ctx);
+  if (s.ok()) return false;
+  reactor->Finish(ToGrpcStatus(s));
+  return true;
+}
+
 // ------------------------------------------------------------ UploadScene --
 
 class RelightService::UploadReactor : public grpc::ServerReadReactor<v1::UploadSceneRequest> {
@@ -142,10 +150,7 @@ grpc::ServerUnaryReactor* RelightService::GetScene(grpc::CallbackServerContext* 
                                                    const v1::GetSceneRequest* request,
                                                    v1::SceneStatus* response) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-  if (Status s = Authorize(ctx); !s.ok()) {
-    reactor->Finish(ToGrpcStatus(s));
-    return reactor;
-  }
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
   StatusOr<v1::SceneStatus> st = manager_->Get(request->scene_id());
   if (st.ok()) *response = std::move(*st);
   reactor->Finish(ToGrpcStatus(st.status()));
@@ -156,10 +161,7 @@ grpc::ServerUnaryReactor* RelightService::ListScenes(grpc::CallbackServerContext
                                                      const v1::ListScenesRequest*,
                                                      v1::ListScenesResponse* response) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-  if (Status s = Authorize(ctx); !s.ok()) {
-    reactor->Finish(ToGrpcStatus(s));
-    return reactor;
-  }
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
   for (v1::SceneStatus& s : manager_->List()) *response->add_scenes() = std::move(s);
   reactor->Finish(grpc::Status::OK);
   return reactor;
@@ -169,10 +171,7 @@ grpc::ServerUnaryReactor* RelightService::DeleteScene(grpc::CallbackServerContex
                                                       const v1::DeleteSceneRequest* request,
                                                       v1::DeleteSceneResponse* response) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-  if (Status s = Authorize(ctx); !s.ok()) {
-    reactor->Finish(ToGrpcStatus(s));
-    return reactor;
-  }
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
   const std::string id = request->scene_id();
   boost::asio::post(control_, [this, id, reactor, response] {
     StatusOr<bool> existed = manager_->Delete(id);
@@ -186,10 +185,7 @@ grpc::ServerUnaryReactor* RelightService::GetServerStats(grpc::CallbackServerCon
                                                          const v1::GetServerStatsRequest*,
                                                          v1::ServerStats* r) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-  if (Status s = Authorize(ctx); !s.ok()) {
-    reactor->Finish(ToGrpcStatus(s));
-    return reactor;
-  }
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
   const SceneManager::Stats m = manager_->stats();
   const SolveBatcher::Stats b = batcher_->stats();
   r->set_uploads(m.uploads);
@@ -570,10 +566,7 @@ grpc::ServerUnaryReactor* RelightService::Solve(grpc::CallbackServerContext* ctx
                                                 const v1::RelightRequest* request,
                                                 v1::RelightResponse* response) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-  if (Status s = Authorize(ctx); !s.ok()) {
-    reactor->Finish(ToGrpcStatus(s));
-    return reactor;
-  }
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
   HandleRelight(*request, SteadyDeadline(ctx), [reactor, response](v1::RelightResponse r) {
     if (r.has_error() && r.error().code() != 0) {
       reactor->Finish(grpc::Status(static_cast<grpc::StatusCode>(r.error().code()), r.error().message()));

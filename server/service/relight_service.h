@@ -80,6 +80,9 @@ class RelightService final : public v1::Relight::CallbackService {
 
   // OK when ctx carries the configured bearer token (or none is configured).
   Status Authorize(const grpc::CallbackServerContext* ctx) const;
+  // For unary RPCs: finishes `reactor` with UNAUTHENTICATED and returns true
+  // when Authorize fails.
+  bool RejectUnauthorized(grpc::CallbackServerContext* ctx, grpc::ServerUnaryReactor* reactor) const;
 
   // Answers one relight request; `done` is called exactly once, from any
   // thread, with the response (error inside it when the request failed).

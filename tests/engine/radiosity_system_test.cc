@@ -5,12 +5,14 @@
 #include <Eigen/Dense>
 #include <cmath>
 
+#include "tests/support/compare.h"
 #include "tests/support/synthetic_system.h"
 
 namespace relight::engine {
 namespace {
 
 using testing::MakeSyntheticSystem;
+using testing::RelativeError;
 using testing::RandomEmission;
 using testing::SyntheticOptions;
 using testing::SyntheticSystem;
@@ -35,16 +37,6 @@ std::vector<double> DenseLuSolve(const RadiosityInput& in, const std::vector<flo
   return b;
 }
 
-template <typename A, typename B>
-double RelativeError(const std::vector<A>& got, const std::vector<B>& want) {
-  double d2 = 0, w2 = 0;
-  for (std::size_t i = 0; i < want.size(); ++i) {
-    const double d = double(got[i]) - double(want[i]);
-    d2 += d * d;
-    w2 += double(want[i]) * double(want[i]);
-  }
-  return w2 > 0 ? std::sqrt(d2 / w2) : std::sqrt(d2);
-}
 
 // Random physically valid systems: rho in [0, 0.99), F >= 0, row sums <= 1
 // (open by up to 50%, never over, so assembly must not rescale anything).

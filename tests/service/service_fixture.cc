@@ -136,17 +136,6 @@ std::vector<float> DirectSolver::EmissionOf(const v1::RelightRequest& request) c
   return e;
 }
 
-double RelativeError(const std::vector<float>& got, const std::vector<float>& want) {
-  if (got.size() != want.size()) return INFINITY;
-  double d2 = 0, w2 = 0;
-  for (std::size_t i = 0; i < want.size(); ++i) {
-    const double d = double(got[i]) - double(want[i]);
-    d2 += d * d;
-    w2 += double(want[i]) * double(want[i]);
-  }
-  return w2 > 0 ? std::sqrt(d2 / w2) : std::sqrt(d2);
-}
-
 ServerFixture::ServerFixture(Transport transport, service::ServerOptions options)
     : transport_(transport), options_(std::move(options)) {
   SetLogEnabled(false);

@@ -13,6 +13,7 @@
 #include "server/engine/radiosity_system.h"
 #include "server/service/server.h"
 #include "server/service/served_scene.h"
+#include "tests/support/compare.h"
 
 namespace relight::testing {
 
@@ -47,8 +48,6 @@ class DirectSolver {
  private:
   service::ServedScene served_;
 };
-
-double RelativeError(const std::vector<float>& got, const std::vector<float>& want);
 
 enum class Transport { kInProcess, kTcp };
 

@@ -20,6 +20,10 @@
 namespace relight::testing {
 namespace {
 
+std::string TransportName(const ::testing::TestParamInfo<Transport>& p) {
+  return p.param == Transport::kInProcess ? "InProcess" : "Tcp";
+}
+
 class ServiceTest : public ::testing::TestWithParam<Transport> {
  protected:
   ServiceTest() : fx_(GetParam()) {}
@@ -346,9 +350,7 @@ TEST_P(ServiceTest, BadUploadsAreRejectedAndNothingIsStored) {
 
 INSTANTIATE_TEST_SUITE_P(Transports, ServiceTest,
                          ::testing::Values(Transport::kInProcess, Transport::kTcp),
-                         [](const ::testing::TestParamInfo<Transport>& p) {
-                           return p.param == Transport::kInProcess ? "InProcess" : "Tcp";
-                         });
+                         TransportName);
 
 // --- deadlines: a request whose deadline passes while it waits for its
 // batch leaves the batch and is never solved ---
@@ -375,9 +377,7 @@ TEST_P(DeadlineTest, ExpiredRequestLeavesTheBatch) {
 
 INSTANTIATE_TEST_SUITE_P(Transports, DeadlineTest,
                          ::testing::Values(Transport::kInProcess, Transport::kTcp),
-                         [](const ::testing::TestParamInfo<Transport>& p) {
-                           return p.param == Transport::kInProcess ? "InProcess" : "Tcp";
-                         });
+                         TransportName);
 
 // --- a corrupt stored factor is never served: the scene is recomputed from
 // its stored source, automatically, and then served correctly ---
@@ -479,9 +479,7 @@ TEST_P(AuthTest, TokenIsRequiredAndChecked) {
 
 INSTANTIATE_TEST_SUITE_P(Transports, AuthTest,
                          ::testing::Values(Transport::kInProcess, Transport::kTcp),
-                         [](const ::testing::TestParamInfo<Transport>& p) {
-                           return p.param == Transport::kInProcess ? "InProcess" : "Tcp";
-                         });
+                         TransportName);
 
 // --- TLS, with a self-signed certificate made by the test ---
 
