@@ -139,8 +139,9 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
     put_s = Since(t0);
     rows_s = std::chrono::duration<double>(timer.at - t0).count();
     for (int i = 0; i < o.small_scenes; ++i) {
-      Check((*store)->PutScene({"s" + std::to_string(i), "small scene", std::string(2000, 'x'),
-                                std::string(4000, 'y')}),
+      // append(), not "s" + ...: GCC 12 at -O3 warns (-Wrestrict) on that.
+      Check((*store)->PutScene({std::string("s").append(std::to_string(i)), "small scene",
+                                std::string(2000, 'x'), std::string(4000, 'y')}),
             "put small scene");
     }
   }  // close: checkpoints the WAL into the main file
