@@ -609,39 +609,47 @@ StatusOr<std::optional<SceneInfo>> ReadInfo(sqlite3* db, std::string_view key) {
 
 }  // namespace
 
-StatusOr<StoredScene> SqliteSceneStore::GetScene(std::string_view key_view) {
-  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
-  const std::string key(key_view);
+template <typename R, typename Fn>
+StatusOr<R> SqliteSceneStore::ReadPinned(const std::string& key, Fn&& read) {
   Pin(key);
-  StatusOr<StoredScene> result = [&]() -> StatusOr<StoredScene> {
+  StatusOr<R> result = [&]() -> StatusOr<R> {
     RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
     ReadLease lease(this, conn);
     RELIGHT_RETURN_IF_ERROR(lease.Begin());
-    sqlite3* db = conn->db();
-    RELIGHT_ASSIGN_OR_RETURN(const std::optional<SceneInfo> info, ReadInfo(db, key));
+    RELIGHT_ASSIGN_OR_RETURN(const std::optional<SceneInfo> info, ReadInfo(conn->db(), key));
     if (!info) return NotFoundError("scene " + key + " is not stored");
-    auto observer = [&](std::string_view role) -> internal::ChunkObserver {
-      if (options_.hooks == nullptr) return {};
-      return [this, &key, role](int64_t s) { options_.hooks->AfterChunkRead(key, role, s); };
-    };
-    StoredScene out;
-    out.info = *info;
-    RELIGHT_ASSIGN_OR_RETURN(out.scene_blob,
-                             internal::ReadStreamToString(db, key, internal::kSceneRole,
-                                                          observer(internal::kSceneRole)));
-    RELIGHT_ASSIGN_OR_RETURN(out.patch_blob,
-                             internal::ReadStreamToString(db, key, internal::kPatchesRole,
-                                                          observer(internal::kPatchesRole)));
-    if (static_cast<int64_t>(out.scene_blob.size()) != info->scene_bytes ||
-        static_cast<int64_t>(out.patch_blob.size()) != info->patch_bytes) {
-      return DataLossError("scene " + key + ": blob sizes disagree with the scene row");
-    }
-    return out;
+    return read(*conn, *info);
   }();
   Unpin(key);
-  if (result.ok()) {
-    RecordTouch(key);
-  } else if (result.status().code() == StatusCode::kDataLoss) {
+  if (result.ok()) RecordTouch(key);
+  return result;
+}
+
+StatusOr<StoredScene> SqliteSceneStore::GetScene(std::string_view key_view) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
+  const std::string key(key_view);
+  StatusOr<StoredScene> result =
+      ReadPinned<StoredScene>(key, [&](Conn& conn, const SceneInfo& info) -> StatusOr<StoredScene> {
+        sqlite3* db = conn.db();
+        auto observer = [&](std::string_view role) -> internal::ChunkObserver {
+          if (options_.hooks == nullptr) return {};
+          return [this, &key, role](int64_t s) { options_.hooks->AfterChunkRead(key, role, s); };
+        };
+        StoredScene out;
+        out.info = info;
+        RELIGHT_ASSIGN_OR_RETURN(out.scene_blob,
+                                 internal::ReadStreamToString(db, key, internal::kSceneRole,
+                                                              observer(internal::kSceneRole)));
+        RELIGHT_ASSIGN_OR_RETURN(out.patch_blob,
+                                 internal::ReadStreamToString(db, key, internal::kPatchesRole,
+                                                              observer(internal::kPatchesRole)));
+        if (static_cast<int64_t>(out.scene_blob.size()) != info.scene_bytes ||
+            static_cast<int64_t>(out.patch_blob.size()) != info.patch_bytes) {
+          return DataLossError("scene " + key + ": blob sizes disagree with the scene row");
+        }
+        return out;
+      });
+  if (!result.ok() && result.status().code() == StatusCode::kDataLoss) {
     Quarantine(key, /*factor_only=*/false, result.status());
     return result.status().WithContext("scene " + key + " (dropped; upload it again)");
   }
@@ -724,26 +732,17 @@ StatusOr<StoredFactor> SqliteSceneStore::ReadFactor(Conn& conn, const std::strin
 StatusOr<StoredFactor> SqliteSceneStore::GetFactor(std::string_view key_view) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
   const std::string key(key_view);
-  Pin(key);
-  StatusOr<StoredFactor> result = [&]() -> StatusOr<StoredFactor> {
-    RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
-    ReadLease lease(this, conn);
-    RELIGHT_RETURN_IF_ERROR(lease.Begin());
-    sqlite3* db = conn->db();
-    RELIGHT_ASSIGN_OR_RETURN(const std::optional<SceneInfo> info, ReadInfo(db, key));
-    if (!info) return NotFoundError("scene " + key + " is not stored");
-    if (!info->has_factor) return NotFoundError("scene " + key + " has no stored factor");
-    RELIGHT_ASSIGN_OR_RETURN(const std::string meta,
-                             internal::ReadStreamToString(db, key, internal::kMetaRole, {}));
-    return info->scalar == engine::Scalar::kFloat
-               ? ReadFactor<float>(*conn, key, meta, info->num_patches)
-               : ReadFactor<double>(*conn, key, meta, info->num_patches);
-  }();
-  Unpin(key);
-  if (result.ok()) {
-    RecordTouch(key);
-    return result;
-  }
+  StatusOr<StoredFactor> result = ReadPinned<StoredFactor>(
+      key, [&](Conn& conn, const SceneInfo& info) -> StatusOr<StoredFactor> {
+        if (!info.has_factor) return NotFoundError("scene " + key + " has no stored factor");
+        RELIGHT_ASSIGN_OR_RETURN(
+            const std::string meta,
+            internal::ReadStreamToString(conn.db(), key, internal::kMetaRole, {}));
+        return info.scalar == engine::Scalar::kFloat
+                   ? ReadFactor<float>(conn, key, meta, info.num_patches)
+                   : ReadFactor<double>(conn, key, meta, info.num_patches);
+      });
+  if (result.ok()) return result;
   const StatusCode code = result.status().code();
   if (code == StatusCode::kDataLoss) {
     Quarantine(key, /*factor_only=*/true, result.status());

@@ -147,6 +147,12 @@ class SqliteSceneStore final : public SceneStore {
   template <typename T>
   StatusOr<StoredFactor> ReadFactor(Conn& conn, const std::string& key, const std::string& meta,
                                     int num_patches);
+  // The shared frame of GetScene and GetFactor: pins `key` (eviction skips
+  // it), opens a read transaction on a pooled connection, checks the scene
+  // row exists (NOT_FOUND otherwise), runs read(conn, info), unpins, and
+  // records the use when the read succeeded.
+  template <typename R, typename Fn>
+  StatusOr<R> ReadPinned(const std::string& key, Fn&& read);
 
   // Constant after construction.
   const std::string path_;
