@@ -1,6 +1,19 @@
 # relight_client: the C++ client library (no engine dependency: thin clients
-# link only gRPC and the generated API).
-add_library(relight_client client.cc)
+# link only gRPC and the generated API). scene_import.cc: OBJ + MTL import
+# through tinyobjloader (the double-precision build, linked privately: its
+# header and TINYOBJLOADER_USE_DOUBLE stay out of our public headers).
+find_package(tinyobjloader CONFIG REQUIRED)
+add_library(relight_client client.cc scene_import.cc)
 target_include_directories(relight_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_client PUBLIC relight_proto relight_common gRPC::grpc++
-                      PRIVATE relight_warnings)
+                      PRIVATE tinyobjloader::tinyobjloader_double relight_warnings)
+
+# relight_render: client-side pictures of relit patches (Embree primary rays
+# through the engine's EmbreeScene, PNG through libpng). Tools that draw
+# results link it; the thin client library above does not.
+find_package(PNG REQUIRED)
+add_library(relight_render render.cc)
+target_include_directories(relight_render PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(relight_render PUBLIC relight_client PRIVATE relight_engine PNG::PNG relight_warnings)
+
+add_subdirectory(cli)

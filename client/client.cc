@@ -142,6 +142,64 @@ StatusOr<std::vector<v1::PatchChunk>> Client::GetPatches(const std::string& id) 
   return chunks;
 }
 
+StatusOr<Patches> Client::FetchPatches(const std::string& id) {
+  RELIGHT_ASSIGN_OR_RETURN(std::vector<v1::PatchChunk> chunks, GetPatches(id));
+  return AssemblePatches(chunks);
+}
+
+StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks) {
+  Patches p;
+  if (chunks.empty()) return DataLossError("GetPatches sent no chunk");
+  const uint32_t total = chunks[0].total_patches();
+  p.num_patches = static_cast<int>(total);
+  const v1::PatchChunk& first = chunks[0];
+  p.vertex_positions.assign(first.vertex_positions().begin(), first.vertex_positions().end());
+  p.patch_vertices.assign(first.patch_vertices().begin(), first.patch_vertices().end());
+  p.surface_names.assign(first.surface_names().begin(), first.surface_names().end());
+  uint32_t next = 0;
+  for (std::size_t k = 0; k < chunks.size(); ++k) {
+    const v1::PatchChunk& c = chunks[k];
+    const std::string where = "patch chunk " + std::to_string(k) + ": ";
+    if (c.first_patch() != next || c.total_patches() != total) {
+      return DataLossError(where + "first_patch " + std::to_string(c.first_patch()) + ", expected " +
+                           std::to_string(next));
+    }
+    const int count = static_cast<int>(c.count());
+    if (c.corners_size() != 12 * count || c.normals_size() != 3 * count ||
+        c.centroids_size() != 3 * count || c.areas_m2_size() != count || c.surface_ids_size() != count) {
+      return DataLossError(where + "arrays do not match its count " + std::to_string(count));
+    }
+    p.corners.insert(p.corners.end(), c.corners().begin(), c.corners().end());
+    p.normals.insert(p.normals.end(), c.normals().begin(), c.normals().end());
+    p.centroids.insert(p.centroids.end(), c.centroids().begin(), c.centroids().end());
+    p.areas_m2.insert(p.areas_m2.end(), c.areas_m2().begin(), c.areas_m2().end());
+    p.surface_ids.insert(p.surface_ids.end(), c.surface_ids().begin(), c.surface_ids().end());
+    next += c.count();
+  }
+  if (next != total) {
+    return DataLossError("patch chunks carry " + std::to_string(next) + " of " + std::to_string(total) +
+                         " patches");
+  }
+  if (p.patch_vertices.size() != 4 * static_cast<std::size_t>(total) || p.vertex_positions.size() % 3 != 0) {
+    return DataLossError("vertex map has " + std::to_string(p.patch_vertices.size()) +
+                         " patch corners for " + std::to_string(total) + " patches");
+  }
+  const auto nv = static_cast<uint32_t>(p.num_vertices());
+  for (std::size_t i = 0; i < p.patch_vertices.size(); ++i) {
+    if (p.patch_vertices[i] >= nv) {
+      return DataLossError("patch " + std::to_string(i / 4) + " corner " + std::to_string(i % 4) +
+                           " is vertex " + std::to_string(p.patch_vertices[i]) + " of " + std::to_string(nv));
+    }
+  }
+  for (std::size_t i = 0; i < p.surface_ids.size(); ++i) {
+    if (p.surface_ids[i] >= p.surface_names.size()) {
+      return DataLossError("patch " + std::to_string(i) + " has surface id " +
+                           std::to_string(p.surface_ids[i]) + " of " + std::to_string(p.surface_names.size()));
+    }
+  }
+  return p;
+}
+
 StatusOr<v1::RelightResponse> Client::Solve(const v1::RelightRequest& request,
                                             std::chrono::milliseconds timeout) {
   grpc::ClientContext ctx;

@@ -46,6 +46,34 @@ struct UploadOptions {
   std::size_t chunk_bytes = 1 << 20;  // payload per SceneChunk
 };
 
+// The meshed patches of a READY scene, assembled from GetPatches' chunks
+// (see PatchChunk in relight.proto for the layout of each array).
+struct Patches {
+  int num_patches = 0;
+  std::vector<float> corners;               // 12 per patch (4 x xyz; a triangle repeats its 3rd)
+  std::vector<float> normals;               // 3 per patch, unit length
+  std::vector<float> centroids;             // 3 per patch
+  std::vector<float> areas_m2;              // 1 per patch
+  std::vector<uint32_t> surface_ids;        // 1 per patch, index into surface_names
+  std::vector<std::string> surface_names;   // by surface id
+  std::vector<float> vertex_positions;      // xyz per vertex of the vertex map
+  std::vector<uint32_t> patch_vertices;     // 4 per patch (a triangle repeats its 3rd)
+
+  int num_vertices() const { return static_cast<int>(vertex_positions.size() / 3); }
+  bool is_triangle(int p) const {
+    const auto i = static_cast<std::size_t>(p) * 4;
+    return patch_vertices[i + 2] == patch_vertices[i + 3];
+  }
+  const std::string& surface_name(int p) const {
+    return surface_names[surface_ids[static_cast<std::size_t>(p)]];
+  }
+};
+
+// Checks the arrays against each other and against the chunks' counts:
+// DATA_LOSS naming the first inconsistency (a server bug or a damaged
+// stream), so a client never draws garbage.
+StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks);
+
 class RelightStream;
 
 class Client {
@@ -63,6 +91,8 @@ class Client {
   StatusOr<std::vector<v1::SceneStatus>> ListScenes();
   StatusOr<bool> DeleteScene(const std::string& scene_id);
   StatusOr<std::vector<v1::PatchChunk>> GetPatches(const std::string& scene_id);
+  // GetPatches, then AssemblePatches.
+  StatusOr<Patches> FetchPatches(const std::string& scene_id);
   // Unary relight; the server's error comes back as the Status.
   StatusOr<v1::RelightResponse> Solve(const v1::RelightRequest& request,
                                       std::chrono::milliseconds timeout = std::chrono::milliseconds(0));

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Installs dependencies, builds relight in release mode and runs its main job
 # on the embedded default: relightd on loopback (127.0.0.1:50051) with the
-# SQLite cache ./relight.db, driven by the C++ load client: it uploads the
-# built-in Cornell box (2000 patches), shows the factorization progress, then
-# relights it over streams (dense emission, 8 concurrent streams, emitter
-# groups) and prints throughput and latency; finally it stops the server with
-# SIGTERM (graceful shutdown). A second run is a cache hit.
-# Extra arguments go to relight-load (e.g. --patches 8000 --seconds 10).
+# SQLite cache ./relight.db, then `relight demo`: it uploads the built-in
+# Cornell box, shows the factorization progress, relights it (full light,
+# dimmed, warm, cool) and writes the pictures to ./relight-demo/*.png;
+# finally the server is stopped with SIGTERM (graceful shutdown). A second
+# run is a cache hit.
+# Extra arguments go to `relight demo` (e.g. --patches 8000 --width 1024).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
@@ -21,8 +21,8 @@ for _ in $(seq 1 100); do
   if (exec 3<>"/dev/tcp/127.0.0.1/${port}") 2>/dev/null; then break; fi
   sleep 0.1
 done
-./build/tests/bench/relight-load --server "127.0.0.1:${port}" --quick "$@"
+./build/client/cli/relight --server "127.0.0.1:${port}" demo --out-dir ./relight-demo "$@"
 kill -TERM "$server"
 wait "$server"
 trap - EXIT
-echo "run-demo: relightd stopped cleanly; cache kept in ./relight.db"
+echo "run-demo: images in ./relight-demo/; relightd stopped cleanly; cache kept in ./relight.db"

@@ -149,7 +149,7 @@ StatusOr<EmissionPlan> PlanEmission(const ServedScene& s, const v1::RelightReque
       std::vector<const engine::Rgb*> surface_override(s.surfaces.size(), nullptr);
       for (const auto& [name, rgb] : overrides) {
         auto it = std::find_if(s.surfaces.begin(), s.surfaces.end(),
-                               [&](const engine::Surface& x) { return x.name == name; });
+                               [&want = name](const engine::Surface& x) { return x.name == want; });
         if (it == s.surfaces.end()) return NotFoundError("surface \"" + name + "\" is not in scene " + s.id);
         surface_override[static_cast<std::size_t>(it - s.surfaces.begin())] = &rgb;
       }
@@ -169,10 +169,26 @@ StatusOr<EmissionPlan> PlanEmission(const ServedScene& s, const v1::RelightReque
       }
       return plan;
     }
+    case v1::RelightRequest::kOwn: {
+      // Every group at scale 1 is the scene's own emission exactly when no
+      // surface emits outside a group; then the group responses answer it.
+      bool all_grouped = !s.group_names.empty();
+      for (std::size_t i = 0; i < s.surfaces.size(); ++i) {
+        const engine::Rgb& e = s.surfaces[i].emission_w_m2;
+        if (s.surface_group[i] < 0 && (e[0] > 0 || e[1] > 0 || e[2] > 0)) all_grouped = false;
+      }
+      if (all_grouped && s.group_responses.size() == s.group_names.size()) {
+        plan.group_fast_path = true;
+        plan.group_scales.assign(s.group_names.size(), engine::Rgb{1, 1, 1});
+      } else {
+        plan.dense = s.own_emission;
+      }
+      return plan;
+    }
     case v1::RelightRequest::EMISSION_NOT_SET: break;
   }
   return InvalidArgumentError("request " + std::to_string(req.request_id()) +
-                              " has no emission (dense, sparse or groups)");
+                              " has no emission (dense, sparse, groups or own)");
 }
 
 std::vector<float> CombineGroupResponses(const ServedScene& s, const EmissionPlan& plan) {

@@ -5,4 +5,4 @@ target_link_libraries(relight-bench PRIVATE relight_testing relight_engine PkgCo
 
 # The serving benchmark: a C++ client over loopback against relightd.
 add_executable(relight-load relight_load.cc)
-target_link_libraries(relight-load PRIVATE relight_client relight_service relight_warnings)
+target_link_libraries(relight-load PRIVATE relight_client relight_cli_core relight_service relight_warnings)

@@ -30,7 +30,7 @@
 
 #include "client/client.h"
 #include "server/common/log.h"
-#include "server/engine/scene_file.h"
+#include "client/cli/scene_source.h"
 #include "server/service/server.h"
 #include "tests/bench/json_writer.h"
 
@@ -87,49 +87,22 @@ Flags ParseFlags(int argc, char** argv) {
   return f;
 }
 
-v1::Surface WireSurface(const engine::Surface& s, const engine::Rgb& emission, const std::string& group) {
-  v1::Surface w;
-  w.set_name(s.name);
-  w.mutable_reflectance()->set_r(s.reflectance[0]);
-  w.mutable_reflectance()->set_g(s.reflectance[1]);
-  w.mutable_reflectance()->set_b(s.reflectance[2]);
-  w.mutable_emission()->set_r(emission[0]);
-  w.mutable_emission()->set_g(emission[1]);
-  w.mutable_emission()->set_b(emission[2]);
-  w.set_emitter_group(group);
-  return w;
-}
-
 // The Cornell box with the walls and floor in their own (faint) groups.
 client::SceneData CornellWithGroups() {
-  StatusOr<engine::Scene> scene = engine::LoadCornellBox();
+  StatusOr<client::SceneData> scene = cli::BuiltinCornellBox();
   if (!scene.ok()) {
     std::fprintf(stderr, "relight-load: %s\n", scene.status().ToString().c_str());
     std::exit(1);
   }
-  client::SceneData d;
-  for (const engine::Surface& s : scene->surfaces) {
-    if (!s.emitter_group.empty()) {
-      d.surfaces.push_back(WireSurface(s, s.emission_w_m2, s.emitter_group));
-    } else if (s.name == "red_wall" || s.name == "green_wall" || s.name == "floor") {
-      d.surfaces.push_back(WireSurface(s, {0.2f, 0.2f, 0.2f}, s.name + "_glow"));
-    } else {
-      d.surfaces.push_back(WireSurface(s, s.emission_w_m2, ""));
+  for (v1::Surface& s : scene->surfaces) {
+    if (s.name() == "red_wall" || s.name() == "green_wall" || s.name() == "floor") {
+      s.mutable_emission()->set_r(0.2f);
+      s.mutable_emission()->set_g(0.2f);
+      s.mutable_emission()->set_b(0.2f);
+      s.set_emitter_group(s.name() + "_glow");
     }
   }
-  for (const engine::Vec3& v : scene->vertices_m) {
-    d.vertices.push_back(static_cast<float>(v.x));
-    d.vertices.push_back(static_cast<float>(v.y));
-    d.vertices.push_back(static_cast<float>(v.z));
-  }
-  for (const engine::Face& f : scene->faces) {
-    d.faces.push_back(static_cast<uint32_t>(f.surface));
-    for (int k = 0; k < 4; ++k) {
-      d.faces.push_back(k < f.num_vertices ? static_cast<uint32_t>(f.vertex[static_cast<std::size_t>(k)])
-                                           : client::SceneData::kTriangle);
-    }
-  }
-  return d;
+  return std::move(scene).value();
 }
 
 struct Phase {

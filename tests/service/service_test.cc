@@ -110,6 +110,42 @@ TEST_P(ServiceTest, UploadWatchAndStreamOfRelightsMatchTheEngine) {
   EXPECT_TRUE(stream->Close().ok());
 }
 
+// The scene's own emission, built here from the surfaces the test uploaded.
+std::vector<float> OwnEmission(const client::SceneData& scene, const DirectSolver& direct) {
+  std::vector<float> e;
+  for (const engine::Patch& p : direct.served().mesh.patches) {
+    const v1::Rgb& c = scene.surfaces[static_cast<std::size_t>(p.surface)].emission();
+    e.insert(e.end(), {c.r(), c.g(), c.b()});
+  }
+  return e;
+}
+
+TEST_P(ServiceTest, OwnEmissionIsTheUploadedEmission) {
+  // Every emitter grouped: answered from the group responses.
+  const std::string id = UploadReady();
+  const DirectSolver direct(BoxScene(), BoxUploadOptions());
+  v1::RelightRequest r;
+  r.set_scene_id(id);
+  r.mutable_own();
+  auto grouped = fx_.client().Solve(r);
+  ASSERT_TRUE(grouped.ok()) << grouped.status().ToString();
+  EXPECT_EQ(grouped->path(), v1::GROUP_RESPONSES);
+  EXPECT_LT(RelativeError(client::Radiosity(*grouped), direct.Solve(OwnEmission(BoxScene(), direct))), 1e-5);
+
+  // An ungrouped emitter: the full solve, still the uploaded emission.
+  client::SceneData loose = BoxScene();
+  loose.surfaces[3].set_emitter_group("");
+  auto up = fx_.client().Upload(loose, BoxUploadOptions());
+  ASSERT_TRUE(up.ok()) << up.status().ToString();
+  ASSERT_TRUE(fx_.client().WaitReady(up->scene_id()).ok());
+  r.set_scene_id(up->scene_id());
+  auto full = fx_.client().Solve(r);
+  ASSERT_TRUE(full.ok()) << full.status().ToString();
+  EXPECT_EQ(full->path(), v1::TRIANGULAR_SOLVE);
+  const DirectSolver loose_direct(loose, BoxUploadOptions());
+  EXPECT_LT(RelativeError(client::Radiosity(*full), loose_direct.Solve(OwnEmission(loose, loose_direct))), 1e-5);
+}
+
 TEST_P(ServiceTest, ReuploadIsACacheHit) {
   const std::string id = UploadReady();
   const auto before = fx_.client().GetServerStats();

@@ -1,0 +1,708 @@
+#include "client/cli/commands.h"
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <sstream>
+
+#include "client/cli/args.h"
+#include "client/cli/emission.h"
+#include "client/cli/progress.h"
+#include "client/cli/results.h"
+#include "client/cli/scene_source.h"
+#include "client/client.h"
+#include "client/render.h"
+
+namespace relight::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// ------------------------------------------------------------ options --
+
+const std::vector<FlagSpec>& GlobalFlags() {
+  static const std::vector<FlagSpec> kFlags = {
+      {"server", "ADDR", "relightd address (default 127.0.0.1:50051; env RELIGHT_SERVER)"},
+      {"token-file", "FILE", "file holding the bearer token (env RELIGHT_TOKEN_FILE)"},
+      {"tls", "", "connect with TLS (env RELIGHT_TLS=1)"},
+      {"tls-ca", "FILE", "PEM roots to trust for TLS, implies --tls (env RELIGHT_TLS_CA)"},
+      {"tls-server-name", "NAME", "expected TLS server name (env RELIGHT_TLS_SERVER_NAME)"},
+      {"help", "", "show this command's help", 'h'},
+  };
+  return kFlags;
+}
+
+const std::vector<FlagSpec>& EmissionFlags() {
+  static const std::vector<FlagSpec> kFlags = {
+      {"group", "NAME=SCALE|NAME=R,G,B", "scale an emitter group (others are off)", 0, true},
+      {"emission", "FILE.csv", "dense emission: lines patch,r,g,b in W/m^2 (others emit 0)"},
+  };
+  return kFlags;
+}
+
+std::string Env(const char* name) {
+  const char* v = std::getenv(name);
+  return v == nullptr ? "" : v;
+}
+
+// A failure and the exit code it maps to.
+struct Failure {
+  Status status;
+  int exit_code;
+};
+
+Failure LocalFailure(Status s) {
+  return {std::move(s), kExitLocalFile};
+}
+
+Failure ServerFailure(Status s) {
+  int code = kExitFailed;
+  switch (s.code()) {
+    case StatusCode::kNotFound: code = kExitNotFound; break;
+    case StatusCode::kUnavailable:
+    case StatusCode::kDeadlineExceeded: code = kExitUnreachable; break;
+    case StatusCode::kUnauthenticated:
+    case StatusCode::kPermissionDenied: code = kExitAuth; break;
+    default: break;
+  }
+  return {std::move(s), code};
+}
+
+struct Context {
+  Args args;
+  std::string server;
+  std::unique_ptr<client::Client> client;
+};
+
+StatusOr<std::string> ReadTokenFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return NotFoundError("cannot read token file " + path + ": " + std::strerror(errno));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string t = ss.str();
+  while (!t.empty() && std::isspace(static_cast<unsigned char>(t.back()))) t.pop_back();
+  std::size_t b = 0;
+  while (b < t.size() && std::isspace(static_cast<unsigned char>(t[b]))) ++b;
+  t.erase(0, b);
+  if (t.empty()) return InvalidArgumentError("token file " + path + " is empty");
+  return t;
+}
+
+StatusOr<std::string> ReadFile(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFoundError("cannot read " + what + " " + path + ": " + std::strerror(errno));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Connects as the global flags and environment say.
+std::optional<Failure> Connect(Context* ctx) {
+  client::ConnectOptions o;
+  o.address = ctx->args.Get("server", Env("RELIGHT_SERVER"));
+  if (o.address.empty()) o.address = "127.0.0.1:50051";
+  ctx->server = o.address;
+  const std::string token_file = ctx->args.Get("token-file", Env("RELIGHT_TOKEN_FILE"));
+  if (!token_file.empty()) {
+    StatusOr<std::string> token = ReadTokenFile(token_file);
+    if (!token.ok()) return LocalFailure(token.status());
+    o.token = *token;
+  }
+  const std::string ca = ctx->args.Get("tls-ca", Env("RELIGHT_TLS_CA"));
+  o.tls = ctx->args.Has("tls") || Env("RELIGHT_TLS") == "1" || !ca.empty();
+  if (!ca.empty()) {
+    StatusOr<std::string> pem = ReadFile(ca, "TLS roots");
+    if (!pem.ok()) return LocalFailure(pem.status());
+    o.root_cert_pem = *pem;
+  }
+  o.tls_server_name = ctx->args.Get("tls-server-name", Env("RELIGHT_TLS_SERVER_NAME"));
+  ctx->client = client::Client::Connect(o);
+  return std::nullopt;
+}
+
+int Report(const Context& ctx, const Failure& f) {
+  std::fprintf(stderr, "relight: %s\n", f.status.message().c_str());
+  switch (f.exit_code) {
+    case kExitUnreachable:
+      std::fprintf(stderr, "relight: is relightd running at %s? (set --server or RELIGHT_SERVER)\n",
+                   ctx.server.c_str());
+      break;
+    case kExitAuth:
+      std::fprintf(stderr, "relight: the server wants a valid token: --token-file FILE or RELIGHT_TOKEN_FILE\n");
+      break;
+    default: break;
+  }
+  return f.exit_code;
+}
+
+// ------------------------------------------------------------ helpers --
+
+// The scene, which must be READY to relight.
+StatusOr<v1::SceneStatus> ReadyScene(client::Client& c, const std::string& id) {
+  RELIGHT_ASSIGN_OR_RETURN(v1::SceneStatus st, c.GetScene(id));
+  if (st.state() == v1::FAILED) return FailedPreconditionError("scene " + id + " FAILED: " + st.failure());
+  if (st.state() != v1::READY) {
+    return FailedPreconditionError("scene " + id + " is " + StateText(st) + "; wait with `relight watch " +
+                                   id + "`");
+  }
+  return st;
+}
+
+// Watches the scene with a progress bar until READY or FAILED.
+std::optional<Failure> WatchWithProgress(client::Client& c, const std::string& id) {
+  ProgressBar bar(stderr);
+  StatusOr<v1::SceneStatus> st = c.WaitReady(id, [&](const v1::SceneStatus& s) { bar.Update(s); });
+  bar.Done();
+  if (!st.ok()) {
+    Failure f = ServerFailure(st.status());
+    if (st.status().code() == StatusCode::kFailedPrecondition) f.exit_code = kExitFailed;
+    return f;
+  }
+  std::fprintf(stderr, "READY: %u patches in %.1f s (form factors %.1f s, factoring %.1f s)\n",
+               st->num_patches(), st->timings().total_s(), st->timings().form_factors_s(),
+               st->timings().factoring_s());
+  return std::nullopt;
+}
+
+struct Relit {
+  v1::SceneStatus scene;
+  client::Patches patches;
+  std::vector<float> radiosity;
+  std::vector<float> vertex_radiosity;
+};
+
+// What to emit: --group flags, an --emission file, or neither (the scene's
+// own emission).
+struct EmissionChoice {
+  std::vector<std::string> groups;
+  std::string csv;
+};
+
+EmissionChoice EmissionFromFlags(const Args& args) { return {args.GetAll("group"), args.Get("emission")}; }
+
+// One relight of a READY scene. A bad --group is a usage error, a bad
+// --emission file a local one, the rest the server's.
+std::optional<Failure> RelightOnce(Context& ctx, const std::string& id, const EmissionChoice& emission,
+                                   bool per_vertex, Relit* r) {
+  StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
+  if (!scene.ok()) return ServerFailure(scene.status());
+  r->scene = std::move(*scene);
+  StatusOr<client::Patches> patches = ctx.client->FetchPatches(id);
+  if (!patches.ok()) return ServerFailure(patches.status());
+  r->patches = std::move(*patches);
+  v1::RelightRequest req;
+  req.set_scene_id(id);
+  req.set_encoding(v1::FLOAT_LE_BYTES);
+  req.set_per_vertex(per_vertex);
+  if (Status s = SetEmission(emission.groups, emission.csv, r->patches.num_patches, &req); !s.ok()) {
+    return Failure{s, emission.csv.empty() ? kExitUsage : kExitLocalFile};
+  }
+  const auto t0 = Clock::now();
+  StatusOr<v1::RelightResponse> resp = ctx.client->Solve(req, std::chrono::seconds(120));
+  if (!resp.ok()) return ServerFailure(resp.status());
+  std::fprintf(stderr, "relit %s (%d patches) in %.1f ms (server %.2f ms, %s)\n", id.c_str(),
+               r->patches.num_patches, MsSince(t0), resp->server_ms(), v1::SolvePath_Name(resp->path()).c_str());
+  r->radiosity = client::Radiosity(*resp);
+  r->vertex_radiosity.assign(resp->vertex_radiosity().begin(), resp->vertex_radiosity().end());
+  if (r->radiosity.size() != 3 * static_cast<std::size_t>(r->patches.num_patches)) {
+    return ServerFailure(DataLossError("the server sent " + std::to_string(r->radiosity.size()) +
+                                       " radiosity values for " + std::to_string(r->patches.num_patches) +
+                                       " patches"));
+  }
+  return std::nullopt;
+}
+
+StatusOr<client::Vec3f> ParseVec3(const std::string& text, const std::string& what) {
+  std::vector<float> v;
+  std::stringstream ss(text);
+  std::string part;
+  bool ok = true;
+  while (ok && std::getline(ss, part, ',')) {
+    char* end = nullptr;
+    v.push_back(std::strtof(part.c_str(), &end));
+    ok = !part.empty() && end == part.c_str() + part.size() && std::isfinite(v.back());
+  }
+  if (!ok || v.size() != 3) return InvalidArgumentError(what + " \"" + text + "\": expected X,Y,Z");
+  return client::Vec3f{v[0], v[1], v[2]};
+}
+
+bool LooksLikeCornellBox(const v1::SceneStatus& scene) {
+  std::string name = scene.name();
+  for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return name.find("cornell") != std::string::npos;
+}
+
+// The camera from --camera/--up or --view (cornell, front, top); by default
+// the Cornell box's published camera for a scene named like it, else front.
+StatusOr<client::Camera> CameraFromFlags(const Args& args, const Relit& r) {
+  if (args.Has("camera")) {
+    std::vector<std::string> parts;
+    std::stringstream ss(args.Get("camera"));
+    std::string p;
+    while (std::getline(ss, p, ',')) parts.push_back(p);
+    if (parts.size() != 6 && parts.size() != 7) {
+      return InvalidArgumentError("--camera " + args.Get("camera") + ": expected EX,EY,EZ,TX,TY,TZ[,FOV_DEG]");
+    }
+    client::Camera c;
+    RELIGHT_ASSIGN_OR_RETURN(c.eye, ParseVec3(parts[0] + "," + parts[1] + "," + parts[2], "--camera eye"));
+    RELIGHT_ASSIGN_OR_RETURN(c.target, ParseVec3(parts[3] + "," + parts[4] + "," + parts[5], "--camera target"));
+    if (parts.size() == 7) {
+      char* end = nullptr;
+      c.vertical_fov_deg = std::strtof(parts[6].c_str(), &end);
+      if (end != parts[6].c_str() + parts[6].size() || !(c.vertical_fov_deg > 0 && c.vertical_fov_deg < 179)) {
+        return InvalidArgumentError("--camera field of view " + parts[6] + ": expected degrees in (0, 179)");
+      }
+    }
+    if (args.Has("up")) {
+      RELIGHT_ASSIGN_OR_RETURN(c.up, ParseVec3(args.Get("up"), "--up"));
+    }
+    return c;
+  }
+  std::string view = args.Get("view", LooksLikeCornellBox(r.scene) ? "cornell" : "front");
+  if (view == "cornell") return client::CornellBoxCamera();
+  if (view == "front") return client::FramingCamera(r.patches);
+  if (view == "top") return client::FramingCamera(r.patches, {0, 1, 0}, {0, 0, 1});
+  return InvalidArgumentError("--view " + view + ": expected cornell, front or top");
+}
+
+StatusOr<client::RenderOptions> RenderOptionsFromFlags(const Args& args) {
+  client::RenderOptions o;
+  RELIGHT_ASSIGN_OR_RETURN(o.width, args.GetInt("width", 512, 1, 16384));
+  RELIGHT_ASSIGN_OR_RETURN(o.height, args.GetInt("height", o.width, 1, 16384));
+  RELIGHT_ASSIGN_OR_RETURN(o.samples_per_axis, args.GetInt("samples", 2, 1, 16));
+  o.smooth = !args.Has("flat");
+  return o;
+}
+
+// Renders and writes a PNG; returns the exposure used.
+StatusOr<float> RenderPng(const Relit& r, const client::Camera& camera, const client::RenderOptions& o,
+                          float exposure, const std::string& path) {
+  const auto t0 = Clock::now();
+  RELIGHT_ASSIGN_OR_RETURN(client::LinearImage img,
+                           client::Render(r.patches, r.radiosity, r.vertex_radiosity, camera, o));
+  if (exposure <= 0) exposure = client::AutoExposure(img);
+  RELIGHT_RETURN_IF_ERROR(client::WritePng(path, img.width, img.height, client::ToneMap(img, exposure)));
+  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.4g, %.0f ms)\n", path.c_str(), img.width, img.height,
+               static_cast<double>(exposure), MsSince(t0));
+  return exposure;
+}
+
+std::string FormatBytes(uint64_t b) {
+  char buf[32];
+  if (b >= (1ull << 30)) std::snprintf(buf, sizeof buf, "%.1f GiB", double(b) / double(1ull << 30));
+  else if (b >= (1ull << 20)) std::snprintf(buf, sizeof buf, "%.1f MiB", double(b) / double(1ull << 20));
+  else if (b >= 1024) std::snprintf(buf, sizeof buf, "%.1f KiB", double(b) / 1024);
+  else std::snprintf(buf, sizeof buf, "%llu B", static_cast<unsigned long long>(b));
+  return buf;
+}
+
+std::string FormatTime(int64_t unix_ms) {
+  if (unix_ms <= 0) return "-";
+  const std::time_t t = static_cast<std::time_t>(unix_ms / 1000);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%SZ", &tm);
+  return buf;
+}
+
+// ----------------------------------------------------------- commands --
+
+struct Command {
+  std::string name;
+  std::string summary;      // one line, for `relight help`
+  std::string synopsis;     // after "relight NAME"
+  std::string description;  // a paragraph
+  std::vector<FlagSpec> flags;
+  int min_positional = 0, max_positional = 0;
+  bool needs_server = true;
+  std::function<int(Context&)> run;
+};
+
+int Upload(Context& ctx) {
+  const std::string path = ctx.args.positional[0];
+  client::ObjImportOptions obj;
+  if (ctx.args.Has("units")) {
+    StatusOr<client::LengthUnit> unit = client::ParseLengthUnit(ctx.args.Get("units"));
+    if (!unit.ok()) return Report(ctx, {unit.status(), kExitUsage});
+    obj.unit = *unit;
+  }
+  if (ctx.args.Has("groups")) obj.groups_path = ctx.args.Get("groups");
+  const std::string naming = ctx.args.Get("surfaces", "material");
+  if (naming == "group") obj.naming = client::SurfaceNaming::kGroup;
+  else if (naming != "material") {
+    return Report(ctx, {InvalidArgumentError("--surfaces " + naming + ": expected material or group"), kExitUsage});
+  }
+  StatusOr<LoadedScene> loaded = LoadScene(path, obj);
+  if (!loaded.ok()) return Report(ctx, LocalFailure(loaded.status()));
+  for (const std::string& note : loaded->notes) std::fprintf(stderr, "%s\n", note.c_str());
+
+  client::UploadOptions o;
+  o.name = ctx.args.Get("name", loaded->default_name);
+  if (ctx.args.Has("max-edge") && ctx.args.Has("patches")) {
+    return Report(ctx, {InvalidArgumentError("--max-edge and --patches cannot be combined"), kExitUsage});
+  }
+  if (ctx.args.Has("max-edge")) {
+    StatusOr<double> m = ctx.args.GetDouble("max-edge", 0, 1e-6, 1e6);
+    if (!m.ok()) return Report(ctx, {m.status(), kExitUsage});
+    o.meshing.set_max_edge_m(static_cast<float>(*m));
+  }
+  if (ctx.args.Has("patches")) {
+    StatusOr<int> n = ctx.args.GetInt("patches", 0, 1, 1 << 30);
+    if (!n.ok()) return Report(ctx, {n.status(), kExitUsage});
+    o.meshing.set_target_patches(static_cast<uint32_t>(*n));
+  }
+  const std::string quality = ctx.args.Get("quality", "normal");
+  if (quality == "draft") {
+    o.quality.set_visibility_grid(2);
+    o.quality.set_near_points(2);
+  } else if (quality == "high") {
+    o.quality.set_visibility_grid(5);
+    o.quality.set_near_points(6);
+  } else if (quality != "normal") {
+    return Report(ctx, {InvalidArgumentError("--quality " + quality + ": expected draft, normal or high"), kExitUsage});
+  }
+  o.quality.set_double_precision(ctx.args.Has("double"));
+
+  const client::SceneData& scene = loaded->scene;
+  std::fprintf(stderr, "uploading %s: %zu surfaces, %zu faces, %zu vertices to %s\n", o.name.c_str(),
+               scene.surfaces.size(), scene.faces.size() / 5, scene.vertices.size() / 3, ctx.server.c_str());
+  StatusOr<v1::UploadSceneResponse> up = ctx.client->Upload(scene, o);
+  if (!up.ok()) return Report(ctx, ServerFailure(up.status()));
+  std::fprintf(stderr, "scene %s: %u patches, %s%s\n", up->scene_id().c_str(), up->num_patches(),
+               v1::SceneState_Name(up->state()).c_str(), up->cache_hit() ? " (cache hit)" : "");
+  if (ctx.args.Has("wait") && up->state() != v1::READY) {
+    if (auto f = WatchWithProgress(*ctx.client, up->scene_id())) {
+      std::printf("%s\n", up->scene_id().c_str());
+      return Report(ctx, *f);
+    }
+  }
+  std::printf("%s\n", up->scene_id().c_str());
+  return kExitOk;
+}
+
+int List(Context& ctx) {
+  StatusOr<std::vector<v1::SceneStatus>> scenes = ctx.client->ListScenes();
+  if (!scenes.ok()) return Report(ctx, ServerFailure(scenes.status()));
+  std::printf("%-40s  %-20s  %-16s  %8s  %10s  %-8s  %s\n", "SCENE", "NAME", "STATE", "PATCHES", "FACTOR",
+              "RESIDENT", "CREATED");
+  for (const v1::SceneStatus& s : *scenes) {
+    std::printf("%-40s  %-20s  %-16s  %8u  %10s  %-8s  %s\n", s.scene_id().c_str(), s.name().substr(0, 20).c_str(),
+                StateText(s).substr(0, 16).c_str(), s.num_patches(), FormatBytes(s.factor_bytes()).c_str(),
+                s.resident() ? "yes" : "no", FormatTime(s.created_unix_ms()).c_str());
+  }
+  return kExitOk;
+}
+
+int StatusCmd(Context& ctx) {
+  StatusOr<v1::SceneStatus> st = ctx.client->GetScene(ctx.args.positional[0]);
+  if (!st.ok()) return Report(ctx, ServerFailure(st.status()));
+  const v1::SceneStatus& s = *st;
+  std::string groups;
+  for (const std::string& g : s.emitter_groups()) groups += (groups.empty() ? "" : ", ") + g;
+  std::printf("scene:          %s\nname:           %s\nstate:          %s\n", s.scene_id().c_str(),
+              s.name().c_str(), StateText(s).c_str());
+  if (s.state() != v1::READY && s.state() != v1::FAILED && s.eta_s() >= 0) {
+    std::printf("eta:            %.0f s\n", s.eta_s());
+  }
+  std::printf("patches:        %u\nsurfaces:       %u\nemitter groups: %s\n", s.num_patches(), s.num_surfaces(),
+              groups.empty() ? "(none)" : groups.c_str());
+  std::printf("factor:         %s%s\n", FormatBytes(s.factor_bytes()).c_str(),
+              s.resident() ? " (in memory)" : " (on disk, loaded on demand)");
+  std::printf("timings:        form factors %.2f s, factoring %.2f s, total %.2f s\n",
+              s.timings().form_factors_s(), s.timings().factoring_s(), s.timings().total_s());
+  std::printf("created:        %s\n", FormatTime(s.created_unix_ms()).c_str());
+  return kExitOk;
+}
+
+int Watch(Context& ctx) {
+  if (auto f = WatchWithProgress(*ctx.client, ctx.args.positional[0])) return Report(ctx, *f);
+  return kExitOk;
+}
+
+int Delete(Context& ctx) {
+  const std::string& id = ctx.args.positional[0];
+  StatusOr<bool> existed = ctx.client->DeleteScene(id);
+  if (!existed.ok()) return Report(ctx, ServerFailure(existed.status()));
+  if (!*existed) return Report(ctx, {NotFoundError("no scene " + id), kExitNotFound});
+  std::fprintf(stderr, "deleted %s\n", id.c_str());
+  return kExitOk;
+}
+
+int Solve(Context& ctx) {
+  const std::string out = ctx.args.Get("output");
+  if (out.empty()) return Report(ctx, {InvalidArgumentError("solve needs -o OUT (.csv, .json, .ply, or - for CSV on standard output)"), kExitUsage});
+  StatusOr<ResultFormat> format = ResultFormatOf(out);
+  if (!format.ok()) return Report(ctx, {format.status(), kExitUsage});
+  const std::string& id = ctx.args.positional[0];
+  Relit r;
+  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), *format == ResultFormat::kPly, &r)) {
+    return Report(ctx, *f);
+  }
+  Results results;
+  results.scene_id = id;
+  results.patches = &r.patches;
+  results.radiosity = r.radiosity;
+  results.vertex_radiosity = r.vertex_radiosity;
+  StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
+  if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
+  results.exposure = static_cast<float>(*exposure);
+  Status s = WriteResults(out, results);
+  if (!s.ok()) return Report(ctx, LocalFailure(s));
+  if (out != "-") std::fprintf(stderr, "wrote %s\n", out.c_str());
+  return kExitOk;
+}
+
+int RenderCmd(Context& ctx) {
+  const std::string out = ctx.args.Get("output");
+  if (out.empty()) return Report(ctx, {InvalidArgumentError("render needs -o OUT.png"), kExitUsage});
+  StatusOr<client::RenderOptions> options = RenderOptionsFromFlags(ctx.args);
+  if (!options.ok()) return Report(ctx, {options.status(), kExitUsage});
+  StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
+  if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
+  const std::string& id = ctx.args.positional[0];
+  Relit r;
+  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth, &r)) return Report(ctx, *f);
+  StatusOr<client::Camera> camera = CameraFromFlags(ctx.args, r);
+  if (!camera.ok()) return Report(ctx, {camera.status(), kExitUsage});
+  StatusOr<float> used = RenderPng(r, *camera, *options, static_cast<float>(*exposure), out);
+  if (!used.ok()) {
+    return Report(ctx, used.status().code() == StatusCode::kInvalidArgument ? Failure{used.status(), kExitUsage}
+                                                                          : LocalFailure(used.status()));
+  }
+  return kExitOk;
+}
+
+int Demo(Context& ctx) {
+  const std::string dir = ctx.args.Get("out-dir", "relight-demo");
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Report(ctx, LocalFailure(UnavailableError("cannot create " + dir + ": " + ec.message())));
+  StatusOr<int> patches = ctx.args.GetInt("patches", 4000, 16, 20000);
+  if (!patches.ok()) return Report(ctx, {patches.status(), kExitUsage});
+  StatusOr<client::RenderOptions> options = RenderOptionsFromFlags(ctx.args);
+  if (!options.ok()) return Report(ctx, {options.status(), kExitUsage});
+
+  StatusOr<client::SceneData> scene = BuiltinCornellBox();
+  if (!scene.ok()) return Report(ctx, {scene.status(), kExitFailed});
+  client::UploadOptions o;
+  o.name = "Cornell box";
+  o.meshing.set_target_patches(static_cast<uint32_t>(*patches));
+  std::fprintf(stderr, "relight demo: uploading the Cornell box (%d patches) to %s\n", *patches, ctx.server.c_str());
+  StatusOr<v1::UploadSceneResponse> up = ctx.client->Upload(*scene, o);
+  if (!up.ok()) return Report(ctx, ServerFailure(up.status()));
+  const std::string id = up->scene_id();
+  std::fprintf(stderr, "scene %s: %s%s\n", id.c_str(), v1::SceneState_Name(up->state()).c_str(),
+               up->cache_hit() ? " (cache hit: factored before)" : "");
+  if (up->state() != v1::READY) {
+    if (auto f = WatchWithProgress(*ctx.client, id)) return Report(ctx, *f);
+  }
+
+  // Each setting is a relight of the one factor; all images share the
+  // exposure of the first, so "dimmed" really is darker.
+  struct Setting {
+    const char* file;
+    const char* what;
+    std::vector<std::string> groups;
+  };
+  const std::vector<Setting> settings = {
+      {"cornell_full.png", "the light at its full output", {}},
+      {"cornell_dimmed.png", "dimmed to 25%", {"ceiling_light=0.25"}},
+      {"cornell_warm.png", "a warm colour (1, 0.55, 0.25)", {"ceiling_light=1,0.55,0.25"}},
+      {"cornell_cool.png", "a cool colour (0.35, 0.6, 1.4)", {"ceiling_light=0.35,0.6,1.4"}},
+  };
+  float exposure = 0;
+  for (const Setting& s : settings) {
+    std::fprintf(stderr, "%s:\n", s.what);
+    Relit r;
+    if (auto f = RelightOnce(ctx, id, {s.groups, ""}, options->smooth, &r)) return Report(ctx, *f);
+    const std::string path = (std::filesystem::path(dir) / s.file).string();
+    StatusOr<float> used = RenderPng(r, client::CornellBoxCamera(), *options, exposure, path);
+    if (!used.ok()) return Report(ctx, LocalFailure(used.status()));
+    exposure = *used;
+  }
+  std::fprintf(stderr, "relight demo: images in %s/; relight the same scene yourself with\n"
+               "  relight render %s --group ceiling_light=0.5 -o half.png\n", dir.c_str(), id.c_str());
+  std::printf("%s\n", id.c_str());
+  return kExitOk;
+}
+
+std::vector<FlagSpec> Concat(std::vector<FlagSpec> a, const std::vector<FlagSpec>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+const std::vector<FlagSpec>& RenderFlags() {
+  static const std::vector<FlagSpec> kFlags = {
+      {"camera", "EX,EY,EZ,TX,TY,TZ[,FOV]", "eye and target in metres, vertical field of view in degrees (40)"},
+      {"up", "X,Y,Z", "camera up direction with --camera (0,1,0)"},
+      {"view", "NAME", "cornell (the Cornell box's published camera), front or top (framing the scene)"},
+      {"exposure", "E", "radiance multiplier before tone mapping (default: automatic, printed)"},
+      {"width", "PIXELS", "image width (512)"},
+      {"height", "PIXELS", "image height (the width)"},
+      {"samples", "S", "S x S rays per pixel (2)"},
+      {"flat", "", "one colour per patch instead of smooth per-vertex shading"},
+  };
+  return kFlags;
+}
+
+const std::vector<Command>& Commands() {
+  static const std::vector<Command> kCommands = {
+      {"upload", "upload a scene file and print its id", "FILE [options]",
+       "Uploads a scene (FILE.obj with its .mtl, FILE.scene, or builtin:cornell_box) and prints its id on the\n"
+       "last line of standard output. The server meshes and factors it in the background; --wait shows a\n"
+       "progress bar until it is READY (exit 0) or FAILED (exit 1).",
+       {{"name", "NAME", "display name (default: the file's stem)"},
+        {"max-edge", "METRES", "longest patch edge (server default 0.25 m)"},
+        {"patches", "N", "aim for about N patches instead"},
+        {"quality", "Q", "form-factor quality: draft, normal (default) or high"},
+        {"double", "", "factor in double precision (twice the memory)"},
+        {"units", "U", "OBJ length unit: m (default), cm or mm"},
+        {"groups", "FILE", "OBJ emitter-group side file (default: FILE.groups next to the OBJ, if any)"},
+        {"surfaces", "MODE", "OBJ surfaces per material (default) or per group"},
+        {"wait", "", "wait for READY with a progress bar"}},
+       1, 1, true, Upload},
+      {"list", "list the scenes", "", "Lists every scene the server knows: id, name, state, patches, factor size.", {}, 0, 0, true,
+       List},
+      {"status", "one scene's state, groups, sizes and timings", "SCENE", "Shows one scene's state, progress, groups, sizes and timings.", {}, 1, 1, true,
+       StatusCmd},
+      {"watch", "wait for a scene with a progress bar", "SCENE",
+       "Shows a progress bar until the scene is READY (exit 0) or FAILED (exit 1).", {}, 1, 1, true, Watch},
+      {"delete", "delete a scene and its cached factor", "SCENE", "Cancels the scene's work and removes it and its cached factor.", {}, 1, 1, true,
+       Delete},
+      {"solve", "relight: radiosity per patch to CSV, JSON or PLY", "SCENE [--group NAME=SCALE|NAME=R,G,B ...] [--emission FILE.csv] -o OUT",
+       "Relights the scene and writes the radiosity of every patch to OUT: .csv (patch, surface, area_m2,\n"
+       "cx cy cz, nx ny nz, b_r b_g b_b), .json, .ply (per-vertex colours for MeshLab or Blender) or - (CSV\n"
+       "on standard output). With neither --group nor --emission the scene's own emission is used.",
+       Concat({{"output", "OUT", "output file (.csv, .json, .ply, or -)", 'o'},
+               {"exposure", "E", "PLY colours: radiance multiplier (default automatic)"}},
+              EmissionFlags()),
+       1, 1, true, Solve},
+      {"render", "relight and render a PNG", "SCENE [--group ...] [--camera ... | --view NAME] [--exposure E] -o OUT.png",
+       "Relights the scene and renders it to a PNG on this machine (Embree primary rays, smooth shading from\n"
+       "the vertex map, tone mapping). A scene named like \"Cornell box\" defaults to the box's published\n"
+       "camera, others to a front view that frames the whole scene.",
+       Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()), 1, 1,
+       true, RenderCmd},
+      {"demo", "Cornell box: upload, wait, relight, write PNGs", "[--out-dir DIR]",
+       "Uploads the built-in Cornell box, waits for it with a progress bar, relights it at full output,\n"
+       "dimmed, warm and cool, and writes cornell_*.png to DIR (default ./relight-demo). A second run is a\n"
+       "cache hit.",
+       {{"out-dir", "DIR", "where the images go (relight-demo)"},
+        {"patches", "N", "patches to mesh the box into (4000)"},
+        {"width", "PIXELS", "image width (512)"},
+        {"height", "PIXELS", "image height (the width)"},
+        {"samples", "S", "S x S rays per pixel (2)"},
+        {"flat", "", "flat shading"}},
+       0, 0, true, Demo},
+  };
+  return kCommands;
+}
+
+std::string CommandHelp(const Command& c) {
+  std::string h = "usage: relight " + c.name + (c.synopsis.empty() ? "" : " " + c.synopsis) + "\n\n" +
+                  c.description + "\n";
+  if (!c.flags.empty()) h += "\noptions:\n" + FlagHelp(c.flags);
+  h += "\nglobal options:\n" + FlagHelp(GlobalFlags());
+  return h;
+}
+
+std::string MainHelp() {
+  std::string h =
+      "usage: relight [--server ADDR] COMMAND [ARGS...]\n\n"
+      "relight talks to a relightd server: upload a scene once, then relight it in milliseconds.\n\n"
+      "commands:\n";
+  for (const Command& c : Commands()) {
+    h += "  " + c.name + std::string(10 - c.name.size(), ' ') + c.summary + "\n";
+  }
+  h += "  help      relight help COMMAND shows a command's options\n";
+  h += "\nglobal options (any command):\n" + FlagHelp(GlobalFlags());
+  h +=
+      "\nexit codes: 0 ok, 1 refused by the server or scene FAILED, 2 usage, 3 local file, 4 not found,\n"
+      "            5 server unreachable or timed out, 6 authentication\n"
+      "example:\n"
+      "  id=$(relight upload room.obj --patches 4000 --wait)\n"
+      "  relight render \"$id\" --group downlights=0.5 -o room.png\n";
+  return h;
+}
+
+}  // namespace
+
+int RunCli(const std::vector<std::string>& argv) {
+  // Global flags may come before the command; they are parsed with it.
+  std::vector<std::string> rest;
+  std::string command;
+  for (std::size_t i = 0; i < argv.size(); ++i) {
+    if (command.empty() && !argv[i].empty() && argv[i][0] != '-') {
+      command = argv[i];
+      continue;
+    }
+    rest.push_back(argv[i]);
+    if (command.empty() && argv[i].rfind("--", 0) == 0 && argv[i].find('=') == std::string::npos &&
+        i + 1 < argv.size()) {
+      auto spec = std::find_if(GlobalFlags().begin(), GlobalFlags().end(),
+                               [&](const FlagSpec& s) { return "--" + s.name == argv[i]; });
+      if (spec != GlobalFlags().end() && !spec->value_name.empty()) rest.push_back(argv[++i]);
+    }
+  }
+  if (command.empty() || command == "help") {
+    if (command == "help" && !rest.empty()) {
+      for (const Command& c : Commands()) {
+        if (c.name == rest[0]) {
+          std::printf("%s", CommandHelp(c).c_str());
+          return kExitOk;
+        }
+      }
+      std::fprintf(stderr, "relight: unknown command \"%s\"\n\n%s", rest[0].c_str(), MainHelp().c_str());
+      return kExitUsage;
+    }
+    const bool asked = command == "help" || std::find(rest.begin(), rest.end(), "--help") != rest.end() ||
+                       std::find(rest.begin(), rest.end(), "-h") != rest.end();
+    std::fprintf(asked ? stdout : stderr, "%s", MainHelp().c_str());
+    return asked ? kExitOk : kExitUsage;
+  }
+  auto it = std::find_if(Commands().begin(), Commands().end(), [&](const Command& c) { return c.name == command; });
+  if (it == Commands().end()) {
+    std::fprintf(stderr, "relight: unknown command \"%s\" (relight help lists them)\n", command.c_str());
+    return kExitUsage;
+  }
+  const Command& cmd = *it;
+  Context ctx;
+  StatusOr<Args> args = ParseArgs(rest, Concat(cmd.flags, GlobalFlags()));
+  if (!args.ok()) {
+    std::fprintf(stderr, "relight %s: %s\n\n%s", cmd.name.c_str(), args.status().message().c_str(),
+                 CommandHelp(cmd).c_str());
+    return kExitUsage;
+  }
+  ctx.args = std::move(*args);
+  if (ctx.args.Has("help")) {
+    std::printf("%s", CommandHelp(cmd).c_str());
+    return kExitOk;
+  }
+  const int np = static_cast<int>(ctx.args.positional.size());
+  if (np < cmd.min_positional || np > cmd.max_positional) {
+    std::fprintf(stderr, "relight %s: expected %s\n\n%s", cmd.name.c_str(),
+                 cmd.synopsis.empty() ? "no arguments" : cmd.synopsis.c_str(), CommandHelp(cmd).c_str());
+    return kExitUsage;
+  }
+  if (cmd.needs_server) {
+    if (auto f = Connect(&ctx)) return Report(ctx, *f);
+  }
+  return cmd.run(ctx);
+}
+
+}  // namespace relight::cli

@@ -1,0 +1,122 @@
+#include "client/cli/emission.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace relight::cli {
+namespace {
+
+bool ParseFloat(const std::string& text, float* out) {
+  std::size_t b = text.find_first_not_of(" \t\r");
+  std::size_t e = text.find_last_not_of(" \t\r");
+  if (b == std::string::npos) return false;
+  const std::string t = text.substr(b, e - b + 1);
+  char* end = nullptr;
+  errno = 0;
+  const float v = std::strtof(t.c_str(), &end);
+  if (end != t.c_str() + t.size() || errno != 0 || !std::isfinite(v)) return false;
+  *out = v;
+  return true;
+}
+
+std::vector<std::string> SplitCommas(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) out.push_back(item);
+  if (!s.empty() && s.back() == ',') out.push_back("");
+  return out;
+}
+
+}  // namespace
+
+StatusOr<v1::Rgb> ParseRgb(const std::string& text, const std::string& what) {
+  const std::vector<std::string> parts = SplitCommas(text);
+  float v[3];
+  bool ok = parts.size() == 1 || parts.size() == 3;
+  for (std::size_t k = 0; ok && k < parts.size(); ++k) ok = ParseFloat(parts[k], &v[k]) && v[k] >= 0;
+  if (!ok) {
+    return InvalidArgumentError(what + " \"" + text +
+                                "\": expected S or R,G,B with non-negative finite numbers");
+  }
+  if (parts.size() == 1) v[1] = v[2] = v[0];
+  v1::Rgb rgb;
+  rgb.set_r(v[0]);
+  rgb.set_g(v[1]);
+  rgb.set_b(v[2]);
+  return rgb;
+}
+
+Status SetEmission(const std::vector<std::string>& groups, const std::string& csv, int num_patches,
+                   v1::RelightRequest* request) {
+  if (!groups.empty() && !csv.empty()) {
+    return InvalidArgumentError("--group and --emission cannot be combined (use one or the other)");
+  }
+  if (!groups.empty()) {
+    v1::GroupEmission* g = request->mutable_groups();
+    for (const std::string& flag : groups) {
+      const auto eq = flag.find('=');
+      if (eq == std::string::npos || eq == 0) {
+        return InvalidArgumentError("--group " + flag + ": expected NAME=SCALE or NAME=R,G,B");
+      }
+      const std::string name = flag.substr(0, eq);
+      if (g->scales().count(name) != 0) return InvalidArgumentError("--group " + name + " given twice");
+      RELIGHT_ASSIGN_OR_RETURN(v1::Rgb rgb, ParseRgb(flag.substr(eq + 1), "--group " + name));
+      (*g->mutable_scales())[name] = rgb;
+    }
+    return OkStatus();
+  }
+  if (csv.empty()) {
+    request->mutable_own();
+    return OkStatus();
+  }
+  std::ifstream in(csv);
+  if (!in) return NotFoundError("cannot read emission file " + csv + ": " + std::strerror(errno));
+  std::vector<float> rgb(3 * static_cast<std::size_t>(num_patches), 0.0f);
+  std::vector<int> line_of(static_cast<std::size_t>(num_patches), 0);
+  std::string line;
+  bool seen_data = false;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (auto hash = line.find('#'); hash != std::string::npos) line.resize(hash);
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::string where = csv + ":" + std::to_string(number) + ": ";
+    const std::vector<std::string> cols = SplitCommas(line);
+    float v[4];
+    bool ok = cols.size() == 4;
+    for (std::size_t k = 0; ok && k < 4; ++k) ok = ParseFloat(cols[k], &v[k]);
+    if (!ok) {
+      if (!seen_data && cols.size() == 4) {  // a header line such as "patch,r,g,b"
+        seen_data = true;
+        continue;
+      }
+      return InvalidArgumentError(where + "expected \"patch,r,g,b\" (4 numbers), got \"" + line + "\"");
+    }
+    seen_data = true;
+    if (v[0] < 0 || v[0] != std::floor(v[0]) || v[0] >= float(num_patches)) {
+      return InvalidArgumentError(where + "patch " + cols[0] + " is not a patch index (the scene has " +
+                                  std::to_string(num_patches) + " patches, 0.." +
+                                  std::to_string(num_patches - 1) + ")");
+    }
+    const auto p = static_cast<std::size_t>(v[0]);
+    if (line_of[p] != 0) {
+      return InvalidArgumentError(where + "patch " + std::to_string(p) + " already set on line " +
+                                  std::to_string(line_of[p]));
+    }
+    line_of[p] = number;
+    for (int c = 0; c < 3; ++c) {
+      if (v[c + 1] < 0) {
+        return InvalidArgumentError(where + "patch " + std::to_string(p) + ": emission " + cols[static_cast<std::size_t>(c) + 1] +
+                                    " must be non-negative");
+      }
+      rgb[3 * p + static_cast<std::size_t>(c)] = v[c + 1];
+    }
+  }
+  request->mutable_dense()->mutable_rgb()->Add(rgb.begin(), rgb.end());
+  return OkStatus();
+}
+
+}  // namespace relight::cli

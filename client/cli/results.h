@@ -1,0 +1,37 @@
+// Writing relight results for other tools: CSV and JSON per patch, PLY with
+// per-vertex colours (MeshLab and Blender read its red/green/blue).
+//
+// CSV columns: patch, surface, area_m2, cx, cy, cz, nx, ny, nz, b_r, b_g, b_b
+// (radiosity B in W/m^2; surface names are quoted when they need it).
+// JSON: {"scene_id", "num_patches", "units", "patches": [{"index", "surface",
+// "area_m2", "centroid": [x,y,z], "normal": [x,y,z], "radiosity": [r,g,b]}]}.
+// PLY (binary little-endian): the vertex map with x y z, tone-mapped red
+// green blue (uchar), and the raw radiosity b_r b_g b_b (float); one face per
+// patch (3 or 4 vertices).
+#pragma once
+
+#include <span>
+#include <string>
+
+#include "client/client.h"
+#include "server/common/status.h"
+
+namespace relight::cli {
+
+enum class ResultFormat { kCsv, kJson, kPly };
+
+// By the extension of `path` (.csv, .json, .ply; "-" is CSV on standard
+// output); INVALID_ARGUMENT otherwise.
+StatusOr<ResultFormat> ResultFormatOf(const std::string& path);
+
+struct Results {
+  std::string scene_id;
+  const client::Patches* patches = nullptr;
+  std::span<const float> radiosity;         // 3 per patch
+  std::span<const float> vertex_radiosity;  // 3 per vertex (PLY only)
+  float exposure = 0;                       // PLY colours; <= 0: automatic
+};
+
+Status WriteResults(const std::string& path, const Results& results);
+
+}  // namespace relight::cli
