@@ -23,6 +23,7 @@ option(RELIGHT_WERROR "Treat compiler warnings as errors (CI turns this on)" OFF
 option(RELIGHT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(RELIGHT_NATIVE "Tune for the build machine's CPU (-march=native); off by default: binaries stay portable and the heavy kernels are OpenBLAS's, which pick the CPU at run time" OFF)
 option(RELIGHT_BUILD_TESTS "Build the tests and the benchmark" ON)
+option(RELIGHT_FUZZ "Build the libFuzzer targets in tests/fuzz (clang only; instruments everything for coverage, with ASan + UBSan)" OFF)
 
 # Warnings for our own targets only (generated and third-party code is exempt).
 add_library(relight_warnings INTERFACE)
@@ -37,6 +38,17 @@ endif()
 
 if(RELIGHT_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(RELIGHT_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "RELIGHT_FUZZ needs clang (e.g. -DCMAKE_CXX_COMPILER=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  if(RELIGHT_SANITIZE)
+    message(FATAL_ERROR "RELIGHT_FUZZ already builds with ASan + UBSan; leave RELIGHT_SANITIZE off")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 if(RELIGHT_NATIVE)

@@ -569,7 +569,7 @@ grpc::ServerUnaryReactor* RelightService::Solve(grpc::CallbackServerContext* ctx
   if (RejectUnauthorized(ctx, reactor)) return reactor;
   HandleRelight(*request, SteadyDeadline(ctx), [reactor, response](v1::RelightResponse r) {
     if (r.has_error() && r.error().code() != 0) {
-      reactor->Finish(grpc::Status(static_cast<grpc::StatusCode>(r.error().code()), r.error().message()));
+      reactor->Finish(ToGrpcStatus(Status(static_cast<StatusCode>(r.error().code()), r.error().message())));
       return;
     }
     *response = std::move(r);

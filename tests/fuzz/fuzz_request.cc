@@ -1,0 +1,79 @@
+// relight_fuzz_request: request decoding and planning. The input is one
+// serialized RelightRequest, planned by PlanEmission against a small fixed
+// ServedScene (fuzz_support.h) and written out by FillResponse, as the
+// Relight and Solve handlers do (with stand-in radiosity: no solve).
+// Invariants: no crash or sanitizer report; errors are INVALID_ARGUMENT or
+// NOT_FOUND with a message; an accepted plan has the right size and only
+// finite, non-negative emission; the response has what the request asked for.
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+
+#include "tests/fuzz/fuzz_support.h"
+
+namespace relight::fuzz {
+namespace {
+
+void CheckError(const Status& s, const char* where) {
+  if (s.ok()) return;
+  if (s.code() != StatusCode::kInvalidArgument && s.code() != StatusCode::kNotFound) {
+    Fail(std::string(where) + " returned an unexpected code: " + s.ToString());
+  }
+  if (s.message().empty()) Fail(std::string(where) + " returned an error without a message");
+}
+
+bool Valid(float v) { return v >= 0.0f && std::isfinite(v); }
+
+void Run(const uint8_t* data, size_t size) {
+  v1::RelightRequest request;
+  if (!request.ParseFromArray(data, static_cast<int>(size))) return;
+  const service::ServedScene& scene = FuzzServedScene();
+  const std::size_t stride = 3 * static_cast<std::size_t>(scene.num_patches());
+  StatusOr<service::EmissionPlan> plan = service::PlanEmission(scene, request);
+  CheckError(plan.status(), "PlanEmission");
+  if (!plan.ok()) return;
+  std::vector<float> radiosity;
+  if (plan->group_fast_path) {
+    if (plan->group_scales.size() != scene.group_names.size())
+      Fail("group scales of the wrong size");
+    for (const engine::Rgb& k : plan->group_scales) {
+      for (float v : k) {
+        if (!Valid(v)) Fail("accepted group scale " + std::to_string(v));
+      }
+    }
+    radiosity = service::CombineGroupResponses(scene, *plan);
+  } else {
+    if (plan->dense.size() != stride)
+      Fail("dense plan of " + std::to_string(plan->dense.size()) + " values");
+    for (float v : plan->dense) {
+      if (!Valid(v)) Fail("accepted emission " + std::to_string(v));
+    }
+    radiosity = plan->dense;
+  }
+  v1::RelightResponse response;
+  const Status filled = service::FillResponse(scene, request, radiosity, &response);
+  CheckError(filled, "FillResponse");
+  if (!filled.ok()) return;
+  const std::size_t want = request.patch_subset().empty()
+                               ? static_cast<std::size_t>(scene.num_patches())
+                               : static_cast<std::size_t>(request.patch_subset_size());
+  if (response.num_patches() != want)
+    Fail("response has " + std::to_string(response.num_patches()) + " patches");
+  const std::size_t values = request.encoding() == v1::FLOAT_LE_BYTES
+                                 ? response.radiosity_le().size() / 4
+                                 : static_cast<std::size_t>(response.radiosity_size());
+  if (values != 3 * want) Fail("response has " + std::to_string(values) + " values");
+}
+
+}  // namespace
+}  // namespace relight::fuzz
+
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  relight::fuzz::QuietProtobuf();
+  return 0;
+}
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  relight::fuzz::Run(data, size);
+  return 0;
+}
