@@ -19,10 +19,14 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -48,6 +52,9 @@ struct Flags {
   int streams = 8;
   int batch_window_us = -1;  // --spawn: the server's batching window (-1: default)
   std::string json_path;
+  bool soak = false;         // --soak: the bounded load run instead of the phases
+  int requests = 0;          // --soak: requests per stream (0: --seconds decides)
+  int in_flight = 4;         // --soak: requests each stream keeps in flight
 };
 
 [[noreturn]] void Usage(const std::string& why) {
@@ -55,7 +62,8 @@ struct Flags {
                "relight-load: %s\n"
                "usage: relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]\n"
                "                    [--seconds S] [--streams K] [--quick] [--json FILE]\n"
-               "                    [--batch-window-us US]   (with --spawn)\n",
+               "                    [--batch-window-us US]   (with --spawn)\n"
+               "                    [--soak [--requests M] [--in-flight W]]  (N = --streams)\n",
                why.c_str());
   std::exit(2);
 }
@@ -76,6 +84,9 @@ Flags ParseFlags(int argc, char** argv) {
     else if (a == "--streams") f.streams = std::atoi(value().c_str());
     else if (a == "--json") f.json_path = value();
     else if (a == "--batch-window-us") f.batch_window_us = std::atoi(value().c_str());
+    else if (a == "--soak") f.soak = true;
+    else if (a == "--requests") f.requests = std::atoi(value().c_str());
+    else if (a == "--in-flight") f.in_flight = std::atoi(value().c_str());
     else if (a == "--quick") {
       f.patches = 2000;
       f.seconds = 2;
@@ -83,7 +94,10 @@ Flags ParseFlags(int argc, char** argv) {
     else Usage("unknown flag " + a);
   }
   if (f.server.empty() && !f.spawn) f.server = "127.0.0.1:50051";
-  if (f.patches <= 0 || f.seconds <= 0 || f.streams <= 0) Usage("values must be positive");
+  if (f.patches <= 0 || f.seconds <= 0 || f.streams <= 0 || f.requests < 0 || f.in_flight <= 0 ||
+      f.in_flight > 32) {
+    Usage("values must be positive (--in-flight at most 32, the server's per-stream limit)");
+  }
   return f;
 }
 
@@ -165,6 +179,210 @@ void Report(const char* name, const Phase& p, Json& j) {
   o.Set("p99_ms", p.Percentile(0.99));
   o.Set("requests", static_cast<std::size_t>(p.requests));
   o.Set("errors", static_cast<std::size_t>(p.errors));
+}
+
+// ---------------------------------------------------------------- soak --
+//
+// The bounded load run (docs/benchmark.md, "soak"): N streams, each keeping
+// W requests in flight (a writer and a reader thread per stream), cycling
+// through dense, sparse, group and own-emission requests, M requests each
+// (or for --seconds). Every response is checked: request id in order, no
+// error, and the radiosity equal to the answer the same request got alone
+// before the run (relative error <= 1e-4: batched solves may round
+// differently), so load never buys wrong numbers. The server's RSS is
+// sampled every 0.5 s; the run fails on any error or mismatch.
+
+struct SoakResult {
+  uint64_t requests = 0, errors = 0, mismatches = 0;
+  double seconds = 0;
+  std::vector<double> latency_ms;
+  std::vector<double> rss_mb;  // one sample per 0.5 s
+};
+
+double MaxRelativeError(const std::vector<float>& got, const std::vector<float>& want) {
+  if (got.size() != want.size()) return 1e30;
+  double worst = 0, scale = 0;
+  for (float w : want) scale = std::max(scale, double(std::abs(w)));
+  for (std::size_t i = 0; i < got.size(); ++i) worst = std::max(worst, double(std::abs(got[i] - want[i])));
+  return scale > 0 ? worst / scale : worst;
+}
+
+SoakResult Soak(client::Client& c, const Flags& f, const std::vector<v1::RelightRequest>& kinds,
+                const std::vector<std::vector<float>>& expected) {
+  SoakResult total;
+  std::mutex mu;
+  std::atomic<bool> done{false};
+  const Clock::time_point t0 = Clock::now();
+  const Clock::time_point end = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(f.seconds));
+  std::thread sampler([&] {
+    while (!done.load()) {
+      auto st = c.GetServerStats();
+      if (st.ok()) {
+        std::lock_guard<std::mutex> lock(mu);
+        total.rss_mb.push_back(double(st->resident_memory_bytes()) / 1e6);
+      }
+      for (int i = 0; i < 50 && !done.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  });
+  std::vector<std::thread> streams;
+  for (int t = 0; t < f.streams; ++t) {
+    streams.emplace_back([&, t] {
+      auto stream = c.OpenRelightStream();
+      std::mutex smu;
+      std::condition_variable cv;
+      std::deque<std::pair<uint64_t, Clock::time_point>> sent;  // request id, send time
+      bool writer_done = false;
+      uint64_t local_errors = 0, local_mismatches = 0, answered = 0;
+      std::vector<double> lat;
+      std::thread writer([&] {
+        for (uint64_t k = 0;; ++k) {
+          if (f.requests > 0 ? k >= static_cast<uint64_t>(f.requests) : Clock::now() >= end) break;
+          {
+            std::unique_lock<std::mutex> lock(smu);
+            cv.wait(lock, [&] { return sent.size() < static_cast<std::size_t>(f.in_flight); });
+            sent.emplace_back(k, Clock::now());
+            cv.notify_all();
+          }
+          v1::RelightRequest r = kinds[(k + static_cast<uint64_t>(t)) % kinds.size()];
+          r.set_request_id(k);
+          if (!stream->Write(r)) break;
+        }
+        std::lock_guard<std::mutex> lock(smu);
+        writer_done = true;
+        cv.notify_all();
+      });
+      for (;;) {
+        {
+          std::unique_lock<std::mutex> lock(smu);
+          cv.wait(lock, [&] { return !sent.empty() || writer_done; });
+          if (sent.empty()) break;
+        }
+        v1::RelightResponse resp;
+        if (!stream->Read(&resp)) {
+          ++local_errors;
+          break;
+        }
+        std::pair<uint64_t, Clock::time_point> front;
+        {
+          std::lock_guard<std::mutex> lock(smu);
+          front = sent.front();
+          sent.pop_front();
+          cv.notify_all();
+        }
+        lat.push_back(std::chrono::duration<double, std::milli>(Clock::now() - front.second).count());
+        ++answered;
+        if (resp.error().code() != 0 || resp.request_id() != front.first) {
+          ++local_errors;
+          continue;
+        }
+        const std::size_t kind = (front.first + static_cast<uint64_t>(t)) % kinds.size();
+        if (MaxRelativeError(client::Radiosity(resp), expected[kind]) > 1e-4) ++local_mismatches;
+      }
+      writer.join();
+      if (!stream->Close().ok()) ++local_errors;
+      std::lock_guard<std::mutex> lock(mu);
+      total.requests += answered;
+      total.errors += local_errors;
+      total.mismatches += local_mismatches;
+      total.latency_ms.insert(total.latency_ms.end(), lat.begin(), lat.end());
+    });
+  }
+  for (auto& th : streams) th.join();
+  total.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  done = true;
+  sampler.join();
+  return total;
+}
+
+int RunSoak(client::Client& c, const Flags& f, const std::string& id, const v1::SceneStatus& ready,
+            const std::vector<std::vector<float>>& emissions, Json& json) {
+  const int n = static_cast<int>(ready.num_patches());
+  // The request mix and, for each, its answer when sent alone.
+  std::vector<v1::RelightRequest> kinds;
+  for (int k = 0; k < 4; ++k) {
+    v1::RelightRequest r;
+    r.set_scene_id(id);
+    r.set_encoding(k % 2 == 0 ? v1::FLOAT_LE_BYTES : v1::PACKED_FLOATS);
+    const auto& e = emissions[static_cast<std::size_t>(k)];
+    r.mutable_dense()->mutable_rgb()->Add(e.begin(), e.end());
+    kinds.push_back(r);
+  }
+  for (int k = 0; k < 2; ++k) {
+    v1::RelightRequest r;
+    r.set_scene_id(id);
+    for (int p = 0; p < 8; ++p) {
+      r.mutable_sparse()->add_patches(static_cast<uint32_t>((p * 977 + k * 131) % n));
+      for (int ch = 0; ch < 3; ++ch) r.mutable_sparse()->add_rgb(float(10 + p + ch + k));
+    }
+    kinds.push_back(r);
+  }
+  for (int k = 0; k < 3; ++k) {
+    v1::RelightRequest r;
+    r.set_scene_id(id);
+    for (const std::string& g : ready.emitter_groups()) {
+      v1::Rgb s;
+      s.set_r(float(k + 1) / 3);
+      s.set_g(float(g.size() % 4) / 4);
+      s.set_b(0.5f);
+      (*r.mutable_groups()->mutable_scales())[g] = s;
+    }
+    kinds.push_back(r);
+  }
+  v1::RelightRequest own;
+  own.set_scene_id(id);
+  own.mutable_own();
+  kinds.push_back(own);
+  std::vector<std::vector<float>> expected;
+  for (const v1::RelightRequest& r : kinds) {
+    auto resp = c.Solve(r);
+    if (!resp.ok()) {
+      std::fprintf(stderr, "relight-load: reference solve: %s\n", resp.status().ToString().c_str());
+      return 1;
+    }
+    expected.push_back(client::Radiosity(*resp));
+  }
+  std::printf("soak: %d streams x %s, %d in flight each, %zu request kinds (dense, sparse, groups, own)\n",
+              f.streams, f.requests > 0 ? (std::to_string(f.requests) + " requests").c_str()
+                                        : (std::to_string(f.seconds) + " s").c_str(),
+              f.in_flight, kinds.size());
+  const SoakResult r = Soak(c, f, kinds, expected);
+  Phase p;
+  p.requests = r.requests;
+  p.errors = r.errors;
+  p.seconds = r.seconds;
+  p.latency_ms = r.latency_ms;
+  // Memory: the first sample after a tenth of the run (warm: every buffer
+  // and cache allocated) against the last and the largest.
+  const std::size_t warm = r.rss_mb.empty() ? 0 : std::min(r.rss_mb.size() - 1, r.rss_mb.size() / 10);
+  const double rss_warm = r.rss_mb.empty() ? 0 : r.rss_mb[warm];
+  const double rss_last = r.rss_mb.empty() ? 0 : r.rss_mb.back();
+  const double rss_max = r.rss_mb.empty() ? 0 : *std::max_element(r.rss_mb.begin(), r.rss_mb.end());
+  std::printf("  %.1f s: %llu requests, %.1f relights/s, p50 %.2f ms, p99 %.2f ms, max %.2f ms\n", r.seconds,
+              static_cast<unsigned long long>(r.requests), p.rate(), p.Percentile(0.5), p.Percentile(0.99),
+              p.Percentile(1.0));
+  std::printf("  errors %llu, wrong answers %llu; server RSS warm %.0f MB, last %.0f MB, max %.0f MB (%zu samples)\n",
+              static_cast<unsigned long long>(r.errors), static_cast<unsigned long long>(r.mismatches), rss_warm,
+              rss_last, rss_max, r.rss_mb.size());
+  Json& o = json.Set("soak", Json());
+  o.Set("streams", f.streams);
+  o.Set("requests_per_stream", f.requests);
+  o.Set("in_flight", f.in_flight);
+  o.Set("seconds", r.seconds);
+  o.Set("requests", static_cast<std::size_t>(r.requests));
+  o.Set("relights_per_s", p.rate());
+  o.Set("p50_ms", p.Percentile(0.5));
+  o.Set("p99_ms", p.Percentile(0.99));
+  o.Set("errors", static_cast<std::size_t>(r.errors));
+  o.Set("wrong_answers", static_cast<std::size_t>(r.mismatches));
+  o.Set("rss_warm_mb", rss_warm);
+  o.Set("rss_last_mb", rss_last);
+  o.Set("rss_max_mb", rss_max);
+  Json& samples = o.Set("rss_mb_every_0_5_s", Json::Array());
+  for (double v : r.rss_mb) samples.Push(Json(v));
+  // Stable memory: the last sample within 5% (or 16 MB) of the warm one.
+  const bool stable = rss_last <= std::max(rss_warm * 1.05, rss_warm + 16);
+  if (!stable) std::printf("  memory grew during the run\n");
+  return r.errors == 0 && r.mismatches == 0 && stable ? 0 : 1;
 }
 
 int Main(int argc, char** argv) {
@@ -263,6 +481,14 @@ int Main(int argc, char** argv) {
 
   Json json;
   json.Set("version", 1);
+  if (flags.soak) {
+    const int rc = RunSoak(*c, flags, id, *ready, emissions, json);
+    if (!flags.json_path.empty()) std::ofstream(flags.json_path) << json.Dump() << "\n";
+    c.reset();
+    spawned.reset();
+    if (!tmp.empty()) std::filesystem::remove_all(tmp);
+    return rc;
+  }
   Json& serving = json.Set("serving", Json());
   serving.Set("patches", n);
   serving.Set("streams", flags.streams);

@@ -112,6 +112,9 @@ void RequestSeeds(const std::string& dir) {
   (*groups.mutable_groups()->mutable_scales())["nope"] = one;
   Write(dir, "groups-unknown", groups.SerializeAsString());
   Write(dir, "no-emission", Base().SerializeAsString());
+  v1::RelightRequest own = Base();
+  own.mutable_own();
+  Write(dir, "own", own.SerializeAsString());
 }
 
 }  // namespace
