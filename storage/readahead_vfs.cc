@@ -1,5 +1,6 @@
 #include "storage/readahead_vfs.h"
 
+#include <errno.h>
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <unistd.h>
@@ -57,7 +58,14 @@ int Read(sqlite3_file* f, void* p, int n, sqlite3_int64 off) {
   return M(f)->xRead(s->real(), p, n, off);
 }
 int Write(sqlite3_file* f, const void* p, int n, sqlite3_int64 off) {
-  return M(f)->xWrite(S(f)->real(), p, n, off);
+  const int rc = M(f)->xWrite(S(f)->real(), p, n, off);
+  // The unix VFS reports only ENOSPC as SQLITE_FULL; a quota (EDQUOT) or a
+  // file size limit (EFBIG) comes back as SQLITE_IOERR_WRITE. Both mean no
+  // room, not a failing disk, so report them the same way (the store maps
+  // SQLITE_FULL to RESOURCE_EXHAUSTED). errno is still the failed pwrite's:
+  // the VFS makes no system call after it.
+  if (rc == SQLITE_IOERR_WRITE && (errno == EDQUOT || errno == EFBIG)) return SQLITE_FULL;
+  return rc;
 }
 int Truncate(sqlite3_file* f, sqlite3_int64 size) { return M(f)->xTruncate(S(f)->real(), size); }
 int Sync(sqlite3_file* f, int flags) { return M(f)->xSync(S(f)->real(), flags); }

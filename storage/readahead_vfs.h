@@ -9,6 +9,10 @@
 // keeps posix_fadvise(POSIX_FADV_WILLNEED) a window ahead of them (on its
 // own descriptor of the same file: the page cache is shared). Advisory only:
 // every byte still comes through SQLite and is checksummed by the store.
+//
+// Writes pass through unchanged, except that a write failing with EDQUOT or
+// EFBIG (a quota, a file size limit) is reported as SQLITE_FULL, like ENOSPC:
+// every "no room" reads as RESOURCE_EXHAUSTED (docs/storage.md, "Disk full").
 #pragma once
 
 #include <string>

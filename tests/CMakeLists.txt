@@ -13,15 +13,20 @@ target_link_libraries(relight_testing
   PUBLIC relight_engine
   PRIVATE PkgConfig::OPENBLAS relight_warnings)
 
-# relight_test(NAME SOURCES... [LIBS libs...]): one GoogleTest binary, each
-# test case registered with CTest.
+# relight_test(NAME SOURCES... [LIBS libs...] [PROPERTIES name value...]): one
+# GoogleTest binary, each test case registered with CTest (with PROPERTIES,
+# e.g. TIMEOUT, set on every case).
 function(relight_test name)
-  cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "" "" "LIBS;PROPERTIES" ${ARGN})
   add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE relight_testing relight_engine GTest::gtest_main
                         Eigen3::Eigen PkgConfig::OPENBLAS PkgConfig::LAPACKE relight_warnings
                         ${ARG_LIBS})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(ARG_PROPERTIES)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${ARG_PROPERTIES})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 add_subdirectory(common)
@@ -29,6 +34,7 @@ add_subdirectory(engine)
 add_subdirectory(storage)
 add_subdirectory(service)
 add_subdirectory(client)
+add_subdirectory(faults)
 add_subdirectory(bench)
 add_subdirectory(robustness)
 add_subdirectory(fuzz)

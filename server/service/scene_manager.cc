@@ -134,7 +134,11 @@ StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
     record.name = scene.name;
     record.scene_blob = scene.stored.SerializeAsString();
     record.patch_blob = MeshToStored(mesh).SerializeAsString();
-    RELIGHT_RETURN_IF_ERROR(store_->PutScene(record));
+    if (Status s = store_->PutScene(record); !s.ok()) {  // e.g. disk full: refused, not registered
+      RELIGHT_LOG("scene %s (%s): upload refused, cannot store it: %s", id.c_str(), scene.name.c_str(),
+                  s.ToString().c_str());
+      return s.WithContext("cannot store the uploaded scene");
+    }
   }
   std::lock_guard<std::mutex> lock(mu_);
   if (auto it = entries_.find(id); it != entries_.end()) {  // a concurrent upload won
