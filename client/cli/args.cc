@@ -78,7 +78,7 @@ StatusOr<Args> ParseArgs(const std::vector<std::string>& argv, const std::vector
     if (spec == specs.end()) return InvalidArgumentError("unknown option --" + name);
     if (spec->value_name.empty()) {
       if (has_value) return InvalidArgumentError("--" + name + " takes no value");
-      value = "1";
+      value.assign(1, '1');  // (not = "1": GCC 12 -O3 -Wrestrict false positive)
     } else if (!has_value) {
       if (i + 1 >= argv.size()) return InvalidArgumentError("--" + name + " needs a value (" + spec->value_name + ")");
       value = argv[++i];

@@ -42,7 +42,11 @@ void ProgressBar::Done() {
 std::string StateText(const v1::SceneStatus& s) {
   std::string t = v1::SceneState_Name(s.state());
   if (s.state() == v1::FAILED) return t + ": " + s.failure();
-  if (s.state() != v1::READY) t += " " + std::to_string(static_cast<int>(std::lround(100 * s.progress()))) + "%";
+  if (s.state() != v1::READY) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
+    t += ' ';
+    t += std::to_string(static_cast<int>(std::lround(100 * s.progress())));
+    t += '%';
+  }
   return t;
 }
 

@@ -54,7 +54,15 @@ std::string JsonString(const std::string& s) {
   return out + "\"";
 }
 
-std::string Triple(const float* v) { return "[" + Num(v[0]) + "," + Num(v[1]) + "," + Num(v[2]) + "]"; }
+std::string Triple(const float* v) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
+  std::string out(1, '[');
+  for (int k = 0; k < 3; ++k) {
+    if (k > 0) out += ',';
+    out += Num(v[k]);
+  }
+  out += ']';
+  return out;
+}
 
 void WriteCsv(std::ostream& out, const Results& r) {
   const client::Patches& p = *r.patches;

@@ -8,6 +8,8 @@ add_library(relight_engine
   embree_scene.cc
   form_factors.cc
   mesher.cc
+  multi_rhs.cc
+  parallel.cc
   radiosity_system.cc
   rfp_cholesky.cc
   scene.cc

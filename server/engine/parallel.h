@@ -3,11 +3,17 @@
 // triangle differ in length, so static splits would leave a core idle).
 // Blocks until every chunk is done. fn must be safe to call concurrently on
 // disjoint ranges. Used for one-off passes (assembly, form factors), not for
-// per-request work, which runs on the caller's thread and BLAS's own.
+// per-request work (threads are started per call).
+//
+// RunOnAllCores: per-request fan-out (the channel factors of one batched
+// solve) on a persistent pool of HardwareThreads() - 1 helper threads plus
+// the caller, so no thread is started per request and the helpers'
+// thread_local scratch buffers stay warm.
 #pragma once
 
 #include <algorithm>
 #include <atomic>
+#include <functional>
 #include <thread>
 #include <vector>
 
@@ -36,5 +42,12 @@ void ParallelFor(int begin, int end, int grain, Fn&& fn, int num_threads = 0) {
   worker();
   for (auto& th : pool) th.join();
 }
+
+// Runs task(0) .. task(count - 1), each exactly once, on the calling thread
+// and the persistent helper threads; returns when all have finished. Tasks
+// are handed out dynamically in index order. Safe to call from many threads
+// at once (their tasks share the helpers). task must not call
+// RunOnAllCores itself.
+void RunOnAllCores(int count, const std::function<void(int)>& task);
 
 }  // namespace relight::engine

@@ -1,6 +1,7 @@
 #include "server/engine/radiosity_system.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -373,7 +374,15 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
 
   auto solve = [&](const auto& systems) {
     using T = typename std::decay_t<decltype(systems)>::value_type::Scalar;
-    for (std::size_t k = 0; k < systems.size(); ++k) {
+    // Columns factor k solves: one per emission per channel it serves.
+    auto columns = [&](std::size_t k) {
+      int nc = 0;
+      for (int c = 0; c < kNumChannels; ++c) nc += report_.channel_factor[static_cast<std::size_t>(c)] == static_cast<int>(k);
+      return nc * count;
+    };
+    // Solves columns [first, first + ncols) of factor k; `threads` as in
+    // RfpCholesky::SolveMany.
+    auto solve_factor = [&](std::size_t k, int first, int ncols, int threads) {
       const ChannelSystem<T>& sys = systems[k];
       int channels[kNumChannels];
       int nc = 0;
@@ -382,11 +391,12 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
       }
       const int na = static_cast<int>(sys.active.size());
       const int np = static_cast<int>(sys.passive.size());
-      const int ncols = nc * count;
-      // Column (e, ci) of the block: emission e, channel channels[ci].
+      // Column (e, ci) of the block: emission e, channel channels[ci]; local
+      // column `col` of this call is column first + col of the block.
       auto src = [&](int col, std::size_t patch) {
-        return static_cast<std::size_t>(col / nc) * stride + patch * kNumChannels +
-               static_cast<std::size_t>(channels[col % nc]);
+        const int c = first + col;
+        return static_cast<std::size_t>(c / nc) * stride + patch * kNumChannels +
+               static_cast<std::size_t>(channels[c % nc]);
       };
       for (int col = 0; col < ncols; ++col) {  // rho = 0: B = E exactly
         for (int p = 0; p < np; ++p) {
@@ -394,7 +404,7 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
           radiosity[at] = emission[at];
         }
       }
-      if (na == 0) continue;
+      if (na == 0) return;
       T* w = Scratch<T>(0, static_cast<std::size_t>(na) * ncols);
       for (int col = 0; col < ncols; ++col) {
         T* wc = w + static_cast<std::size_t>(col) * na;
@@ -414,7 +424,7 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
         blas::Ops<T>::gemm('N', 'N', na, ncols, np, T(1), sys.passive_coupling.data(), na, e0, np,
                            T(1), w, na);
       }
-      sys.factor.SolveMany(w, ncols, na);
+      sys.factor.SolveMany(w, ncols, na, threads);
       for (int col = 0; col < ncols; ++col) {
         const T* wc = w + static_cast<std::size_t>(col) * na;
         for (int a = 0; a < na; ++a) {
@@ -422,6 +432,46 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
               static_cast<IO>(wc[a] / sys.sqrt_d[static_cast<std::size_t>(a)]);
         }
       }
+    };
+    // A few columns per factor: each factor's solve is one core's work
+    // (RfpCholesky's multi-RHS kernels), so the factors run side by side on
+    // the cores, one whole factor per task; the factors left over when
+    // they do not divide evenly among the cores are split by columns, so no
+    // core idles through the last one (3 factors on 2 cores: f0 | f1, then
+    // half of f2 each). Otherwise one factor at a time, each on every core.
+    const int cores = HardwareThreads();
+    const int num_factors = static_cast<int>(systems.size());
+    bool side_by_side = num_factors > 1 && cores > 1;
+    for (int k = 0; k < num_factors; ++k) {
+      side_by_side = side_by_side && systems[static_cast<std::size_t>(k)].factor.UsesMultiRhsKernels(columns(static_cast<std::size_t>(k)));
+    }
+    if (side_by_side) {
+      struct Task {
+        std::size_t factor;
+        int first, ncols;
+      };
+      std::vector<Task> tasks;
+      const int whole = num_factors - num_factors % cores;
+      for (int k = 0; k < num_factors; ++k) {
+        const int cols = columns(static_cast<std::size_t>(k));
+        const int pieces = k < whole ? 1 : std::min(cores, cols);
+        for (int p = 0; p < pieces; ++p) {
+          const int c0 = cols * p / pieces, c1 = cols * (p + 1) / pieces;
+          tasks.push_back({static_cast<std::size_t>(k), c0, c1 - c0});
+        }
+      }
+      std::atomic<bool> out_of_memory{false};  // no exception may leave a helper thread
+      RunOnAllCores(static_cast<int>(tasks.size()), [&](int t) {
+        try {
+          const Task& task = tasks[static_cast<std::size_t>(t)];
+          solve_factor(task.factor, task.first, task.ncols, 1);
+        } catch (const std::bad_alloc&) {
+          out_of_memory = true;
+        }
+      });
+      if (out_of_memory) throw std::bad_alloc();
+    } else {
+      for (std::size_t k = 0; k < systems.size(); ++k) solve_factor(k, 0, columns(k), 0);
     }
   };
   try {

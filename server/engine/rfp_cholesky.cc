@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <type_traits>
 
 #include "server/engine/blas.h"
+#include "server/engine/multi_rhs.h"
+#include "server/engine/parallel.h"
 
 namespace relight::engine {
 namespace {
@@ -115,20 +118,43 @@ class Factorizer {
   int failed_row_ = -1;
 };
 
-// y -= op(M) x for the rows x cols block M (leading dimension ld), with nrhs
-// columns in x and y (leading dimension ldx).
-template <typename T>
-void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs,
-            int ldx) {
-  if (rows == 0 || cols == 0) return;
-  const int out_rows = trans == 'N' ? rows : cols;
-  const int inner = trans == 'N' ? cols : rows;
-  if (nrhs == 1) {
-    blas::Ops<T>::gemv(trans, rows, cols, T(-1), m, ld, x, T(1), y);
-  } else {
-    blas::Ops<T>::gemm(trans, 'N', out_rows, nrhs, inner, T(-1), m, ld, x, ldx, T(1), y, ldx);
+// The BLAS kernels of the solve: y -= op(M) x for the rows x cols block M
+// (leading dimension ld) with nrhs columns in x and y (leading dimension
+// ldx), and the triangular leaves.
+struct BlasKernels {
+  static constexpr int kLeaf = kSolveLeaf;
+  template <typename T>
+  static void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs, int ldx) {
+    if (rows == 0 || cols == 0) return;
+    const int out_rows = trans == 'N' ? rows : cols;
+    const int inner = trans == 'N' ? cols : rows;
+    if (nrhs == 1) {
+      blas::Ops<T>::gemv(trans, rows, cols, T(-1), m, ld, x, T(1), y);
+    } else {
+      blas::Ops<T>::gemm(trans, 'N', out_rows, nrhs, inner, T(-1), m, ld, x, ldx, T(1), y, ldx);
+    }
   }
-}
+  template <typename T>
+  static void Leaf(char uplo, char trans, int n, const T* a, int ld, T* x, int nrhs, int ldx) {
+    if (nrhs == 1) {
+      blas::Ops<T>::trsv(uplo, trans, n, a, ld, x);
+    } else {
+      blas::Ops<T>::trsm_left(uplo, trans, n, nrhs, a, ld, x, ldx);
+    }
+  }
+};
+
+// The few-right-hand-side kernels (multi_rhs.h), float only, one thread.
+struct MultiRhsKernels {
+  static constexpr int kLeaf = 64;
+  static void Update(char trans, int rows, int cols, const float* m, int ld, const float* x, float* y,
+                     int nrhs, int ldx) {
+    MultiRhsUpdate(trans, rows, cols, m, ld, x, y, nrhs, ldx);
+  }
+  static void Leaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs, int ldx) {
+    MultiRhsTriangularLeaf(uplo, trans, n, a, ld, x, nrhs, ldx);
+  }
+};
 
 // In-place triangular solve op(A) X = B for the order-n triangle at a, with
 // nrhs right-hand sides in x (column-major, leading dimension ldx). uplo is
@@ -136,15 +162,11 @@ void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y
 // op(A) is lower, backward when upper. The recursion puts almost all bytes of
 // the triangle through ?gemv / ?gemm, which OpenBLAS threads, and leaves only
 // small diagonal blocks to ?trsv / ?trsm.
-template <typename T>
+template <typename K, typename T>
 void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int nrhs, int ldx) {
   if (n == 0) return;
-  if (n <= kSolveLeaf) {
-    if (nrhs == 1) {
-      blas::Ops<T>::trsv(uplo, trans, n, a, ld, x);
-    } else {
-      blas::Ops<T>::trsm_left(uplo, trans, n, nrhs, a, ld, x, ldx);
-    }
+  if (n <= K::kLeaf) {
+    K::Leaf(uplo, trans, n, a, ld, x, nrhs, ldx);
     return;
   }
   const int m = SplitPoint(n);
@@ -161,14 +183,29 @@ void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int
   T* x1 = x;
   T* x2 = x + m;
   if (forward) {  // x2 -= op(A)21 x1, op(A)21 = A21 (L,N) or A12^T (U,T)
-    TriangularSolve(uplo, trans, a11, m, ld, x1, nrhs, ldx);
-    Update(trans, off_rows, off_cols, off, ld, x1, x2, nrhs, ldx);
-    TriangularSolve(uplo, trans, a22, r, ld, x2, nrhs, ldx);
+    TriangularSolve<K>(uplo, trans, a11, m, ld, x1, nrhs, ldx);
+    K::Update(trans, off_rows, off_cols, off, ld, x1, x2, nrhs, ldx);
+    TriangularSolve<K>(uplo, trans, a22, r, ld, x2, nrhs, ldx);
   } else {  // x1 -= op(A)12 x2, op(A)12 = A12 (U,N) or A21^T (L,T)
-    TriangularSolve(uplo, trans, a22, r, ld, x2, nrhs, ldx);
-    Update(trans, off_rows, off_cols, off, ld, x2, x1, nrhs, ldx);
-    TriangularSolve(uplo, trans, a11, m, ld, x1, nrhs, ldx);
+    TriangularSolve<K>(uplo, trans, a22, r, ld, x2, nrhs, ldx);
+    K::Update(trans, off_rows, off_cols, off, ld, x2, x1, nrhs, ldx);
+    TriangularSolve<K>(uplo, trans, a11, m, ld, x1, nrhs, ldx);
   }
+}
+
+// The L L^T solve on the three RFP pieces (T1 = L11, S = L21, T2 = L22^T).
+template <typename K, typename T>
+void SolveRfp(const T* t1, const T* s, const T* t2, int n1, int n2, int ld, T* b, int nrhs, int ldb) {
+  T* b1 = b;
+  T* b2 = b + n1;
+  // L Y = B:   Y1 = L11^-1 B1;  B2 -= L21 Y1;  Y2 = L22^-1 B2  (L22 = T2^T)
+  TriangularSolve<K>('L', 'N', t1, n1, ld, b1, nrhs, ldb);
+  K::Update('N', n2, n1, s, ld, b1, b2, nrhs, ldb);
+  TriangularSolve<K>('U', 'T', t2, n2, ld, b2, nrhs, ldb);
+  // L^T X = Y: X2 = L22^-T Y2;  Y1 -= L21^T X2;  X1 = L11^-T Y1
+  TriangularSolve<K>('U', 'N', t2, n2, ld, b2, nrhs, ldb);
+  K::Update('T', n2, n1, s, ld, b2, b1, nrhs, ldb);
+  TriangularSolve<K>('L', 'T', t1, n1, ld, b1, nrhs, ldb);
 }
 
 }  // namespace
@@ -237,7 +274,13 @@ void RfpCholesky<T>::Solve(T* x) const {
 }
 
 template <typename T>
-void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb) const {
+bool RfpCholesky<T>::UsesMultiRhsKernels(int nrhs) const {
+  return std::is_same_v<T, float> && nrhs > 1 && nrhs <= kMaxMultiRhs && n_ >= kMinMultiRhsOrder &&
+         HasMultiRhsKernels();
+}
+
+template <typename T>
+void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb, int threads) const {
   if (n_ == 0 || nrhs == 0) return;
   // OpenBLAS's ?gemm/?trsm (0.3.21, Haswell kernels) are efficient only when
   // the number of right-hand sides is a multiple of 16: at n = 8000 one
@@ -245,6 +288,27 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb) const {
   // edge kernels run near single-core speed), while one column through the
   // ?gemv path takes 4.7 ms. So up to kLoopColumns columns are solved one by
   // one, and other counts are padded with zero columns to a multiple of 16.
+  //
+  // In float, 2..kMaxMultiRhs columns take the few-right-hand-side kernels
+  // instead (multi_rhs.h), which stream the factor once per call without
+  // packing: one factor at n = 8000, 8 columns, takes 20.6 ms on one core and
+  // 16.9 ms split over two (each core streaming the factor for half the
+  // columns), against 26 ms through OpenBLAS. RadiositySystem runs its
+  // channel factors side by side with threads = 1, which is the better use
+  // of two cores (docs/performance.md).
+  if constexpr (std::is_same_v<T, float>) {
+    // One column on one thread (a piece of a batch spread over the cores):
+    // the kernels too, rather than a ?gemv that would compete for the cores.
+    if (UsesMultiRhsKernels(nrhs) || (nrhs == 1 && threads == 1 && n_ >= kMinMultiRhsOrder && HasMultiRhsKernels())) {
+      const int parts = std::min({threads > 0 ? threads : HardwareThreads(), (nrhs + 1) / 2});
+      RunOnAllCores(parts, [&](int p) {
+        const int c0 = nrhs * p / parts, c1 = nrhs * (p + 1) / parts;
+        SolveRfp<MultiRhsKernels>(data_.data() + t1_, data_.data() + s_, data_.data() + t2_, n1_, n2_, ld_,
+                                  b + static_cast<std::size_t>(c0) * ldb, c1 - c0, ldb);
+      });
+      return;
+    }
+  }
   constexpr int kLoopColumns = 4;
   constexpr int kPadTo = 16;
   if (nrhs > 1 && nrhs <= kLoopColumns) {
@@ -274,19 +338,7 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb) const {
 
 template <typename T>
 void RfpCholesky<T>::SolvePieces(T* b, int nrhs, int ldb) const {
-  const T* t1 = data_.data() + t1_;
-  const T* s = data_.data() + s_;
-  const T* t2 = data_.data() + t2_;
-  T* b1 = b;
-  T* b2 = b + n1_;
-  // L Y = B:   Y1 = L11^-1 B1;  B2 -= L21 Y1;  Y2 = L22^-1 B2  (L22 = T2^T)
-  TriangularSolve<T>('L', 'N', t1, n1_, ld_, b1, nrhs, ldb);
-  Update<T>('N', n2_, n1_, s, ld_, b1, b2, nrhs, ldb);
-  TriangularSolve<T>('U', 'T', t2, n2_, ld_, b2, nrhs, ldb);
-  // L^T X = Y: X2 = L22^-T Y2;  Y1 -= L21^T X2;  X1 = L11^-T Y1
-  TriangularSolve<T>('U', 'N', t2, n2_, ld_, b2, nrhs, ldb);
-  Update<T>('T', n2_, n1_, s, ld_, b2, b1, nrhs, ldb);
-  TriangularSolve<T>('L', 'T', t1, n1_, ld_, b1, nrhs, ldb);
+  SolveRfp<BlasKernels>(data_.data() + t1_, data_.data() + s_, data_.data() + t2_, n1_, n2_, ld_, b, nrhs, ldb);
 }
 
 template class RfpCholesky<float>;

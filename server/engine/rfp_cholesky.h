@@ -74,10 +74,19 @@ class RfpCholesky {
   // REQUIRES: factored().
   void Solve(T* x) const;
   // Solves for `nrhs` right-hand sides stored column-major in b (n x nrhs,
-  // leading dimension ldb >= n), in place. REQUIRES: factored(). Small
-  // counts are solved column by column, others padded to a multiple of 16
-  // (where OpenBLAS's level-3 kernels are fast); see the .cc for figures.
-  void SolveMany(T* b, int nrhs, int ldb) const;
+  // leading dimension ldb >= n), in place. REQUIRES: factored(). In float,
+  // 2..kMaxMultiRhs columns use the few-right-hand-side kernels
+  // (multi_rhs.h) on up to `threads` threads (0: every core; 1: only the
+  // calling thread, for callers that solve several factors at once); other
+  // counts go through OpenBLAS (see the .cc for figures).
+  void SolveMany(T* b, int nrhs, int ldb, int threads = 0) const;
+  static constexpr int kMaxMultiRhs = 32;
+  // Below this order the factor fits in cache and OpenBLAS's packed level-3
+  // kernels win (n = 2000, 16 columns: 0.28x of single per request against
+  // 0.48x; n = 4000: 0.29x against 0.22x).
+  static constexpr int kMinMultiRhsOrder = 3000;
+  // Whether SolveMany(nrhs) takes the few-right-hand-side kernels.
+  bool UsesMultiRhsKernels(int nrhs) const;
 
   // The raw RFP array (n(n+1)/2 scalars), for storage and tests.
   const HugeBuffer<T>& data() const { return data_; }

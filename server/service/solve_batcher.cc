@@ -31,7 +31,7 @@ SolveBatcher::Queue* SolveBatcher::PickDue(Clock::time_point now, Clock::time_po
   Queue* due = nullptr;
   for (auto& [key, q] : queues_) {
     if (q.running || q.pending.empty()) continue;
-    const Clock::time_point ready_at = q.pending.front().enqueued + options_.window;
+    const Clock::time_point ready_at = std::max(q.pending.front().enqueued, q.last_finished) + options_.window;
     const bool full = q.pending.size() >= static_cast<std::size_t>(options_.max_batch);
     if (full || ready_at <= now) {
       // Oldest first, so a busy scene cannot starve another.
@@ -111,6 +111,7 @@ void SolveBatcher::WorkerLoop() {
     auto it = queues_.find(key);
     if (it != queues_.end()) {
       it->second.running = false;
+      it->second.last_finished = Clock::now();
       // Drop idle queues so a deleted scene's system is released.
       if (it->second.pending.empty()) queues_.erase(it);
     }

@@ -6,7 +6,12 @@
 // the whole batch instead of once per request: at n = 8000 a batch of 64 costs
 // about 0.15x of 64 single solves per request. A batch is closed when it is
 // full (max_batch) or when its oldest request has waited `window`; the window
-// is a latency ceiling, not a delay floor, for a full batch.
+// is a latency ceiling, not a delay floor, for a full batch. After a batch of
+// a scene finishes, the next one for that scene also stays open for `window`
+// from that moment: the clients just answered usually send their next
+// request within it, so concurrent streams keep meeting in one batch instead
+// of splitting into two that alternate (8 streams at n = 8000: mean batch
+// ~4 -> ~7, docs/performance.md).
 //
 // Threading: Submit may be called from any thread (gRPC reactors). Solves run
 // on the batcher's own worker threads, never on the caller's; `done` runs on a
@@ -85,6 +90,7 @@ class SolveBatcher {
     std::shared_ptr<const engine::RadiositySystem> system;
     std::deque<Pending> pending;
     bool running = false;  // a worker is solving a batch of this queue
+    Clock::time_point last_finished{};  // when its previous batch finished
   };
 
   void WorkerLoop();

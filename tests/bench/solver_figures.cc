@@ -109,6 +109,7 @@ Status MeasureSolver(const engine::RadiosityInput& input, Scalar scalar, int rep
     return MedianSeconds(std::max(3, reps / 3), [&] { (void)solver.SolveBatch(count, e, b); }) /
            count;
   };
+  const double solve_8 = batch(8);
   const double solve_16 = batch(16);
   const double solve_64 = batch(64);
   // Both triangular solves read the whole factor: 2 x bytes per channel.
@@ -135,6 +136,7 @@ Status MeasureSolver(const engine::RadiosityInput& input, Scalar scalar, int rep
   j.Set("factor_peak_ratio", factor_gflops / peak);
   j.Set("rows_rescaled", rep.rows_rescaled);
   j.Set("solve_1_ms", solve_1 * 1e3);
+  j.Set("solve_8_ms_per_rhs", solve_8 * 1e3);
   j.Set("solve_16_ms_per_rhs", solve_16 * 1e3);
   j.Set("solve_64_ms_per_rhs", solve_64 * 1e3);
   j.Set("solve_1_read_gbps", read_gbps);
@@ -159,6 +161,8 @@ Status MeasureSolver(const engine::RadiosityInput& input, Scalar scalar, int rep
   std::printf(
       "  solve, 1 request (RGB)   %8.3f ms   factor read %.1f GB/s = %5.1f%% of read bandwidth\n",
       solve_1 * 1e3, read_gbps, 100 * read_gbps / machine.read_gbps);
+  std::printf("  solve, batch 8           %8.3f ms/request  (%.2fx of single)\n", solve_8 * 1e3,
+              solve_8 / solve_1);
   std::printf("  solve, batch 16          %8.3f ms/request  (%.2fx of single)\n", solve_16 * 1e3,
               solve_16 / solve_1);
   std::printf("  solve, batch 64          %8.3f ms/request  (%.2fx of single)\n", solve_64 * 1e3,

@@ -1,4 +1,5 @@
 #include "server/engine/radiosity_system.h"
+#include "server/engine/rfp_cholesky.h"
 
 #include <gtest/gtest.h>
 
@@ -202,6 +203,28 @@ TEST(RadiositySystemTest, BatchEqualsSingleSolves) {
       EXPECT_LT(RelativeError(got, want), s == Scalar::kFloat ? 1e-6 : 1e-7) << "emission " << k;
     }
   }
+}
+
+// Above RfpCholesky's kMinMultiRhsOrder a float batch runs its channel
+// factors side by side on the cores (the third split by columns on two
+// cores); it must still equal the single solves.
+TEST(RadiositySystemTest, SideBySideBatchEqualsSingleSolves) {
+  const int n = RfpCholesky<float>::kMinMultiRhsOrder + 7, count = 5;
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 14));
+  auto solver = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kFloat});
+  ASSERT_TRUE(solver.ok());
+  ASSERT_EQ(solver->report().num_factors, 3);
+  std::vector<float> all, single_b;
+  for (int k = 0; k < count; ++k) {
+    const std::vector<float> e = RandomEmission(n, 0.05 + 0.1 * k, 60 + static_cast<uint64_t>(k));
+    all.insert(all.end(), e.begin(), e.end());
+    std::vector<float> b(e.size());
+    ASSERT_TRUE(solver->Solve(e, b).ok());
+    single_b.insert(single_b.end(), b.begin(), b.end());
+  }
+  std::vector<float> batch_b(all.size());
+  ASSERT_TRUE(solver->SolveBatch(count, all, batch_b).ok());
+  EXPECT_LT(RelativeError(batch_b, single_b), 1e-5);
 }
 
 TEST(RadiositySystemTest, ResidentFactorIsHalfStorage) {

@@ -86,7 +86,10 @@ TEST_P(RfpFactorTest, SolveMatchesDenseForOneAndManyRhs) {
   RfpCholesky<float> mf = FromDense<float>(a);
   ASSERT_TRUE(md.Factorize().ok());
   ASSERT_TRUE(mf.Factorize().ok());
-  for (int nrhs : {1, 2, 5}) {
+  // 2..32 columns take the few-right-hand-side kernels in float (split over
+  // the cores, remainders of 16 rows / 4 columns / 4 and 2 right-hand sides);
+  // 33 the padded BLAS path.
+  for (int nrhs : {1, 2, 3, 5, 8, 17, 33}) {
     Eigen::MatrixXd b = Eigen::MatrixXd::Random(n, nrhs);
     Eigen::MatrixXd want = a.llt().solve(b);
     Eigen::MatrixXd xd = b;
@@ -95,6 +98,11 @@ TEST_P(RfpFactorTest, SolveMatchesDenseForOneAndManyRhs) {
     mf.SolveMany(xf.data(), nrhs, n);
     EXPECT_LT((xd - want).norm() / want.norm(), 1e-13) << "nrhs " << nrhs;
     EXPECT_LT((xf.cast<double>() - want).norm() / want.norm(), 1e-5) << "nrhs " << nrhs;
+    // On the calling thread only (as RadiositySystem runs factors side by
+    // side), including one column through the kernels.
+    Eigen::MatrixXf x1 = b.cast<float>();
+    mf.SolveMany(x1.data(), nrhs, n, /*threads=*/1);
+    EXPECT_LT((x1.cast<double>() - want).norm() / want.norm(), 1e-5) << "nrhs " << nrhs << ", 1 thread";
   }
 }
 

@@ -1,0 +1,114 @@
+// The few-right-hand-side kernels against plain loops (every remainder path:
+// rows not a multiple of 16 or 8, columns not a multiple of 8 or 4, 1..9
+// right-hand sides), and RfpCholesky's use of them above
+// kMinMultiRhsOrder against its single-column BLAS path.
+#include "server/engine/multi_rhs.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "server/engine/rfp_cholesky.h"
+
+namespace relight::engine {
+namespace {
+
+std::vector<float> Random(std::size_t n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1, 1);
+  std::vector<float> v(n);
+  for (float& x : v) x = u(rng);
+  return v;
+}
+
+TEST(MultiRhsTest, UpdateMatchesPlainLoops) {
+  if (!HasMultiRhsKernels()) GTEST_SKIP() << "no AVX2/FMA";
+  for (char trans : {'N', 'T'}) {
+    for (int rows : {1, 15, 16, 37, 130}) {
+      for (int cols : {1, 7, 13, 64}) {
+        for (int nrhs = 1; nrhs <= 9; ++nrhs) {
+          const int ld = rows + 3, xrows = trans == 'N' ? cols : rows, yrows = trans == 'N' ? rows : cols;
+          const int ldx = std::max(xrows, yrows) + 1;
+          const std::vector<float> m = Random(static_cast<std::size_t>(ld) * cols, 1);
+          const std::vector<float> x = Random(static_cast<std::size_t>(ldx) * nrhs, 2);
+          std::vector<float> y = Random(static_cast<std::size_t>(ldx) * nrhs, 3), want = y;
+          for (int r = 0; r < nrhs; ++r) {
+            for (int i = 0; i < yrows; ++i) {
+              double s = want[static_cast<std::size_t>(i + r * ldx)];
+              for (int k = 0; k < xrows; ++k) {
+                const float mik = trans == 'N' ? m[static_cast<std::size_t>(i + k * ld)]
+                                               : m[static_cast<std::size_t>(k + i * ld)];
+                s -= double(mik) * x[static_cast<std::size_t>(k + r * ldx)];
+              }
+              want[static_cast<std::size_t>(i + r * ldx)] = static_cast<float>(s);
+            }
+          }
+          MultiRhsUpdate(trans, rows, cols, m.data(), ld, x.data(), y.data(), nrhs, ldx);
+          for (std::size_t v = 0; v < y.size(); ++v) {
+            ASSERT_NEAR(y[v], want[v], 1e-4) << trans << " rows " << rows << " cols " << cols << " nrhs " << nrhs;
+          }
+        }
+      }
+    }
+  }
+}
+
+TEST(MultiRhsTest, TriangularLeafSolvesEveryForm) {
+  if (!HasMultiRhsKernels()) GTEST_SKIP() << "no AVX2/FMA";
+  const int n = 45, ld = 50, nrhs = 3;
+  std::vector<float> a = Random(static_cast<std::size_t>(ld) * n, 4);
+  for (int i = 0; i < n; ++i) a[static_cast<std::size_t>(i + i * ld)] = 4 + float(i % 3);  // well conditioned
+  for (char uplo : {'L', 'U'}) {
+    for (char trans : {'N', 'T'}) {
+      // op(A)(i, k) from the stored triangle only.
+      auto op = [&](int i, int k) -> double {
+        const int r = trans == 'N' ? i : k, c = trans == 'N' ? k : i;
+        const bool stored = uplo == 'L' ? r >= c : r <= c;
+        return stored ? a[static_cast<std::size_t>(r + c * ld)] : 0.0;
+      };
+      const std::vector<float> want = Random(static_cast<std::size_t>(n) * nrhs, 5);
+      std::vector<float> x(want.size());
+      for (int r = 0; r < nrhs; ++r) {
+        for (int i = 0; i < n; ++i) {
+          double s = 0;
+          for (int k = 0; k < n; ++k) s += op(i, k) * want[static_cast<std::size_t>(k + r * n)];
+          x[static_cast<std::size_t>(i + r * n)] = static_cast<float>(s);
+        }
+      }
+      MultiRhsTriangularLeaf(uplo, trans, n, a.data(), ld, x.data(), nrhs, n);
+      for (std::size_t v = 0; v < x.size(); ++v) ASSERT_NEAR(x[v], want[v], 1e-4) << uplo << trans;
+    }
+  }
+}
+
+TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {
+  const int n = RfpCholesky<float>::kMinMultiRhsOrder + 1;
+  RfpCholesky<float> m(n);
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<float> u(0, 1);
+  for (int j = 0; j < n; ++j) {
+    for (int i = j; i < n; ++i) m.Set(i, j, i == j ? 2.0f * float(n) : u(rng));
+  }
+  ASSERT_TRUE(m.Factorize().ok());
+  for (int nrhs : {1, 2, 7}) {
+    for (int threads : {0, 1}) {
+      if (nrhs == 1 && threads == 0) continue;  // the ?gemv path itself
+      EXPECT_EQ(m.UsesMultiRhsKernels(nrhs), nrhs > 1 && HasMultiRhsKernels());
+      const std::vector<float> b = Random(static_cast<std::size_t>(n) * nrhs, 7);
+      std::vector<float> many = b, single = b;
+      m.SolveMany(many.data(), nrhs, n, threads);
+      for (int c = 0; c < nrhs; ++c) m.Solve(single.data() + static_cast<std::size_t>(c) * n);
+      double err = 0, scale = 0;
+      for (std::size_t v = 0; v < b.size(); ++v) {
+        err = std::max(err, double(std::abs(many[v] - single[v])));
+        scale = std::max(scale, double(std::abs(single[v])));
+      }
+      EXPECT_LT(err / scale, 1e-5) << "nrhs " << nrhs << " threads " << threads;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace relight::engine
