@@ -329,7 +329,6 @@ struct Command {
   std::string description;  // a paragraph
   std::vector<FlagSpec> flags;
   int min_positional = 0, max_positional = 0;
-  bool needs_server = true;
   std::function<int(Context&)> run;
 };
 
@@ -575,14 +574,14 @@ const std::vector<Command>& Commands() {
         {"groups", "FILE", "OBJ emitter-group side file (default: FILE.groups next to the OBJ, if any)"},
         {"surfaces", "MODE", "OBJ surfaces per material (default) or per group"},
         {"wait", "", "wait for READY with a progress bar"}},
-       1, 1, true, Upload},
-      {"list", "list the scenes", "", "Lists every scene the server knows: id, name, state, patches, factor size.", {}, 0, 0, true,
+       1, 1, Upload},
+      {"list", "list the scenes", "", "Lists every scene the server knows: id, name, state, patches, factor size.", {}, 0, 0,
        List},
-      {"status", "one scene's state, groups, sizes and timings", "SCENE", "Shows one scene's state, progress, groups, sizes and timings.", {}, 1, 1, true,
+      {"status", "one scene's state, groups, sizes and timings", "SCENE", "Shows one scene's state, progress, groups, sizes and timings.", {}, 1, 1,
        StatusCmd},
       {"watch", "wait for a scene with a progress bar", "SCENE",
-       "Shows a progress bar until the scene is READY (exit 0) or FAILED (exit 1).", {}, 1, 1, true, Watch},
-      {"delete", "delete a scene and its cached factor", "SCENE", "Cancels the scene's work and removes it and its cached factor.", {}, 1, 1, true,
+       "Shows a progress bar until the scene is READY (exit 0) or FAILED (exit 1).", {}, 1, 1, Watch},
+      {"delete", "delete a scene and its cached factor", "SCENE", "Cancels the scene's work and removes it and its cached factor.", {}, 1, 1,
        Delete},
       {"solve", "relight: radiosity per patch to CSV, JSON or PLY", "SCENE [--group NAME=SCALE|NAME=R,G,B ...] [--emission FILE.csv] -o OUT",
        "Relights the scene and writes the radiosity of every patch to OUT: .csv (patch, surface, area_m2,\n"
@@ -591,13 +590,12 @@ const std::vector<Command>& Commands() {
        Concat({{"output", "OUT", "output file (.csv, .json, .ply, or -)", 'o'},
                {"exposure", "E", "PLY colours: radiance multiplier (default automatic)"}},
               EmissionFlags()),
-       1, 1, true, Solve},
+       1, 1, Solve},
       {"render", "relight and render a PNG", "SCENE [--group ...] [--camera ... | --view NAME] [--exposure E] -o OUT.png",
        "Relights the scene and renders it to a PNG on this machine (Embree primary rays, smooth shading from\n"
        "the vertex map, tone mapping). A scene named like \"Cornell box\" defaults to the box's published\n"
        "camera, others to a front view that frames the whole scene.",
-       Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()), 1, 1,
-       true, RenderCmd},
+       Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()), 1, 1, RenderCmd},
       {"demo", "Cornell box: upload, wait, relight, write PNGs", "[--out-dir DIR]",
        "Uploads the built-in Cornell box, waits for it with a progress bar, relights it at full output,\n"
        "dimmed, warm and cool, and writes cornell_*.png to DIR (default ./relight-demo). A second run is a\n"
@@ -608,7 +606,7 @@ const std::vector<Command>& Commands() {
         {"height", "PIXELS", "image height (the width)"},
         {"samples", "S", "S x S rays per pixel (2)"},
         {"flat", "", "flat shading"}},
-       0, 0, true, Demo},
+       0, 0, Demo},
   };
   return kCommands;
 }
@@ -699,9 +697,7 @@ int RunCli(const std::vector<std::string>& argv) {
                  cmd.synopsis.empty() ? "no arguments" : cmd.synopsis.c_str(), CommandHelp(cmd).c_str());
     return kExitUsage;
   }
-  if (cmd.needs_server) {
-    if (auto f = Connect(&ctx)) return Report(ctx, *f);
-  }
+  if (auto f = Connect(&ctx)) return Report(ctx, *f);
   return cmd.run(ctx);
 }
 
