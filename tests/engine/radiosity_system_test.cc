@@ -178,53 +178,51 @@ TEST(RadiositySystemTest, IdenticalChannelsShareAFactor) {
   EXPECT_LT(RelativeError(b, DenseLuSolve(sys.input(), e)), 1e-5);
 }
 
+// SolveBatch of `count` random emissions against one Solve each: every
+// emission's radiosity within `tolerance` (relative).
+void ExpectBatchEqualsSingleSolves(const RadiositySystem& solver, int n, int count, uint64_t seed,
+                                   double tolerance) {
+  std::vector<float> all, single_b;
+  for (int k = 0; k < count; ++k) {
+    const std::vector<float> e = RandomEmission(n, 0.05 + 0.1 * k, seed + static_cast<uint64_t>(k));
+    all.insert(all.end(), e.begin(), e.end());
+    std::vector<float> b(e.size());
+    ASSERT_TRUE(solver.Solve(e, b).ok());
+    single_b.insert(single_b.end(), b.begin(), b.end());
+  }
+  std::vector<float> batch_b(all.size());
+  ASSERT_TRUE(solver.SolveBatch(count, all, batch_b).ok());
+  const std::size_t stride = static_cast<std::size_t>(n) * 3;
+  for (int k = 0; k < count; ++k) {
+    std::vector<float> got(batch_b.begin() + static_cast<std::ptrdiff_t>(k * stride),
+                           batch_b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
+    std::vector<float> want(single_b.begin() + static_cast<std::ptrdiff_t>(k * stride),
+                            single_b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
+    EXPECT_LT(RelativeError(got, want), tolerance) << "emission " << k;
+  }
+}
+
 TEST(RadiositySystemTest, BatchEqualsSingleSolves) {
-  const int n = 700, count = 9;
+  const int n = 700;
   const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 12));
   for (Scalar s : {Scalar::kFloat, Scalar::kDouble}) {
     auto solver = RadiositySystem::Build(sys.input(), {.scalar = s});
     ASSERT_TRUE(solver.ok());
-    std::vector<float> all, single_b;
-    for (int k = 0; k < count; ++k) {
-      const std::vector<float> e = RandomEmission(n, 0.1 + 0.1 * k, 40 + static_cast<uint64_t>(k));
-      all.insert(all.end(), e.begin(), e.end());
-      std::vector<float> b(e.size());
-      ASSERT_TRUE(solver->Solve(e, b).ok());
-      single_b.insert(single_b.end(), b.begin(), b.end());
-    }
-    std::vector<float> batch_b(all.size());
-    ASSERT_TRUE(solver->SolveBatch(count, all, batch_b).ok());
-    const std::size_t stride = static_cast<std::size_t>(n) * 3;
-    for (int k = 0; k < count; ++k) {
-      std::vector<float> got(batch_b.begin() + static_cast<std::ptrdiff_t>(k * stride),
-                             batch_b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
-      std::vector<float> want(single_b.begin() + static_cast<std::ptrdiff_t>(k * stride),
-                              single_b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
-      EXPECT_LT(RelativeError(got, want), s == Scalar::kFloat ? 1e-6 : 1e-7) << "emission " << k;
-    }
+    ExpectBatchEqualsSingleSolves(*solver, n, 9, 40, s == Scalar::kFloat ? 1e-6 : 1e-7);
   }
 }
 
 // Above RfpCholesky's kMinMultiRhsOrder a float batch runs its channel
 // factors side by side on the cores (the third split by columns on two
-// cores); it must still equal the single solves.
+// cores), through the few-right-hand-side kernels; it must still equal the
+// single solves, which take OpenBLAS's ?gemv.
 TEST(RadiositySystemTest, SideBySideBatchEqualsSingleSolves) {
-  const int n = RfpCholesky<float>::kMinMultiRhsOrder + 7, count = 5;
+  const int n = RfpCholesky<float>::kMinMultiRhsOrder + 7;
   const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 14));
   auto solver = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kFloat});
   ASSERT_TRUE(solver.ok());
   ASSERT_EQ(solver->report().num_factors, 3);
-  std::vector<float> all, single_b;
-  for (int k = 0; k < count; ++k) {
-    const std::vector<float> e = RandomEmission(n, 0.05 + 0.1 * k, 60 + static_cast<uint64_t>(k));
-    all.insert(all.end(), e.begin(), e.end());
-    std::vector<float> b(e.size());
-    ASSERT_TRUE(solver->Solve(e, b).ok());
-    single_b.insert(single_b.end(), b.begin(), b.end());
-  }
-  std::vector<float> batch_b(all.size());
-  ASSERT_TRUE(solver->SolveBatch(count, all, batch_b).ok());
-  EXPECT_LT(RelativeError(batch_b, single_b), 1e-5);
+  ExpectBatchEqualsSingleSolves(*solver, n, 5, 60, 1e-5);
 }
 
 TEST(RadiositySystemTest, ResidentFactorIsHalfStorage) {
