@@ -273,7 +273,8 @@ Status WritePng(const std::string& path, int width, int height, std::span<const 
     return InvalidArgumentError("PNG " + path + ": " + std::to_string(rgb.size()) + " bytes for a " +
                                 std::to_string(width) + "x" + std::to_string(height) + " RGB image");
   }
-  FILE* file = std::fopen(path.c_str(), "wb");
+  const std::string tmp = path + ".tmp";
+  FILE* file = std::fopen(tmp.c_str(), "wb");
   if (file == nullptr) {
     const int err = errno;
     const std::string why = "cannot write " + path + ": " + std::strerror(err);
@@ -287,8 +288,11 @@ Status WritePng(const std::string& path, int width, int height, std::span<const 
   const bool written = png_image_write_to_stdio(&image, file, 0, rgb.data(), 3 * width, nullptr) != 0;
   const std::string why = written ? "" : image.message;
   png_image_free(&image);
-  if (std::fclose(file) != 0 || !written) {
-    return UnavailableError("cannot write " + path + ": " + (why.empty() ? std::strerror(errno) : why));
+  const bool closed = std::fclose(file) == 0;
+  if (!written || !closed || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string reason = why.empty() ? std::strerror(errno) : why;
+    std::remove(tmp.c_str());
+    return UnavailableError("cannot write " + path + ": " + reason);
   }
   return OkStatus();
 }

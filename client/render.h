@@ -58,7 +58,7 @@ struct RenderOptions {
 struct LinearImage {
   int width = 0, height = 0;
   std::vector<float> rgb;   // radiance, width * height * 3, row 0 at the top
-  std::vector<uint8_t> hit; // 1 where a pixel's centre sees a patch
+  std::vector<uint8_t> hit; // 1 where any of a pixel's samples sees a patch
 };
 
 // Draws the patches with `patch_rgb` (3 per patch, W/m^2) or, when
@@ -80,8 +80,9 @@ std::vector<uint8_t> ToneMap(const LinearImage& image, float exposure);
 // One channel: radiance (W/m^2/sr) to 8-bit sRGB.
 uint8_t ToneMapChannel(float radiance, float exposure);
 
-// Writes 8-bit RGB as PNG. INVALID_ARGUMENT for a size mismatch, a
-// file-system error's code and the path otherwise.
+// Writes 8-bit RGB as PNG, to PATH.tmp renamed over PATH (a failure never
+// leaves a truncated picture). INVALID_ARGUMENT for a size mismatch;
+// NOT_FOUND (missing folder) or UNAVAILABLE naming the path for file errors.
 Status WritePng(const std::string& path, int width, int height, std::span<const uint8_t> rgb);
 
 }  // namespace relight::client

@@ -198,6 +198,10 @@ EmissionChoice EmissionFromFlags(const Args& args) { return {args.GetAll("group"
 // --emission file a local one, the rest the server's.
 std::optional<Failure> RelightOnce(Context& ctx, const std::string& id, const EmissionChoice& emission,
                                    bool per_vertex, Relit* r) {
+  if (!emission.groups.empty() && !emission.csv.empty()) {
+    return Failure{InvalidArgumentError("--group and --emission cannot be combined (use one or the other)"),
+                   kExitUsage};
+  }
   StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
   if (!scene.ok()) return ServerFailure(scene.status());
   r->scene = std::move(*scene);
@@ -296,9 +300,20 @@ StatusOr<float> RenderPng(const Relit& r, const client::Camera& camera, const cl
                            client::Render(r.patches, r.radiosity, r.vertex_radiosity, camera, o));
   if (exposure <= 0) exposure = client::AutoExposure(img);
   RELIGHT_RETURN_IF_ERROR(client::WritePng(path, img.width, img.height, client::ToneMap(img, exposure)));
-  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.4g, %.0f ms)\n", path.c_str(), img.width, img.height,
+  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.9g, %.0f ms)\n", path.c_str(), img.width, img.height,
                static_cast<double>(exposure), MsSince(t0));
   return exposure;
+}
+
+// Bad render options are usage errors, a picture that cannot be written a
+// local-file one, anything else (Embree out of memory, ...) a failure.
+Failure RenderFailure(const Status& s) {
+  switch (s.code()) {
+    case StatusCode::kInvalidArgument: return {s, kExitUsage};
+    case StatusCode::kNotFound:
+    case StatusCode::kUnavailable: return LocalFailure(s);
+    default: return {s, kExitFailed};
+  }
 }
 
 std::string FormatBytes(uint64_t b) {
@@ -447,6 +462,8 @@ int Solve(Context& ctx) {
   if (out.empty()) return Report(ctx, {InvalidArgumentError("solve needs -o OUT (.csv, .json, .ply, or - for CSV on standard output)"), kExitUsage});
   StatusOr<ResultFormat> format = ResultFormatOf(out);
   if (!format.ok()) return Report(ctx, {format.status(), kExitUsage});
+  StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
+  if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
   const std::string& id = ctx.args.positional[0];
   Relit r;
   if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), *format == ResultFormat::kPly, &r)) {
@@ -457,8 +474,6 @@ int Solve(Context& ctx) {
   results.patches = &r.patches;
   results.radiosity = r.radiosity;
   results.vertex_radiosity = r.vertex_radiosity;
-  StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
-  if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
   results.exposure = static_cast<float>(*exposure);
   Status s = WriteResults(out, results);
   if (!s.ok()) return Report(ctx, LocalFailure(s));
@@ -473,16 +488,18 @@ int RenderCmd(Context& ctx) {
   if (!options.ok()) return Report(ctx, {options.status(), kExitUsage});
   StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
   if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
+  // The camera flags are checked before anything is asked of the server
+  // (with no patches yet, the default views are placeholders).
+  if (StatusOr<client::Camera> check = CameraFromFlags(ctx.args, Relit{}); !check.ok()) {
+    return Report(ctx, {check.status(), kExitUsage});
+  }
   const std::string& id = ctx.args.positional[0];
   Relit r;
   if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth, &r)) return Report(ctx, *f);
   StatusOr<client::Camera> camera = CameraFromFlags(ctx.args, r);
   if (!camera.ok()) return Report(ctx, {camera.status(), kExitUsage});
   StatusOr<float> used = RenderPng(r, *camera, *options, static_cast<float>(*exposure), out);
-  if (!used.ok()) {
-    return Report(ctx, used.status().code() == StatusCode::kInvalidArgument ? Failure{used.status(), kExitUsage}
-                                                                          : LocalFailure(used.status()));
-  }
+  if (!used.ok()) return Report(ctx, RenderFailure(used.status()));
   return kExitOk;
 }
 
@@ -531,7 +548,7 @@ int Demo(Context& ctx) {
     if (auto f = RelightOnce(ctx, id, {s.groups, ""}, options->smooth, &r)) return Report(ctx, *f);
     const std::string path = (std::filesystem::path(dir) / s.file).string();
     StatusOr<float> used = RenderPng(r, client::CornellBoxCamera(), *options, exposure, path);
-    if (!used.ok()) return Report(ctx, LocalFailure(used.status()));
+    if (!used.ok()) return Report(ctx, RenderFailure(used.status()));
     exposure = *used;
   }
   std::fprintf(stderr, "relight demo: images in %s/; relight the same scene yourself with\n"

@@ -86,22 +86,31 @@ Status SetEmission(const std::vector<std::string>& groups, const std::string& cs
     const std::string where = csv + ":" + std::to_string(number) + ": ";
     const std::vector<std::string> cols = SplitCommas(line);
     float v[4];
+    if (!seen_data && cols.size() == 4 && !ParseFloat(cols[0], &v[0])) {  // a header such as "patch,r,g,b"
+      seen_data = true;
+      continue;
+    }
+    seen_data = true;
     bool ok = cols.size() == 4;
     for (std::size_t k = 0; ok && k < 4; ++k) ok = ParseFloat(cols[k], &v[k]);
     if (!ok) {
-      if (!seen_data && cols.size() == 4) {  // a header line such as "patch,r,g,b"
-        seen_data = true;
-        continue;
-      }
       return InvalidArgumentError(where + "expected \"patch,r,g,b\" (4 numbers), got \"" + line + "\"");
     }
-    seen_data = true;
-    if (v[0] < 0 || v[0] != std::floor(v[0]) || v[0] >= float(num_patches)) {
+    long index = -1;  // the index as an integer: a float would round indices above 2^24
+    {
+      const std::size_t b = cols[0].find_first_not_of(" \t"), e = cols[0].find_last_not_of(" \t\r");
+      const std::string t = cols[0].substr(b, e - b + 1);
+      char* end = nullptr;
+      errno = 0;
+      index = std::strtol(t.c_str(), &end, 10);
+      if (end != t.c_str() + t.size() || errno != 0) index = -1;
+    }
+    if (index < 0 || index >= num_patches) {
       return InvalidArgumentError(where + "patch " + cols[0] + " is not a patch index (the scene has " +
                                   std::to_string(num_patches) + " patches, 0.." +
                                   std::to_string(num_patches - 1) + ")");
     }
-    const auto p = static_cast<std::size_t>(v[0]);
+    const auto p = static_cast<std::size_t>(index);
     if (line_of[p] != 0) {
       return InvalidArgumentError(where + "patch " + std::to_string(p) + " already set on line " +
                                   std::to_string(line_of[p]));

@@ -12,7 +12,7 @@ ProgressBar::ProgressBar(std::FILE* out) : out_(out), tty_(isatty(fileno(out)) !
 ProgressBar::~ProgressBar() { Done(); }
 
 void ProgressBar::Update(const v1::SceneStatus& s) {
-  const double progress = std::clamp(s.progress(), 0.0, 1.0);
+  const double progress = std::isfinite(s.progress()) ? std::clamp(s.progress(), 0.0, 1.0) : 0.0;
   const int decile = static_cast<int>(progress * 10);
   const bool terminal_state = s.state() == v1::READY || s.state() == v1::FAILED;
   if (!tty_ && s.state() == last_state_ && decile == last_decile_ && !terminal_state) return;
@@ -42,7 +42,7 @@ void ProgressBar::Done() {
 std::string StateText(const v1::SceneStatus& s) {
   std::string t = v1::SceneState_Name(s.state());
   if (s.state() == v1::FAILED) return t + ": " + s.failure();
-  if (s.state() != v1::READY) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
+  if (s.state() != v1::READY && std::isfinite(s.progress())) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
     t += ' ';
     t += std::to_string(static_cast<int>(std::lround(100 * s.progress())));
     t += '%';

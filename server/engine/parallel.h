@@ -46,8 +46,9 @@ void ParallelFor(int begin, int end, int grain, Fn&& fn, int num_threads = 0) {
 // Runs task(0) .. task(count - 1), each exactly once, on the calling thread
 // and the persistent helper threads; returns when all have finished. Tasks
 // are handed out dynamically in index order. Safe to call from many threads
-// at once (their tasks share the helpers). task must not call
-// RunOnAllCores itself.
+// at once (their tasks share the helpers). task must not throw (catch inside
+// it and report after the call), and must not call RunOnAllCores with a
+// count above 1 (a count of 1 runs inline).
 void RunOnAllCores(int count, const std::function<void(int)>& task);
 
 }  // namespace relight::engine

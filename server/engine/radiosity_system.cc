@@ -451,10 +451,11 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
         int first, ncols;
       };
       std::vector<Task> tasks;
-      const int whole = num_factors - num_factors % cores;
+      const int leftover = num_factors % cores, whole = num_factors - leftover;
       for (int k = 0; k < num_factors; ++k) {
         const int cols = columns(static_cast<std::size_t>(k));
-        const int pieces = k < whole ? 1 : std::min(cores, cols);
+        // The leftover factors share the cores: cores / leftover pieces each.
+        const int pieces = k < whole ? 1 : std::min(cols, std::max(1, cores / leftover));
         for (int p = 0; p < pieces; ++p) {
           const int c0 = cols * p / pieces, c1 = cols * (p + 1) / pieces;
           tasks.push_back({static_cast<std::size_t>(k), c0, c1 - c0});

@@ -7,11 +7,13 @@
 // about 0.15x of 64 single solves per request. A batch is closed when it is
 // full (max_batch) or when its oldest request has waited `window`; the window
 // is a latency ceiling, not a delay floor, for a full batch. After a batch of
-// a scene finishes, the next one for that scene also stays open for `window`
-// from that moment: the clients just answered usually send their next
-// request within it, so concurrent streams keep meeting in one batch instead
-// of splitting into two that alternate (8 streams at n = 8000: mean batch
-// ~4 -> ~7, docs/performance.md).
+// a scene finishes with requests still queued, the next one for that scene
+// also stays open for `window` from that moment: the clients just answered
+// usually send their next request within it, so concurrent streams keep
+// meeting in one batch instead of splitting into two that alternate (8
+// streams at n = 8000: 2.6-2.9x one stream's throughput -> 3.7x,
+// docs/performance.md). A request queued behind a running batch therefore
+// waits for that batch plus at most one window.
 //
 // Threading: Submit may be called from any thread (gRPC reactors). Solves run
 // on the batcher's own worker threads, never on the caller's; `done` runs on a

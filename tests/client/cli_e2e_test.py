@@ -285,6 +285,8 @@ def run(cli, args, tmp):
     p = cli("upload", os.path.join(tmp, "missing.obj"), expect=3)
     check("missing.obj" in p.stderr, "missing file is named")
     cli("frobnicate", expect=2)
+    cli("solve", scene, "--group", "ceiling_light=1", "--emission", "light.csv", "-o", "x.csv", expect=2)
+    cli("solve", "0" * 32, "--exposure", "bright", "-o", "x.csv", expect=2)  # checked before the server
     p = cli("solve", scene, expect=2)
     check("-o" in p.stderr, "solve without -o says so")
     cli("solve", scene, "-o", "x.txt", expect=2)

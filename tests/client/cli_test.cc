@@ -114,6 +114,8 @@ TEST(EmissionTest, CsvFileSetsDenseEmissionAndErrorsNameTheLine) {
       {"0,1,1\n", "bad.csv:1: expected \"patch,r,g,b\""},
       {"0,1,1,1\nx,y,z,w\n", "bad.csv:2: expected"},
       {"1.5,1,1,1\n", "bad.csv:1: patch 1.5 is not a patch index"},
+      {"0,1,1,x\n", "bad.csv:1: expected"},  // a typo on the first line is not taken for a header
+      {"patch,r,g,b\n16777217,1,1,1\n", "bad.csv:2: patch 16777217 is not a patch index"},
   };
   for (const Case& c : cases) {
     const std::string path = dir.Write("bad.csv", c.text);
