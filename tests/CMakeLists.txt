@@ -7,6 +7,7 @@ include(GoogleTest)
 add_library(relight_testing
   support/iterative_solvers.cc
   support/synthetic_system.cc
+  support/temp_dir.cc
 )
 target_include_directories(relight_testing PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_testing

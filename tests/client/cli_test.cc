@@ -3,7 +3,6 @@
 // assembly, camera conventions, shading and tone mapping, PNG output. The
 // whole tool against a real relightd is cli_e2e_test.py.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -16,26 +15,12 @@
 #include "client/cli/results.h"
 #include "client/cli/scene_source.h"
 #include "client/render.h"
+#include "tests/support/temp_dir.h"
 
 namespace relight::cli {
 namespace {
 
-class TempDir {
- public:
-  TempDir() {
-    char tmpl[] = "/tmp/relight-cli-test-XXXXXX";
-    path_ = mkdtemp(tmpl);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-  std::string Write(const std::string& name, const std::string& text) const {
-    std::ofstream(File(name)) << text;
-    return File(name);
-  }
-
- private:
-  std::string path_;
-};
+using relight::testing::TempDir;
 
 std::string ReadAll(const std::string& path) {
   std::ifstream in(path, std::ios::binary);

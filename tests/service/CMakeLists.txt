@@ -20,7 +20,7 @@ target_link_libraries(relight_test_protos PUBLIC protobuf::libprotobuf gRPC::grp
 
 add_library(relight_service_testing service_fixture.cc)
 target_include_directories(relight_service_testing PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(relight_service_testing PUBLIC relight_service relight_client GTest::gtest
+target_link_libraries(relight_service_testing PUBLIC relight_service relight_client relight_testing GTest::gtest
                       PRIVATE relight_warnings)
 
 find_package(SQLite3 REQUIRED)

@@ -11,18 +11,6 @@
 
 namespace relight::testing {
 
-TempDir::TempDir() {
-  char tmpl[] = "/tmp/relight-test-XXXXXX";
-  const char* p = mkdtemp(tmpl);
-  if (p == nullptr) std::abort();
-  path_ = p;
-}
-
-TempDir::~TempDir() {
-  std::error_code ec;
-  std::filesystem::remove_all(path_, ec);
-}
-
 namespace {
 v1::Surface MakeSurface(const std::string& name, std::array<float, 3> rho, std::array<float, 3> e,
                         const std::string& group) {

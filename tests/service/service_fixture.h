@@ -14,19 +14,10 @@
 #include "server/service/server.h"
 #include "server/service/served_scene.h"
 #include "tests/support/compare.h"
+#include "tests/support/temp_dir.h"
 
 namespace relight::testing {
 
-class TempDir {
- public:
-  TempDir();
-  ~TempDir();
-  const std::string& path() const { return path_; }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  std::string path_;
-};
 
 // A closed unit box, faces inward: floor, ceiling (emitter group "ceiling"),
 // back, front (group "front"), red left and green right walls.

@@ -1,6 +1,5 @@
 #include "tests/storage/storage_test_util.h"
 
-#include <stdlib.h>
 #include <xxhash.h>
 
 #include <cstdio>
@@ -12,19 +11,6 @@
 #include "tests/support/synthetic_system.h"
 
 namespace relight::storage::testing {
-
-TempDir::TempDir() {
-  const char* base = std::getenv("TMPDIR");
-  std::string tmpl =
-      std::string(base != nullptr && *base != 0 ? base : "/tmp") + "/relight-storage-XXXXXX";
-  if (mkdtemp(tmpl.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-  path_ = tmpl;
-}
-
-TempDir::~TempDir() {
-  std::error_code ec;
-  std::filesystem::remove_all(path_, ec);
-}
 
 template <typename T>
 engine::RadiositySystem FabricatedSystem(int num_patches, int num_passive, int num_factors,

@@ -7,22 +7,12 @@
 
 #include "server/engine/radiosity_system.h"
 #include "storage/scene_store.h"
+#include "tests/support/temp_dir.h"
 
 namespace relight::storage::testing {
 
-// A fresh directory from mkdtemp, removed (recursively) on destruction.
-class TempDir {
- public:
-  TempDir();
-  ~TempDir();
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  const std::string& path() const { return path_; }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
+using relight::testing::TempDir;  // tests/support/temp_dir.h
 
- private:
-  std::string path_;
-};
 
 // A consistent system with random (not physically meaningful) contents that
 // FromParts accepts: `num_factors` channel factors over `num_patches`
