@@ -374,21 +374,19 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
 
   auto solve = [&](const auto& systems) {
     using T = typename std::decay_t<decltype(systems)>::value_type::Scalar;
-    // Columns factor k solves: one per emission per channel it serves.
-    auto columns = [&](std::size_t k) {
-      int nc = 0;
-      for (int c = 0; c < kNumChannels; ++c) nc += report_.channel_factor[static_cast<std::size_t>(c)] == static_cast<int>(k);
-      return nc * count;
-    };
+    // The channels each factor serves; its block has one column per
+    // emission per channel.
+    std::vector<std::vector<int>> factor_channels(systems.size());
+    for (int c = 0; c < kNumChannels; ++c) {
+      factor_channels[static_cast<std::size_t>(report_.channel_factor[static_cast<std::size_t>(c)])].push_back(c);
+    }
+    auto columns = [&](std::size_t k) { return static_cast<int>(factor_channels[k].size()) * count; };
     // Solves columns [first, first + ncols) of factor k; `threads` as in
     // RfpCholesky::SolveMany.
     auto solve_factor = [&](std::size_t k, int first, int ncols, int threads) {
       const ChannelSystem<T>& sys = systems[k];
-      int channels[kNumChannels];
-      int nc = 0;
-      for (int c = 0; c < kNumChannels; ++c) {
-        if (report_.channel_factor[static_cast<std::size_t>(c)] == static_cast<int>(k)) channels[nc++] = c;
-      }
+      const std::vector<int>& channels = factor_channels[k];
+      const int nc = static_cast<int>(channels.size());
       const int na = static_cast<int>(sys.active.size());
       const int np = static_cast<int>(sys.passive.size());
       // Column (e, ci) of the block: emission e, channel channels[ci]; local
@@ -396,7 +394,7 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
       auto src = [&](int col, std::size_t patch) {
         const int c = first + col;
         return static_cast<std::size_t>(c / nc) * stride + patch * kNumChannels +
-               static_cast<std::size_t>(channels[c % nc]);
+               static_cast<std::size_t>(channels[static_cast<std::size_t>(c % nc)]);
       };
       for (int col = 0; col < ncols; ++col) {  // rho = 0: B = E exactly
         for (int p = 0; p < np; ++p) {

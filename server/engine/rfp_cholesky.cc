@@ -274,9 +274,9 @@ void RfpCholesky<T>::Solve(T* x) const {
 }
 
 template <typename T>
-bool RfpCholesky<T>::UsesMultiRhsKernels(int nrhs) const {
-  return std::is_same_v<T, float> && nrhs > 1 && nrhs <= kMaxMultiRhs && n_ >= kMinMultiRhsOrder &&
-         HasMultiRhsKernels();
+bool RfpCholesky<T>::UsesMultiRhsKernels(int nrhs, int threads) const {
+  const bool columns_fit = (nrhs > 1 && nrhs <= kMaxMultiRhs) || (nrhs == 1 && threads == 1);
+  return std::is_same_v<T, float> && columns_fit && n_ >= kMinMultiRhsOrder && HasMultiRhsKernels();
 }
 
 template <typename T>
@@ -297,9 +297,7 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb, int threads) const {
   // channel factors side by side with threads = 1, which is the better use
   // of two cores (docs/performance.md).
   if constexpr (std::is_same_v<T, float>) {
-    // One column on one thread (a piece of a batch spread over the cores):
-    // the kernels too, rather than a ?gemv that would compete for the cores.
-    if (UsesMultiRhsKernels(nrhs) || (nrhs == 1 && threads == 1 && n_ >= kMinMultiRhsOrder && HasMultiRhsKernels())) {
+    if (UsesMultiRhsKernels(nrhs, threads)) {
       const int parts = std::min({threads > 0 ? threads : HardwareThreads(), (nrhs + 1) / 2});
       RunOnAllCores(parts, [&](int p) {
         const int c0 = nrhs * p / parts, c1 = nrhs * (p + 1) / parts;

@@ -85,8 +85,10 @@ class RfpCholesky {
   // kernels win (n = 2000, 16 columns: 0.28x of single per request against
   // 0.48x; n = 4000: 0.29x against 0.22x).
   static constexpr int kMinMultiRhsOrder = 3000;
-  // Whether SolveMany(nrhs) takes the few-right-hand-side kernels.
-  bool UsesMultiRhsKernels(int nrhs) const;
+  // Whether SolveMany(nrhs, threads) takes the few-right-hand-side kernels:
+  // 2..kMaxMultiRhs columns, or one column on one thread (a piece of a
+  // batch spread over the cores, where a ?gemv would compete for them).
+  bool UsesMultiRhsKernels(int nrhs, int threads = 0) const;
 
   // The raw RFP array (n(n+1)/2 scalars), for storage and tests.
   const HugeBuffer<T>& data() const { return data_; }

@@ -96,6 +96,7 @@ TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {
     for (int threads : {0, 1}) {
       if (nrhs == 1 && threads == 0) continue;  // the ?gemv path itself
       EXPECT_EQ(m.UsesMultiRhsKernels(nrhs), nrhs > 1 && HasMultiRhsKernels());
+      EXPECT_EQ(m.UsesMultiRhsKernels(nrhs, threads), (nrhs > 1 || threads == 1) && HasMultiRhsKernels());
       const std::vector<float> b = Random(static_cast<std::size_t>(n) * nrhs, 7);
       std::vector<float> many = b, single = b;
       m.SolveMany(many.data(), nrhs, n, threads);
