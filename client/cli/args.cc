@@ -21,28 +21,65 @@ const std::vector<std::string>& Args::GetAll(const std::string& name) const {
 StatusOr<double> Args::GetDouble(const std::string& name, double fallback, double min, double max) const {
   if (!Has(name)) return fallback;
   const std::string text = Get(name);
-  char* end = nullptr;
-  errno = 0;
-  const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v) || v < min ||
-      v > max) {
+  const std::optional<double> v = ParseDouble(text);
+  if (!v || *v < min || *v > max) {
     return InvalidArgumentError("--" + name + "=" + text + ": expected a number in [" + std::to_string(min) +
                                 ", " + std::to_string(max) + "]");
   }
-  return v;
+  return *v;
 }
 
 StatusOr<int> Args::GetInt(const std::string& name, int fallback, int min, int max) const {
   if (!Has(name)) return fallback;
   const std::string text = Get(name);
-  char* end = nullptr;
-  errno = 0;
-  const long v = std::strtol(text.c_str(), &end, 10);
-  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || v < min || v > max) {
+  const std::optional<long> v = ParseInteger(text);
+  if (!v || *v < min || *v > max) {
     return InvalidArgumentError("--" + name + "=" + text + ": expected an integer in [" +
                                 std::to_string(min) + ", " + std::to_string(max) + "]");
   }
-  return static_cast<int>(v);
+  return static_cast<int>(*v);
+}
+
+std::optional<double> ParseDouble(const std::string& text) {
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
+std::optional<float> ParseFloat(const std::string& text) {
+  char* end = nullptr;
+  errno = 0;
+  const float v = std::strtof(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
+std::optional<long> ParseInteger(const std::string& text) {
+  char* end = nullptr;
+  errno = 0;
+  const long v = std::strtol(text.c_str(), &end, 10);
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0) return std::nullopt;
+  return v;
+}
+
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> out(1);
+  for (char c : text) {
+    if (c == ',') {
+      out.emplace_back();
+    } else {
+      out.back() += c;
+    }
+  }
+  return out;
+}
+
+std::string Trim(const std::string& text) {
+  const std::size_t b = text.find_first_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  return text.substr(b, text.find_last_not_of(" \t\r") - b + 1);
 }
 
 StatusOr<Args> ParseArgs(const std::vector<std::string>& argv, const std::vector<FlagSpec>& specs) {

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -42,5 +43,21 @@ StatusOr<Args> ParseArgs(const std::vector<std::string>& argv, const std::vector
 
 // The flags as help text, one per line, aligned.
 std::string FlagHelp(const std::vector<FlagSpec>& specs);
+
+// Number parsing for flag values and CSV fields, one rule everywhere: the
+// whole token (leading blanks allowed, as strtod allows them; nothing
+// after), finite, in range of the type (no ERANGE, so no overflow or
+// underflow). Callers trim trailing blanks themselves where a format allows
+// them.
+std::optional<double> ParseDouble(const std::string& text);
+std::optional<float> ParseFloat(const std::string& text);
+std::optional<long> ParseInteger(const std::string& text);
+
+// "a,b,,c," -> {"a", "b", "", "c", ""}: empty fields are kept, so a stray
+// comma is an error for the caller, not silently dropped.
+std::vector<std::string> SplitCommas(const std::string& text);
+
+// Without surrounding blanks (spaces, tabs, carriage returns).
+std::string Trim(const std::string& text);
 
 }  // namespace relight::cli

@@ -231,17 +231,12 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id, const Em
 }
 
 StatusOr<client::Vec3f> ParseVec3(const std::string& text, const std::string& what) {
-  std::vector<float> v;
-  std::stringstream ss(text);
-  std::string part;
-  bool ok = true;
-  while (ok && std::getline(ss, part, ',')) {
-    char* end = nullptr;
-    v.push_back(std::strtof(part.c_str(), &end));
-    ok = !part.empty() && end == part.c_str() + part.size() && std::isfinite(v.back());
-  }
-  if (!ok || v.size() != 3) return InvalidArgumentError(what + " \"" + text + "\": expected X,Y,Z");
-  return client::Vec3f{v[0], v[1], v[2]};
+  const std::vector<std::string> parts = SplitCommas(text);
+  std::optional<float> v[3];
+  bool ok = parts.size() == 3;
+  for (std::size_t k = 0; ok && k < 3; ++k) ok = (v[k] = ParseFloat(parts[k])).has_value();
+  if (!ok) return InvalidArgumentError(what + " \"" + text + "\": expected X,Y,Z");
+  return client::Vec3f{*v[0], *v[1], *v[2]};
 }
 
 bool LooksLikeCornellBox(const v1::SceneStatus& scene) {
@@ -254,10 +249,7 @@ bool LooksLikeCornellBox(const v1::SceneStatus& scene) {
 // the Cornell box's published camera for a scene named like it, else front.
 StatusOr<client::Camera> CameraFromFlags(const Args& args, const Relit& r) {
   if (args.Has("camera")) {
-    std::vector<std::string> parts;
-    std::stringstream ss(args.Get("camera"));
-    std::string p;
-    while (std::getline(ss, p, ',')) parts.push_back(p);
+    const std::vector<std::string> parts = SplitCommas(args.Get("camera"));
     if (parts.size() != 6 && parts.size() != 7) {
       return InvalidArgumentError("--camera " + args.Get("camera") + ": expected EX,EY,EZ,TX,TY,TZ[,FOV_DEG]");
     }
@@ -265,11 +257,11 @@ StatusOr<client::Camera> CameraFromFlags(const Args& args, const Relit& r) {
     RELIGHT_ASSIGN_OR_RETURN(c.eye, ParseVec3(parts[0] + "," + parts[1] + "," + parts[2], "--camera eye"));
     RELIGHT_ASSIGN_OR_RETURN(c.target, ParseVec3(parts[3] + "," + parts[4] + "," + parts[5], "--camera target"));
     if (parts.size() == 7) {
-      char* end = nullptr;
-      c.vertical_fov_deg = std::strtof(parts[6].c_str(), &end);
-      if (end != parts[6].c_str() + parts[6].size() || !(c.vertical_fov_deg > 0 && c.vertical_fov_deg < 179)) {
+      const std::optional<float> fov = ParseFloat(parts[6]);
+      if (!fov || !(*fov > 0 && *fov < 179)) {
         return InvalidArgumentError("--camera field of view " + parts[6] + ": expected degrees in (0, 179)");
       }
+      c.vertical_fov_deg = *fov;
     }
     if (args.Has("up")) {
       RELIGHT_ASSIGN_OR_RETURN(c.up, ParseVec3(args.Get("up"), "--up"));

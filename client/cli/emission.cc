@@ -1,44 +1,25 @@
 #include "client/cli/emission.h"
 
 #include <cerrno>
-#include <cmath>
-#include <cstdlib>
 #include <cstring>
 #include <fstream>
-#include <sstream>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "client/cli/args.h"
 
 namespace relight::cli {
-namespace {
-
-bool ParseFloat(const std::string& text, float* out) {
-  std::size_t b = text.find_first_not_of(" \t\r");
-  std::size_t e = text.find_last_not_of(" \t\r");
-  if (b == std::string::npos) return false;
-  const std::string t = text.substr(b, e - b + 1);
-  char* end = nullptr;
-  errno = 0;
-  const float v = std::strtof(t.c_str(), &end);
-  if (end != t.c_str() + t.size() || errno != 0 || !std::isfinite(v)) return false;
-  *out = v;
-  return true;
-}
-
-std::vector<std::string> SplitCommas(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) out.push_back(item);
-  if (!s.empty() && s.back() == ',') out.push_back("");
-  return out;
-}
-
-}  // namespace
 
 StatusOr<v1::Rgb> ParseRgb(const std::string& text, const std::string& what) {
   const std::vector<std::string> parts = SplitCommas(text);
   float v[3];
   bool ok = parts.size() == 1 || parts.size() == 3;
-  for (std::size_t k = 0; ok && k < parts.size(); ++k) ok = ParseFloat(parts[k], &v[k]) && v[k] >= 0;
+  for (std::size_t k = 0; ok && k < parts.size(); ++k) {
+    const std::optional<float> x = ParseFloat(Trim(parts[k]));
+    ok = x && *x >= 0;
+    if (ok) v[k] = *x;
+  }
   if (!ok) {
     return InvalidArgumentError(what + " \"" + text +
                                 "\": expected S or R,G,B with non-negative finite numbers");
@@ -84,33 +65,31 @@ Status SetEmission(const std::vector<std::string>& groups, const std::string& cs
     if (auto hash = line.find('#'); hash != std::string::npos) line.resize(hash);
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
     const std::string where = csv + ":" + std::to_string(number) + ": ";
-    const std::vector<std::string> cols = SplitCommas(line);
-    float v[4];
-    if (!seen_data && cols.size() == 4 && !ParseFloat(cols[0], &v[0])) {  // a header such as "patch,r,g,b"
+    std::vector<std::string> cols = SplitCommas(line);
+    for (std::string& c : cols) c = Trim(c);
+    if (!seen_data && cols.size() == 4 && !ParseFloat(cols[0])) {  // a header such as "patch,r,g,b"
       seen_data = true;
       continue;
     }
     seen_data = true;
+    float v[4];
     bool ok = cols.size() == 4;
-    for (std::size_t k = 0; ok && k < 4; ++k) ok = ParseFloat(cols[k], &v[k]);
+    for (std::size_t k = 0; ok && k < 4; ++k) {
+      const std::optional<float> x = ParseFloat(cols[k]);
+      ok = x.has_value();
+      if (ok) v[k] = *x;
+    }
     if (!ok) {
       return InvalidArgumentError(where + "expected \"patch,r,g,b\" (4 numbers), got \"" + line + "\"");
     }
-    long index = -1;  // the index as an integer: a float would round indices above 2^24
-    {
-      const std::size_t b = cols[0].find_first_not_of(" \t"), e = cols[0].find_last_not_of(" \t\r");
-      const std::string t = cols[0].substr(b, e - b + 1);
-      char* end = nullptr;
-      errno = 0;
-      index = std::strtol(t.c_str(), &end, 10);
-      if (end != t.c_str() + t.size() || errno != 0) index = -1;
-    }
-    if (index < 0 || index >= num_patches) {
+    // The index as an integer: a float would round indices above 2^24.
+    const std::optional<long> index = ParseInteger(cols[0]);
+    if (!index || *index < 0 || *index >= num_patches) {
       return InvalidArgumentError(where + "patch " + cols[0] + " is not a patch index (the scene has " +
                                   std::to_string(num_patches) + " patches, 0.." +
                                   std::to_string(num_patches - 1) + ")");
     }
-    const auto p = static_cast<std::size_t>(index);
+    const auto p = static_cast<std::size_t>(*index);
     if (line_of[p] != 0) {
       return InvalidArgumentError(where + "patch " + std::to_string(p) + " already set on line " +
                                   std::to_string(line_of[p]));

@@ -60,6 +60,18 @@ TEST(ArgsTest, UsageErrorsNameTheFlag) {
   EXPECT_NE(a->GetInt("width", 0, 1, 100).status().message().find("--width=12x"), std::string::npos);
 }
 
+TEST(ArgsTest, NumbersAndFieldsFollowOneRule) {
+  EXPECT_EQ(SplitCommas("a,,b,"), (std::vector<std::string>{"a", "", "b", ""}));
+  EXPECT_EQ(Trim(" \t x y\r"), "x y");
+  EXPECT_EQ(ParseFloat("0.25"), 0.25f);
+  EXPECT_FALSE(ParseFloat("1e50"));  // out of float range
+  EXPECT_FALSE(ParseFloat("1.5x"));
+  EXPECT_FALSE(ParseFloat(""));
+  EXPECT_FALSE(ParseDouble("nan"));
+  EXPECT_EQ(ParseInteger("16777217"), 16777217L);
+  EXPECT_FALSE(ParseInteger("3.0"));
+}
+
 // ------------------------------------------------------------ emission --
 
 TEST(EmissionTest, GroupsScalesAndOwnEmission) {
