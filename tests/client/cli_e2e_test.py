@@ -14,13 +14,14 @@ import csv
 import json
 import os
 import re
-import signal
 import struct
 import subprocess
 import sys
 import tempfile
-import threading
 import zlib
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from relightd_process import Relightd  # noqa: E402
 
 FAILURES = []
 
@@ -30,32 +31,6 @@ def check(cond, what):
         FAILURES.append(what)
         print("FAIL:", what, file=sys.stderr)
     return cond
-
-
-class Server:
-    """relightd on 127.0.0.1:0; the port is read from its log."""
-
-    def __init__(self, relightd, db, extra=()):
-        self.proc = subprocess.Popen([relightd, "--listen=127.0.0.1:0", f"--db={db}", *extra],
-                                     stderr=subprocess.PIPE, text=True)
-        self.log = []
-        self.port = None
-        for line in self.proc.stderr:
-            self.log.append(line)
-            m = re.search(r"listening on .* \(port (\d+),", line)
-            if m:
-                self.port = int(m.group(1))
-                break
-        if self.port is None:
-            raise SystemExit("relightd did not start:\n" + "".join(self.log))
-        threading.Thread(target=lambda: [self.log.append(l) for l in self.proc.stderr],
-                         daemon=True).start()
-        self.address = f"127.0.0.1:{self.port}"
-
-    def stop(self):
-        self.proc.send_signal(signal.SIGTERM)
-        code = self.proc.wait(timeout=60)
-        check(code == 0, f"relightd exited {code} after SIGTERM")
 
 
 class Cli:
@@ -155,12 +130,12 @@ def main():
     args.relight, args.relightd, args.data = (os.path.abspath(x) for x in (args.relight, args.relightd, args.data))
 
     with tempfile.TemporaryDirectory() as tmp:
-        server = Server(args.relightd, f"{tmp}/relight.db")
+        server = Relightd(args.relightd, f"{tmp}/relight.db")
         cli = Cli(args.relight, server.address, tmp)
         try:
             run(cli, args, tmp)
         finally:
-            server.stop()
+            check(server.stop() == 0, "relightd exits 0 after SIGTERM")
             if FAILURES:
                 print("relightd log:\n" + "".join(server.log[-40:]), file=sys.stderr)
         token_tests(args, tmp)
@@ -313,7 +288,7 @@ def token_tests(args, tmp):
         f.write("s3cret-token\n")
     with open(f"{tmp}/wrong", "w") as f:
         f.write("not-it\n")
-    server = Server(args.relightd, f"{tmp}/auth.db", ["--token-file", f"{tmp}/token"])
+    server = Relightd(args.relightd, f"{tmp}/auth.db", ["--token-file", f"{tmp}/token"])
     try:
         cli = Cli(args.relight, server.address, tmp)
         cli("list", "--token-file", f"{tmp}/token")
@@ -323,7 +298,7 @@ def token_tests(args, tmp):
         cli("list", "--token-file", f"{tmp}/wrong", expect=6)
         cli("list", "--token-file", f"{tmp}/absent", expect=3)
     finally:
-        server.stop()
+        check(server.stop() == 0, "relightd exits 0 after SIGTERM")
 
 
 if __name__ == "__main__":

@@ -10,13 +10,13 @@ stops the server with SIGTERM, which must exit 0 (graceful shutdown).
 """
 import argparse
 import os
-import re
-import signal
 import struct
 import subprocess
 import sys
 import tempfile
-import threading
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from relightd_process import Relightd  # noqa: E402
 
 
 def main():
@@ -38,29 +38,12 @@ def main():
         from relight.v1 import relight_pb2 as pb
         from relight.v1 import relight_pb2_grpc as pb_grpc
 
-        server = subprocess.Popen(
-            [args.relightd, "--listen=127.0.0.1:0", f"--db={tmp}/relight.db"],
-            stderr=subprocess.PIPE, text=True)
-        port = None
-        log = []
-        for line in server.stderr:
-            log.append(line)
-            m = re.search(r"listening on .* \(port (\d+),", line)
-            if m:
-                port = int(m.group(1))
-                break
-        if port is None:
-            print("".join(log), file=sys.stderr)
-            raise SystemExit("relightd did not start")
-        # Keep draining the log so the server never blocks on a full pipe.
-        threading.Thread(target=lambda: [log.append(l) for l in server.stderr], daemon=True).start()
+        server = Relightd(args.relightd, f"{tmp}/relight.db")
         try:
-            run_client(grpc, pb, pb_grpc, f"127.0.0.1:{port}")
+            run_client(grpc, pb, pb_grpc, server.address)
         finally:
-            server.send_signal(signal.SIGTERM)
-            code = server.wait(timeout=30)
+            code = server.stop(timeout=30)
         if code != 0:
-            print("".join(log), file=sys.stderr)
             raise SystemExit(f"relightd exited {code} after SIGTERM")
     print("1 passed, 0 failed")
 
