@@ -31,6 +31,19 @@ void Client::Prepare(grpc::ClientContext* ctx) const {
   if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
 }
 
+template <typename Request, typename Response>
+StatusOr<Response> Client::Call(grpc::Status (v1::Relight::Stub::*method)(grpc::ClientContext*, const Request&,
+                                                                         Response*),
+                                const Request& request, std::chrono::milliseconds timeout) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx);
+  if (timeout.count() > 0) ctx.set_deadline(std::chrono::system_clock::now() + timeout);
+  Response out;
+  const grpc::Status s = (stub_.get()->*method)(&ctx, request, &out);
+  if (!s.ok()) return FromGrpcStatus(s);
+  return out;
+}
+
 StatusOr<v1::UploadSceneResponse> Client::Upload(const SceneData& scene, const UploadOptions& o) {
   grpc::ClientContext ctx;
   Prepare(&ctx);
@@ -98,33 +111,20 @@ StatusOr<v1::SceneStatus> Client::WaitReady(const std::string& id,
 }
 
 StatusOr<v1::SceneStatus> Client::GetScene(const std::string& id) {
-  grpc::ClientContext ctx;
-  Prepare(&ctx);
   v1::GetSceneRequest req;
   req.set_scene_id(id);
-  v1::SceneStatus out;
-  grpc::Status s = stub_->GetScene(&ctx, req, &out);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return out;
+  return Call(&v1::Relight::Stub::GetScene, req);
 }
 
 StatusOr<std::vector<v1::SceneStatus>> Client::ListScenes() {
-  grpc::ClientContext ctx;
-  Prepare(&ctx);
-  v1::ListScenesResponse out;
-  grpc::Status s = stub_->ListScenes(&ctx, v1::ListScenesRequest(), &out);
-  if (!s.ok()) return FromGrpcStatus(s);
+  RELIGHT_ASSIGN_OR_RETURN(v1::ListScenesResponse out, Call(&v1::Relight::Stub::ListScenes, v1::ListScenesRequest()));
   return std::vector<v1::SceneStatus>(out.scenes().begin(), out.scenes().end());
 }
 
 StatusOr<bool> Client::DeleteScene(const std::string& id) {
-  grpc::ClientContext ctx;
-  Prepare(&ctx);
   v1::DeleteSceneRequest req;
   req.set_scene_id(id);
-  v1::DeleteSceneResponse out;
-  grpc::Status s = stub_->DeleteScene(&ctx, req, &out);
-  if (!s.ok()) return FromGrpcStatus(s);
+  RELIGHT_ASSIGN_OR_RETURN(v1::DeleteSceneResponse out, Call(&v1::Relight::Stub::DeleteScene, req));
   return out.existed();
 }
 
@@ -202,22 +202,11 @@ StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks) {
 
 StatusOr<v1::RelightResponse> Client::Solve(const v1::RelightRequest& request,
                                             std::chrono::milliseconds timeout) {
-  grpc::ClientContext ctx;
-  Prepare(&ctx);
-  if (timeout.count() > 0) ctx.set_deadline(std::chrono::system_clock::now() + timeout);
-  v1::RelightResponse out;
-  grpc::Status s = stub_->Solve(&ctx, request, &out);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return out;
+  return Call(&v1::Relight::Stub::Solve, request, timeout);
 }
 
 StatusOr<v1::ServerStats> Client::GetServerStats() {
-  grpc::ClientContext ctx;
-  Prepare(&ctx);
-  v1::ServerStats out;
-  grpc::Status s = stub_->GetServerStats(&ctx, v1::GetServerStatsRequest(), &out);
-  if (!s.ok()) return FromGrpcStatus(s);
-  return out;
+  return Call(&v1::Relight::Stub::GetServerStats, v1::GetServerStatsRequest());
 }
 
 std::unique_ptr<RelightStream> Client::OpenRelightStream() {

@@ -104,6 +104,14 @@ class Client {
   void Prepare(grpc::ClientContext* ctx) const;
 
  private:
+  // One unary RPC: a prepared context (token, deadline if timeout > 0), the
+  // call, the gRPC status as a relight Status.
+  template <typename Request, typename Response>
+  StatusOr<Response> Call(grpc::Status (v1::Relight::Stub::*method)(grpc::ClientContext*, const Request&,
+                                                                   Response*),
+                          const Request& request,
+                          std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
+
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Relight::Stub> stub_;
   std::string token_;
