@@ -5,10 +5,10 @@ pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 add_library(relight_storage
   chunked_stream.cc
   factor_format.cc
-  readahead_vfs.cc
   schema.cc
   sqlite_db.cc
   sqlite_scene_store.cc
+  vfs_shim.cc
 )
 target_include_directories(relight_storage PUBLIC ${PROJECT_SOURCE_DIR})
 # The public headers use engine types (RadiositySystem) and Status.

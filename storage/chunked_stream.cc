@@ -3,7 +3,10 @@
 #include <xxhash.h>
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
+#include <system_error>
+#include <thread>
 #include <vector>
 
 #include "storage/sqlite_db.h"
@@ -21,6 +24,11 @@ std::string Describe(std::string_view what, const StreamInfo& info, int64_t seq)
 }
 
 }  // namespace
+
+uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums) {
+  static_assert(std::endian::native == std::endian::little);  // the bytes are the LE values
+  return XXH3_64bits(chunk_sums.data(), chunk_sums.size_bytes());
+}
 
 StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_view role,
                                const void* data, std::size_t bytes, int64_t chunk_bytes,
@@ -41,25 +49,21 @@ StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_vi
   RELIGHT_ASSIGN_OR_RETURN(
       Stmt ins,
       Stmt::Prepare(db, "INSERT INTO chunks(stream_id, seq, xxh3, data) VALUES(?, ?, ?, ?)"));
-  // One pass over the source: each chunk is hashed while it is hot in cache,
-  // for its own checksum and for the stream's.
-  XXH3_state_t* state = XXH3_createState();
-  if (state == nullptr) return ResourceExhaustedError("XXH3_createState");
-  XXH3_64bits_reset(state);
-  Status st;
-  for (int64_t seq = 0; seq < num_chunks && st.ok(); ++seq) {
+  // One hash pass over the source: the stream checksum is made of the
+  // chunks' checksums.
+  std::vector<uint64_t> sums(static_cast<std::size_t>(num_chunks));
+  for (int64_t seq = 0; seq < num_chunks; ++seq) {
     const std::size_t off = static_cast<std::size_t>(seq) * chunk;
     const std::size_t len = std::min(chunk, bytes - off);
-    XXH3_64bits_update(state, p + off, len);
-    ins.Bind(1, stream_id).Bind(2, seq).Bind(3, ToSql(XXH3_64bits(p + off, len)));
+    const uint64_t sum = XXH3_64bits(p + off, len);
+    sums[static_cast<std::size_t>(seq)] = sum;
+    ins.Bind(1, stream_id).Bind(2, seq).Bind(3, ToSql(sum));
     ins.BindBlobStatic(4, p + off, len);
-    st = ins.Run("insert chunk of " + std::string(role));
+    RELIGHT_RETURN_IF_ERROR(ins.Run("insert chunk of " + std::string(role)));
     ins.Reset();
-    if (st.ok() && after_chunk) after_chunk(seq);
+    if (after_chunk) after_chunk(seq);
   }
-  const uint64_t sum = XXH3_64bits_digest(state);
-  XXH3_freeState(state);
-  RELIGHT_RETURN_IF_ERROR(st);
+  const uint64_t sum = StreamChecksum(sums);
   RELIGHT_ASSIGN_OR_RETURN(Stmt up, Stmt::Prepare(db, "UPDATE streams SET xxh3 = ? WHERE id = ?"));
   up.Bind(1, ToSql(sum)).Bind(2, stream_id);
   RELIGHT_RETURN_IF_ERROR(up.Run("set stream checksum"));
@@ -79,19 +83,74 @@ StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key
   return std::optional<StreamInfo>(info);
 }
 
-Status ReadStream(sqlite3* db, const StreamInfo& info, void* dest,
-                  const ChunkObserver& after_chunk) {
+namespace {
+
+// An I/O or memory failure stays what it is (the caller may retry); anything
+// else that goes wrong reading a stream means the stored bytes are damaged.
+Status AsDataLoss(const Status& st) {
+  return st.code() == StatusCode::kResourceExhausted || st.code() == StatusCode::kUnavailable
+             ? st
+             : DataLossError(st.message());
+}
+
+// Reads and verifies chunk rows on one connection, reusing one blob handle.
+class ChunkReader {
+ public:
+  ChunkReader(sqlite3* db, const StreamInfo& info) : db_(db), info_(info) {}
+  ~ChunkReader() { Close(); }
+  ChunkReader(const ChunkReader&) = delete;
+  ChunkReader& operator=(const ChunkReader&) = delete;
+
+  // Chunk `seq` (row `rowid`, checksum `sum`) into its place in `out`.
+  Status Read(int64_t seq, int64_t rowid, uint64_t sum, unsigned char* out) {
+    const int64_t off = seq * info_.chunk_bytes;
+    const int64_t len = std::min(info_.chunk_bytes, info_.size_bytes - off);
+    int rc = blob_ == nullptr ? sqlite3_blob_open(db_, "main", "chunks", "data", rowid, 0, &blob_)
+                              : sqlite3_blob_reopen(blob_, rowid);
+    if (rc == SQLITE_OK && sqlite3_blob_bytes(blob_) != len) {
+      const int got = sqlite3_blob_bytes(blob_);
+      return DataLossError(
+          Describe("chunk has " + std::to_string(got) + " bytes, expected " + std::to_string(len),
+                   info_, seq));
+    }
+    if (rc == SQLITE_OK) rc = sqlite3_blob_read(blob_, out + off, static_cast<int>(len), 0);
+    if (rc != SQLITE_OK) {
+      Status st = AsDataLoss(SqlStatus(db_, rc, Describe("unreadable chunk", info_, seq)));
+      Close();  // a failed handle is aborted: open a new one next time
+      return st;
+    }
+    if (XXH3_64bits(out + off, static_cast<std::size_t>(len)) != sum) {
+      return DataLossError(Describe("chunk checksum mismatch", info_, seq));
+    }
+    return OkStatus();
+  }
+
+ private:
+  void Close() {
+    if (blob_ != nullptr) sqlite3_blob_close(blob_);
+    blob_ = nullptr;
+  }
+  sqlite3* db_;
+  const StreamInfo& info_;
+  sqlite3_blob* blob_ = nullptr;
+};
+
+// Chunks are handed out this many at a time: large enough for sequential
+// runs on each connection, small enough that a descheduled thread (2 shared
+// cores) holds up little of the read.
+constexpr int64_t kClaimChunks = 8;
+
+}  // namespace
+
+Status ReadStream(sqlite3* db, const StreamInfo& info, void* dest, const ChunkObserver& after_chunk,
+                  std::span<sqlite3* const> helpers) {
   auto* out = static_cast<unsigned char*>(dest);
   if (info.size_bytes < 0 || info.chunk_bytes <= 0 || info.num_chunks < 0 ||
       info.num_chunks != (info.size_bytes + info.chunk_bytes - 1) / info.chunk_bytes) {
     return DataLossError(Describe("inconsistent stream row", info, -1));
   }
-  auto as_data_loss = [](const Status& st) {
-    return st.code() == StatusCode::kResourceExhausted || st.code() == StatusCode::kUnavailable
-               ? st
-               : DataLossError(st.message());
-  };
-  // The chunk list first: a few leaf pages, read before any overflow page.
+  // The chunk list first (a few leaf pages, before any overflow page), checked
+  // against the stream checksum before any data is read.
   std::vector<int64_t> rowids;
   std::vector<uint64_t> sums;
   {
@@ -101,7 +160,7 @@ Status ReadStream(sqlite3* db, const StreamInfo& info, void* dest,
     s.Bind(1, info.id);
     for (int64_t seq = 0;; ++seq) {
       StatusOr<bool> row = s.Step("read chunk list");
-      if (!row.ok()) return as_data_loss(row.status());
+      if (!row.ok()) return AsDataLoss(row.status());
       if (!*row) break;
       if (s.Int(1) != seq || seq >= info.num_chunks) {
         return DataLossError(Describe("missing or extra chunk", info, seq));
@@ -114,41 +173,58 @@ Status ReadStream(sqlite3* db, const StreamInfo& info, void* dest,
   if (num_chunks != info.num_chunks) {
     return DataLossError(Describe("missing chunks", info, num_chunks));
   }
-  XXH3_state_t* state = XXH3_createState();
-  if (state == nullptr) return ResourceExhaustedError("XXH3_createState");
-  XXH3_64bits_reset(state);
-  sqlite3_blob* blob = nullptr;
-  auto finish = [&](Status st) {
-    if (blob != nullptr) sqlite3_blob_close(blob);
-    XXH3_freeState(state);
+  if (StreamChecksum(sums) != info.xxh3) {
+    return DataLossError(Describe("stream checksum mismatch", info, num_chunks));
+  }
+  auto read_on = [&](ChunkReader& reader, int64_t seq) {
+    const auto i = static_cast<std::size_t>(seq);
+    Status st = reader.Read(seq, rowids[i], sums[i], out);
+    if (st.ok() && after_chunk) after_chunk(seq);
     return st;
   };
-  for (int64_t seq = 0; seq < num_chunks; ++seq) {
-    const int64_t off = seq * info.chunk_bytes;
-    const int64_t len = std::min(info.chunk_bytes, info.size_bytes - off);
-    const int64_t rowid = rowids[static_cast<std::size_t>(seq)];
-    int rc = blob == nullptr ? sqlite3_blob_open(db, "main", "chunks", "data", rowid, 0, &blob)
-                             : sqlite3_blob_reopen(blob, rowid);
-    if (rc == SQLITE_OK && sqlite3_blob_bytes(blob) != len) {
-      return finish(DataLossError(Describe("chunk has " + std::to_string(sqlite3_blob_bytes(blob)) +
-                                               " bytes, expected " + std::to_string(len),
-                                           info, seq)));
-    }
-    if (rc == SQLITE_OK) rc = sqlite3_blob_read(blob, out + off, static_cast<int>(len), 0);
-    if (rc != SQLITE_OK) {
-      return finish(as_data_loss(SqlStatus(db, rc, Describe("unreadable chunk", info, seq))));
-    }
-    if (XXH3_64bits(out + off, static_cast<std::size_t>(len)) !=
-        sums[static_cast<std::size_t>(seq)]) {
-      return finish(DataLossError(Describe("chunk checksum mismatch", info, seq)));
-    }
-    XXH3_64bits_update(state, out + off, static_cast<std::size_t>(len));
-    if (after_chunk) after_chunk(seq);
+  ChunkReader own(db, info);
+  if (helpers.empty() || num_chunks < kParallelReadMinChunks) {
+    for (int64_t seq = 0; seq < num_chunks; ++seq) RELIGHT_RETURN_IF_ERROR(read_on(own, seq));
+    return OkStatus();
   }
-  if (XXH3_64bits_digest(state) != info.xxh3) {
-    return finish(DataLossError(Describe("stream checksum mismatch", info, num_chunks)));
+
+  std::atomic<int64_t> next{0};
+  std::atomic<bool> failed{false};
+  // Chunks a helper could not read or verify, for `db` to read again.
+  std::vector<std::vector<int64_t>> redo(helpers.size());
+  std::vector<std::thread> threads;
+  threads.reserve(helpers.size());
+  for (std::size_t h = 0; h < helpers.size(); ++h) {
+    try {
+      threads.emplace_back([&, h] {
+        ChunkReader reader(helpers[h], info);
+        while (!failed.load(std::memory_order_relaxed)) {
+          const int64_t first = next.fetch_add(kClaimChunks);
+          if (first >= num_chunks) break;
+          for (int64_t seq = first; seq < std::min(first + kClaimChunks, num_chunks); ++seq) {
+            if (!read_on(reader, seq).ok()) redo[h].push_back(seq);
+          }
+        }
+      });
+    } catch (const std::system_error&) {
+      break;  // no thread to be had: fewer helpers
+    }
   }
-  return finish(OkStatus());
+  Status st;
+  while (st.ok()) {
+    const int64_t first = next.fetch_add(kClaimChunks);
+    if (first >= num_chunks) break;
+    for (int64_t seq = first; st.ok() && seq < std::min(first + kClaimChunks, num_chunks); ++seq) {
+      st = read_on(own, seq);
+    }
+  }
+  if (!st.ok()) failed.store(true);
+  for (std::thread& t : threads) t.join();
+  RELIGHT_RETURN_IF_ERROR(st);
+  for (const std::vector<int64_t>& chunks : redo) {
+    for (const int64_t seq : chunks) RELIGHT_RETURN_IF_ERROR(read_on(own, seq));
+  }
+  return OkStatus();
 }
 
 StatusOr<std::string> ReadStreamToString(sqlite3* db, std::string_view key, std::string_view role,

@@ -2,7 +2,10 @@
 // byte string of a record ("scene", "patches", "factor/meta",
 // "factor/0/rfp", ...) split into chunk rows of at most chunk_bytes, each row
 // with the XXH3-64 of its bytes; the stream row holds the size, the chunk
-// size and count, and the XXH3-64 of the whole byte string.
+// size and count, and the stream checksum: the XXH3-64 of the chunk rows'
+// checksums in order (StreamChecksum). The two levels together cover every
+// byte and the order of the rows, and let the chunks be hashed once each and
+// in any order (by several reading threads).
 //
 // All functions run on the caller's connection and transaction.
 #pragma once
@@ -12,6 +15,7 @@
 #include <cstdint>
 #include <functional>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -29,8 +33,12 @@ struct StreamInfo {
 
 using ChunkObserver = std::function<void(int64_t seq)>;
 
+// The stream checksum of chunk rows whose checksums are `chunk_sums`, in seq
+// order: XXH3-64 of those 64-bit values as little-endian bytes.
+uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums);
+
 // Inserts the stream `role` of `key` with `bytes` bytes from `data` and
-// returns the XXH3-64 of the whole stream.
+// returns its stream checksum.
 // REQUIRES: inside a write transaction; no stream (key, role) exists.
 // Errors are SQLite's (SqlStatus); the caller rolls back.
 StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_view role,
@@ -41,13 +49,27 @@ StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_vi
 StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key,
                                                std::string_view role);
 
-// Reads the whole stream into dest[0, info.size_bytes), one chunk row at a
-// time (sqlite3_blob_read straight into dest), verifying every chunk's and
-// the stream's checksum. On DATA_LOSS (a mismatch, a missing, extra or
-// wrongly sized chunk, an unreadable row) dest holds unspecified bytes that
-// the caller must discard.
-Status ReadStream(sqlite3* db, const StreamInfo& info, void* dest,
-                  const ChunkObserver& after_chunk);
+// Streams of at least this many chunk rows are split among helpers.
+inline constexpr int64_t kParallelReadMinChunks = 16;
+
+// Reads the whole stream into dest[0, info.size_bytes), chunk row by chunk
+// row (sqlite3_blob_read straight into dest), verifying the chunk list
+// against the stream checksum first and then every chunk's checksum.
+//
+// `helpers` are other connections to the same database, each inside its own
+// read transaction; with at least kParallelReadMinChunks chunks, each one
+// reads chunks on a thread of its own alongside the caller's thread (claims
+// of a few chunks at a time, so a descheduled thread holds up little). The
+// caller's connection is the authority: a helper's snapshot may be newer, so
+// every chunk a helper reads is checked against the checksum from `db`'s
+// chunk list, and a chunk a helper cannot read or verify is read again on
+// `db`, whose result is final. `after_chunk` runs on the thread that read
+// the chunk, after it was verified.
+//
+// On DATA_LOSS (a mismatch, a missing, extra or wrongly sized chunk, an
+// unreadable row) dest holds unspecified bytes that the caller must discard.
+Status ReadStream(sqlite3* db, const StreamInfo& info, void* dest, const ChunkObserver& after_chunk,
+                  std::span<sqlite3* const> helpers = {});
 
 // FindStream + ReadStream into a string. DATA_LOSS if the stream is missing.
 StatusOr<std::string> ReadStreamToString(sqlite3* db, std::string_view key, std::string_view role,

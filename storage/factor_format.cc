@@ -97,7 +97,7 @@ std::string EncodeFactorMeta(const FactorMeta& meta) {
   return std::move(w.out());
 }
 
-StatusOr<FactorMeta> DecodeFactorMeta(std::string_view bytes) {
+StatusOr<FactorMeta> DecodeFactorMeta(std::string_view bytes, uint32_t version) {
   auto bad = [](const std::string& what) { return DataLossError("factor metadata: " + what); };
   if (bytes.size() < sizeof kFactorMagic + 12 + 8) return bad("truncated");
   if (std::memcmp(bytes.data(), kFactorMagic, sizeof kFactorMagic) != 0) return bad("bad magic");
@@ -110,10 +110,10 @@ StatusOr<FactorMeta> DecodeFactorMeta(std::string_view bytes) {
   int32_t num_factors = 0;
   (void)r.Bytes(sizeof kFactorMagic, &magic);
   if (!r.Get(&m.format_version)) return bad("truncated");
-  if (m.format_version != kFactorFormatVersion) {
-    return Status(StatusCode::kUnimplemented,
-                  "factor format version " + std::to_string(m.format_version) +
-                      " (this binary reads " + std::to_string(kFactorFormatVersion) + ")");
+  if (m.format_version != version) {
+    return Status(StatusCode::kUnimplemented, "factor format version " +
+                                                  std::to_string(m.format_version) + " (expected " +
+                                                  std::to_string(version) + ")");
   }
   bool ok = r.Get(&m.scalar) && r.Get(&m.num_patches) && r.Get(&num_factors);
   for (int& c : m.report.channel_factor) ok = ok && r.Get(&c);

@@ -1,6 +1,10 @@
 #include "storage/schema.h"
 
+#include <bit>
+#include <optional>
 #include <string>
+#include <tuple>
+#include <vector>
 
 #include "storage/chunked_stream.h"
 #include "storage/factor_format.h"
@@ -9,11 +13,12 @@
 namespace relight::storage::internal {
 namespace {
 
-// Version 2. Column order matters for speed: in `chunks` the blob is last so
+// Versions 2 and 3 (3 changed what streams.xxh3 holds, not the tables).
+// Column order matters for speed: in `chunks` the blob is last so
 // that seq and xxh3 sit in the leaf cell and listing a stream's chunks never
 // touches overflow pages; `scenes` rows hold no blob at all, so List() reads
 // only this small table.
-constexpr const char* kSchemaV2 = R"sql(
+constexpr const char* kSchema = R"sql(
 CREATE TABLE scenes(
   key TEXT PRIMARY KEY NOT NULL,
   name TEXT NOT NULL,
@@ -59,7 +64,7 @@ CREATE TABLE quarantine(
 // trusted: they are dropped (a cache miss; the scene is refactored on use).
 Status MigrateV1ToV2(sqlite3* db, int64_t chunk_bytes) {
   RELIGHT_RETURN_IF_ERROR(Exec(db, "ALTER TABLE scenes RENAME TO scenes_v1"));
-  RELIGHT_RETURN_IF_ERROR(Exec(db, kSchemaV2));
+  RELIGHT_RETURN_IF_ERROR(Exec(db, kSchema));
   RELIGHT_ASSIGN_OR_RETURN(
       Stmt rows, Stmt::Prepare(db,
                                "SELECT key, name, created_unix_ms, last_used_unix_ms, scene, "
@@ -93,6 +98,87 @@ Status MigrateV1ToV2(sqlite3* db, int64_t chunk_bytes) {
   return Exec(db, "DROP TABLE scenes_v1");
 }
 
+// v2 -> v3: a stream's checksum becomes the XXH3-64 of its chunks' checksums
+// (StreamChecksum) instead of the XXH3-64 of the whole blob, so that chunks
+// can be verified in any order, by several threads, in one hash pass; factor
+// metadata records repeat the large streams' checksums and move from format 1
+// to 2. Only small rows and metadata records are read (the chunk data and
+// their checksums are unchanged, and every read still verifies them): 30 ms
+// for a 500 MB cache with its page cache dropped. A metadata record that cannot be
+// converted (damaged, or not format 1) is left as it is: the first GetFactor
+// then drops the factor through the usual quarantine path.
+Status MigrateV2ToV3(sqlite3* db, int64_t chunk_bytes) {
+  {
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt chunks,
+        Stmt::Prepare(db, "SELECT stream_id, xxh3 FROM chunks ORDER BY stream_id, seq"));
+    RELIGHT_ASSIGN_OR_RETURN(Stmt up,
+                             Stmt::Prepare(db, "UPDATE streams SET xxh3 = ? WHERE id = ?"));
+    RELIGHT_ASSIGN_OR_RETURN(Stmt empty, Stmt::Prepare(db,
+                                                       "UPDATE streams SET xxh3 = ? WHERE "
+                                                       "id NOT IN (SELECT stream_id FROM chunks)"));
+    int64_t stream = -1;
+    std::vector<uint64_t> sums;
+    auto flush = [&]() -> Status {
+      if (stream < 0) return OkStatus();
+      up.Bind(1, std::bit_cast<int64_t>(StreamChecksum(sums))).Bind(2, stream);
+      Status st = up.Run("migrate stream checksum");
+      up.Reset();
+      sums.clear();
+      return st;
+    };
+    for (;;) {
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, chunks.Step("read chunk checksums"));
+      if (!row || chunks.Int(0) != stream) {
+        RELIGHT_RETURN_IF_ERROR(flush());
+        if (!row) break;
+        stream = chunks.Int(0);
+      }
+      sums.push_back(std::bit_cast<uint64_t>(chunks.Int(1)));
+    }
+    empty.Bind(1, std::bit_cast<int64_t>(StreamChecksum({})));
+    RELIGHT_RETURN_IF_ERROR(empty.Run("migrate empty stream checksums"));
+  }
+  std::vector<std::string> keys;
+  {
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
+                             Stmt::Prepare(db, "SELECT scene_key FROM streams WHERE role = ?"));
+    s.Bind(1, kMetaRole);
+    for (;;) {
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list factor metadata"));
+      if (!row) break;
+      keys.push_back(s.Text(0));
+    }
+  }
+  for (const std::string& key : keys) {
+    StatusOr<std::string> bytes = ReadStreamToString(db, key, kMetaRole, {});
+    if (!bytes.ok() && bytes.status().code() != StatusCode::kDataLoss) return bytes.status();
+    if (!bytes.ok()) continue;  // damaged: left for the read to find
+    StatusOr<FactorMeta> meta = DecodeFactorMeta(*bytes, /*version=*/1);
+    if (!meta.ok()) continue;  // likewise
+    bool complete = true;
+    for (std::size_t k = 0; k < meta->factors.size() && complete; ++k) {
+      FactorMetaEntry& e = meta->factors[k];
+      for (const auto& [role, bytes_field, sum_field] :
+           {std::tuple{RfpRole(static_cast<int>(k)), &e.rfp_bytes, &e.rfp_xxh3},
+            std::tuple{CouplingRole(static_cast<int>(k)), &e.coupling_bytes, &e.coupling_xxh3}}) {
+        RELIGHT_ASSIGN_OR_RETURN(const std::optional<StreamInfo> info, FindStream(db, key, role));
+        if (!info || static_cast<uint64_t>(info->size_bytes) != *bytes_field) {
+          complete = false;
+          break;
+        }
+        *sum_field = info->xxh3;
+      }
+    }
+    if (!complete) continue;
+    const std::string record = EncodeFactorMeta(*meta);
+    RELIGHT_RETURN_IF_ERROR(DeleteStreams(db, key, kMetaRole));
+    RELIGHT_RETURN_IF_ERROR(
+        WriteStream(db, key, kMetaRole, record.data(), record.size(), chunk_bytes, {}).status());
+  }
+  return OkStatus();
+}
+
 }  // namespace
 
 Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes) {
@@ -111,9 +197,10 @@ Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes) {
       if (tables != 0) {
         return FailedPreconditionError("file has tables but no relight schema version");
       }
-      RELIGHT_RETURN_IF_ERROR(Exec(db, kSchemaV2));
-    } else if (version == 1) {
-      RELIGHT_RETURN_IF_ERROR(MigrateV1ToV2(db, chunk_bytes));
+      RELIGHT_RETURN_IF_ERROR(Exec(db, kSchema));
+    } else {
+      if (version == 1) RELIGHT_RETURN_IF_ERROR(MigrateV1ToV2(db, chunk_bytes));
+      RELIGHT_RETURN_IF_ERROR(MigrateV2ToV3(db, chunk_bytes));
     }
     return Exec(db, "PRAGMA user_version = " + std::to_string(kCurrentSchemaVersion));
   };

@@ -4,7 +4,10 @@
 //   user_version 0: an empty file; the current schema is created.
 //   user_version 1: historical (relight 0.0): one `scenes` table with the
 //                   scene, patches and factor as single unchecksummed blobs.
-//   user_version 2: current: scenes + streams + chunks + quarantine.
+//   user_version 2: scenes + streams + chunks + quarantine; a stream's
+//                   checksum is the XXH3-64 of the whole blob.
+//   user_version 3: current: the same tables; a stream's checksum is the
+//                   XXH3-64 of its chunks' checksums (chunked_stream.h).
 #pragma once
 
 #include <sqlite3.h>
@@ -15,7 +18,7 @@
 
 namespace relight::storage::internal {
 
-inline constexpr int kCurrentSchemaVersion = 2;
+inline constexpr int kCurrentSchemaVersion = 3;
 
 // Brings the database to kCurrentSchemaVersion in one transaction (BEGIN
 // IMMEDIATE): creates it if empty, else runs each migration in turn.

@@ -5,18 +5,20 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <functional>
 #include <new>
 #include <optional>
+#include <thread>
 
 #include "storage/chunked_stream.h"
 #include "storage/factor_format.h"
-#include "storage/readahead_vfs.h"
 #include "storage/schema.h"
 #include "storage/sqlite_db.h"
+#include "storage/vfs_shim.h"
 
 namespace relight::storage {
 
@@ -149,14 +151,11 @@ class SqliteSceneStore::Conn {
 
   static StatusOr<std::unique_ptr<Conn>> Open(const std::string& path, const Options& o,
                                               bool writer) {
-    std::string vfs = o.vfs;
-    if (o.readahead) {
-      RELIGHT_ASSIGN_OR_RETURN(vfs, internal::ReadaheadVfs(o.vfs));
-    }
+    RELIGHT_ASSIGN_OR_RETURN(const std::string vfs, internal::ShimVfs(o.vfs));
     sqlite3* db = nullptr;
     const int flags =
         SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX | (writer ? SQLITE_OPEN_CREATE : 0);
-    const int rc = sqlite3_open_v2(path.c_str(), &db, flags, vfs.empty() ? nullptr : vfs.c_str());
+    const int rc = sqlite3_open_v2(path.c_str(), &db, flags, vfs.c_str());
     auto conn = std::make_unique<Conn>(db);  // closes db on every path
     if (rc != SQLITE_OK) return SqlStatus(db, rc, "open " + path);
     sqlite3_extended_result_codes(db, 1);
@@ -213,6 +212,11 @@ class SqliteSceneStore::ReadLease {
     in_txn_ = true;
     return OkStatus();
   }
+  // Begin, and take the snapshot now rather than at the first real read.
+  Status BeginSnapshot() {
+    RELIGHT_RETURN_IF_ERROR(Begin());
+    return QueryInt(conn_->db(), "PRAGMA schema_version").status();
+  }
   Conn& conn() { return *conn_; }
 
  private:
@@ -222,7 +226,12 @@ class SqliteSceneStore::ReadLease {
 };
 
 SqliteSceneStore::SqliteSceneStore(std::string path, Options options)
-    : path_(std::move(path)), options_(std::move(options)) {}
+    : path_(std::move(path)),
+      options_(std::move(options)),
+      read_threads_(options_.read_threads > 0
+                        ? options_.read_threads
+                        : std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, 4)) {
+}
 
 SqliteSceneStore::~SqliteSceneStore() {
   (void)Flush();
@@ -240,6 +249,7 @@ StatusOr<std::unique_ptr<SqliteSceneStore>> SqliteSceneStore::Open(const std::st
     return InvalidArgumentError("chunk_bytes must be in (0, 256 MiB]");
   }
   if (options.max_readers < 1) return InvalidArgumentError("max_readers must be >= 1");
+  if (options.read_threads < 0) return InvalidArgumentError("read_threads must be >= 0");
   std::unique_ptr<SqliteSceneStore> store(new SqliteSceneStore(path, options));
   if (options.exclusive_process) {
     const std::string lock_path = path + "-lock";
@@ -265,11 +275,12 @@ StatusOr<std::unique_ptr<SqliteSceneStore>> SqliteSceneStore::Open(const std::st
   return store;
 }
 
-StatusOr<SqliteSceneStore::Conn*> SqliteSceneStore::AcquireReader() {
+StatusOr<SqliteSceneStore::Conn*> SqliteSceneStore::AcquireReader(bool wait) {
   {
     std::unique_lock<std::mutex> l(mu_);
-    reader_free_.wait(
-        l, [&] { return !idle_readers_.empty() || open_readers_ < options_.max_readers; });
+    auto free = [&] { return !idle_readers_.empty() || open_readers_ < options_.max_readers; };
+    if (!wait && !free()) return nullptr;
+    reader_free_.wait(l, free);
     if (!idle_readers_.empty()) {
       Conn* c = idle_readers_.back().release();
       idle_readers_.pop_back();
@@ -667,8 +678,27 @@ StatusOr<StoredFactor> SqliteSceneStore::ReadFactor(Conn& conn, const std::strin
   if (meta.scalar != want_scalar || meta.num_patches != num_patches) {
     return DataLossError("factor metadata disagrees with the scene row (scalar or patch count)");
   }
+  // Helpers for the large arrays: idle pooled connections, each with a
+  // snapshot taken now, just after this one's (ReadStream falls back to `db`
+  // for anything a newer snapshot shows differently).
+  uint64_t largest = 0;
+  for (const internal::FactorMetaEntry& e : meta.factors) {
+    largest = std::max({largest, e.rfp_bytes, e.coupling_bytes});
+  }
+  std::vector<std::unique_ptr<ReadLease>> helper_leases;
+  std::vector<sqlite3*> helpers;
+  if (largest >= static_cast<uint64_t>(internal::kParallelReadMinChunks * options_.chunk_bytes)) {
+    while (static_cast<int>(helpers.size()) + 1 < read_threads_) {
+      StatusOr<Conn*> c = AcquireReader(/*wait=*/false);
+      if (!c.ok() || *c == nullptr) break;  // fewer helpers, not an error
+      auto lease = std::make_unique<ReadLease>(this, *c);
+      if (!lease->BeginSnapshot().ok()) break;
+      helpers.push_back(lease->conn().db());
+      helper_leases.push_back(std::move(lease));
+    }
+  }
   // Reads stream `role` straight into `dest`, after checking it is the
-  // stream the metadata names (size and whole-stream checksum).
+  // stream the metadata names (size and stream checksum).
   auto read_into = [&](const std::string& role, void* dest, uint64_t bytes,
                        uint64_t xxh3) -> Status {
     RELIGHT_ASSIGN_OR_RETURN(const std::optional<internal::StreamInfo> info,
@@ -681,7 +711,7 @@ StatusOr<StoredFactor> SqliteSceneStore::ReadFactor(Conn& conn, const std::strin
     if (options_.hooks != nullptr) {
       obs = [this, &key, &role](int64_t s) { options_.hooks->AfterChunkRead(key, role, s); };
     }
-    return internal::ReadStream(db, *info, dest, obs);
+    return internal::ReadStream(db, *info, dest, obs, helpers);
   };
   std::vector<engine::ChannelSystem<T>> systems;
   try {

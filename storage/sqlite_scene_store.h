@@ -2,15 +2,17 @@
 //
 // Layout and guarantees (docs/storage.md): WAL mode, 64 KiB pages; every blob
 // is split into chunk rows of about 1 MiB, each with an XXH3-64 checksum, and
-// every stream (blob) carries a checksum of its whole contents; a factor is
-// written in one BEGIN IMMEDIATE transaction, so after a crash it is whole or
-// absent. Reads stream chunk rows straight into the destination buffers
+// every stream (blob) carries a checksum over its chunks' checksums; a factor
+// is written in one BEGIN IMMEDIATE transaction, so after a crash it is whole
+// or absent. Reads stream chunk rows straight into the destination buffers
 // (sqlite3_blob_read into the HugeBuffer; no second full copy) and verify both
 // checksums before returning anything.
 //
 // Thread safety: thread-safe (see SceneStore). One write connection guarded by
 // a mutex, and a pool of read connections (one per concurrent reader, up to
-// Options::max_readers; further readers wait for a free one).
+// Options::max_readers; further readers wait for a free one). A factor read
+// also borrows idle pooled connections, if there are any, to read its large
+// arrays on several threads (Options::read_threads).
 //
 // Processes: by default Open takes an exclusive advisory lock (flock) on
 // "<path>-lock", so a second process opening the same cache fails at once
@@ -39,7 +41,9 @@ namespace relight::storage {
 
 // Observation points inside the store, for tests and benchmarks (crash
 // injection, readers racing writers, timing). Called on the thread doing the
-// work. A read hook runs with no store lock held. A write hook runs inside
+// work: AfterChunkRead of a factor's large arrays may run on several reading
+// threads at once (Options::read_threads). A read hook runs with no store
+// lock held. A write hook runs inside
 // the write transaction, holding only the writer lock: it may read from the
 // store (a read never needs the writer unless it finds damage), but must not
 // write, which would deadlock.
@@ -72,13 +76,15 @@ class SqliteSceneStore final : public SceneStore {
     int64_t chunk_bytes = int64_t{1} << 20;  // chunk row payload size
     int busy_timeout_ms = 5000;              // waits on another writer/process
     int max_readers = 8;                     // read connections in the pool
+    // Threads that read one factor's large arrays: the caller's plus helpers
+    // on idle pooled connections (never more than are idle or can be opened
+    // under max_readers; a busy pool just means fewer). 0 = the number of
+    // hardware threads, at most 4; 1 = no helpers.
+    int read_threads = 0;
     bool sync = true;               // synchronous=FULL: a returned write survives power loss
     bool exclusive_process = true;  // see the class comment
     std::string vfs;                // SQLite VFS name ("" = default); tests wrap it
-    // Keep the kernel reading ahead of SQLite on the main file
-    // (storage/readahead_vfs.h): faster cold factor reads. Advisory only.
-    bool readahead = true;
-    StoreHooks* hooks = nullptr;  // not owned; must outlive the store
+    StoreHooks* hooks = nullptr;    // not owned; must outlive the store
   };
 
   // Opens the cache at `path`, creating the file with the current schema if
@@ -94,8 +100,11 @@ class SqliteSceneStore final : public SceneStore {
 
   ~SqliteSceneStore() override;
 
+  // Threads a factor read uses (Options::read_threads, 0 resolved).
+  int read_threads() const { return read_threads_; }
+
   // The schema version this binary writes (PRAGMA user_version).
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
 
   Status PutScene(const SceneRecord& record) override;
   Status PutFactor(std::string_view key, const engine::RadiositySystem& system,
@@ -131,7 +140,10 @@ class SqliteSceneStore final : public SceneStore {
 
   SqliteSceneStore(std::string path, Options options);
 
-  StatusOr<Conn*> AcquireReader();
+  // A pooled read connection: an idle one, or a new one while fewer than
+  // max_readers are open; else waits for one, or with wait = false returns
+  // nullptr at once.
+  StatusOr<Conn*> AcquireReader(bool wait = true);
   void ReleaseReader(Conn* conn);
   void Pin(const std::string& key);
   void Unpin(const std::string& key);
@@ -157,6 +169,7 @@ class SqliteSceneStore final : public SceneStore {
   // Constant after construction.
   const std::string path_;
   const Options options_;
+  const int read_threads_;
   int lock_fd_ = -1;
 
   std::mutex write_mu_;  // serializes writes; guards writer_

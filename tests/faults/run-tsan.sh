@@ -32,7 +32,8 @@ cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DRELIGHT_
 targets=()
 for d in $dirs; do
   case $d in
-    tests/storage) targets+=(storage_sqlite_scene_store_test storage_crash_test storage_crash_writer) ;;
+    tests/storage) targets+=(storage_sqlite_scene_store_test storage_chunked_stream_test storage_crash_test
+                              storage_crash_writer) ;;
     tests/service) targets+=(relightd service_test service_config_test) ;;
     tests/faults) targets+=(relightd faults_crash_restart_test faults_disk_full_test faults_client_faults_test) ;;
     *) echo "run-tsan: unknown test folder $d" >&2; exit 2 ;;

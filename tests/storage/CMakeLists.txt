@@ -11,6 +11,7 @@ target_link_libraries(storage_crash_writer PRIVATE relight_storage_testing relig
 
 relight_test(storage_sqlite_scene_store_test sqlite_scene_store_test.cc
   LIBS relight_storage_testing PkgConfig::XXHASH_TEST)
+relight_test(storage_chunked_stream_test chunked_stream_test.cc LIBS relight_storage_testing)
 relight_test(storage_crash_test crash_test.cc LIBS relight_storage_testing)
 target_compile_definitions(storage_crash_test PRIVATE
   RELIGHT_CRASH_WRITER="$<TARGET_FILE:storage_crash_writer>")

@@ -10,8 +10,12 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <map>
+#include <span>
 #include <thread>
 
+#include "storage/chunked_stream.h"
+#include "storage/factor_format.h"
 #include "tests/storage/storage_test_util.h"
 
 namespace relight::storage {
@@ -151,10 +155,15 @@ TEST(SqliteSceneStore, RoundTripFactorOfManyChunksOver64MiB) {
     EXPECT_GT(raw.Int("SELECT num_chunks FROM streams WHERE role = 'factor/0/rfp'"), 64);
     EXPECT_EQ(raw.Int("SELECT chunk_bytes FROM streams WHERE role = 'factor/0/rfp'"), 1 << 20);
   }
-  auto store = OpenOrDie(dir.File("cache.db"));
-  auto got = store->GetFactor("big");
-  ASSERT_TRUE(got.ok()) << got.status().ToString();
-  ExpectSame(sys, got->system);
+  // Read on three threads (the caller and two helper connections), then on one.
+  for (const int threads : {3, 1}) {
+    Options o;
+    o.read_threads = threads;
+    auto store = OpenOrDie(dir.File("cache.db"), o);
+    auto got = store->GetFactor("big");
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    ExpectSame(sys, got->system);
+  }
 }
 
 TEST(SqliteSceneStore, RoundTripSeveralFactorsAndChannelMap) {
@@ -311,8 +320,138 @@ TEST(SqliteSceneStore, MigratesSchemaVersion1) {
   }
   store.reset();
   RawDb raw(dir.File("cache.db"));
-  EXPECT_EQ(raw.Int("PRAGMA user_version"), 2);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
   EXPECT_EQ(raw.Int("SELECT count(*) FROM sqlite_schema WHERE name = 'scenes_v1'"), 0);
+  EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+}
+
+// Rewrites a current file the way schema version 2 stored it: each stream's
+// checksum is the XXH3-64 of its whole blob, and factor metadata records are
+// of format 1 (the same layout, holding those checksums).
+void DowngradeToSchema2(const std::string& path) {
+  RawDb raw(path);
+  std::map<int64_t, uint64_t> whole;
+  {
+    sqlite3_stmt* s = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "SELECT id FROM streams", -1, &s, nullptr), SQLITE_OK);
+    while (sqlite3_step(s) == SQLITE_ROW) whole[sqlite3_column_int64(s, 0)] = XXH3_64bits("", 0);
+    sqlite3_finalize(s);
+    ASSERT_EQ(
+        sqlite3_prepare_v2(raw.get(), "SELECT stream_id, data FROM chunks ORDER BY stream_id, seq",
+                           -1, &s, nullptr),
+        SQLITE_OK);
+    XXH3_state_t* state = XXH3_createState();
+    int64_t stream = -1;
+    for (bool row = sqlite3_step(s) == SQLITE_ROW;; row = sqlite3_step(s) == SQLITE_ROW) {
+      if (!row || sqlite3_column_int64(s, 0) != stream) {
+        if (stream >= 0) whole[stream] = XXH3_64bits_digest(state);
+        if (!row) break;
+        stream = sqlite3_column_int64(s, 0);
+        XXH3_64bits_reset(state);
+      }
+      XXH3_64bits_update(state, sqlite3_column_blob(s, 1),
+                         static_cast<std::size_t>(sqlite3_column_bytes(s, 1)));
+    }
+    XXH3_freeState(state);
+    sqlite3_finalize(s);
+  }
+  // Format-1 metadata: the whole-blob checksums, version 1, a new trailer.
+  struct Meta {
+    int64_t chunk_rowid, stream_id;
+    std::string record;
+  };
+  std::vector<Meta> metas;
+  {
+    sqlite3_stmt* s = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(raw.get(),
+                                 "SELECT c.rowid, s.id, s.scene_key, c.data FROM chunks c JOIN "
+                                 "streams s ON c.stream_id = s.id WHERE s.role = 'factor/meta'",
+                                 -1, &s, nullptr),
+              SQLITE_OK);
+    while (sqlite3_step(s) == SQLITE_ROW) {  // one chunk each: small records
+      const std::string key = reinterpret_cast<const char*>(sqlite3_column_text(s, 2));
+      auto meta = internal::DecodeFactorMeta(
+          std::string_view(static_cast<const char*>(sqlite3_column_blob(s, 3)),
+                           static_cast<std::size_t>(sqlite3_column_bytes(s, 3))));
+      ASSERT_TRUE(meta.ok()) << meta.status().ToString();
+      auto id = [&](const std::string& role) {
+        return raw.Int("SELECT id FROM streams WHERE scene_key = '" + key + "' AND role = '" +
+                       role + "'");
+      };
+      for (std::size_t k = 0; k < meta->factors.size(); ++k) {
+        meta->factors[k].rfp_xxh3 = whole[id(internal::RfpRole(int(k)))];
+        meta->factors[k].coupling_xxh3 = whole[id(internal::CouplingRole(int(k)))];
+      }
+      std::string record = internal::EncodeFactorMeta(*meta);
+      const uint32_t version = 1;
+      std::memcpy(record.data() + 8, &version, 4);
+      const uint64_t trailer = XXH3_64bits(record.data(), record.size() - 8);
+      std::memcpy(record.data() + record.size() - 8, &trailer, 8);
+      metas.push_back({sqlite3_column_int64(s, 0), sqlite3_column_int64(s, 1), std::move(record)});
+    }
+    sqlite3_finalize(s);
+  }
+  for (const Meta& m : metas) {
+    sqlite3_stmt* s = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "UPDATE chunks SET data = ?, xxh3 = ? WHERE rowid = ?",
+                                 -1, &s, nullptr),
+              SQLITE_OK);
+    const uint64_t sum = XXH3_64bits(m.record.data(), m.record.size());
+    sqlite3_bind_blob(s, 1, m.record.data(), int(m.record.size()), SQLITE_STATIC);
+    sqlite3_bind_int64(s, 2, std::bit_cast<int64_t>(sum));
+    sqlite3_bind_int64(s, 3, m.chunk_rowid);
+    ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);
+    sqlite3_finalize(s);
+    whole[m.stream_id] = sum;  // one chunk: the blob's hash is the chunk's
+  }
+  for (const auto& [id, sum] : whole) {
+    raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(std::bit_cast<int64_t>(sum)) +
+             " WHERE id = " + std::to_string(id));
+  }
+  raw.Exec("PRAGMA user_version = 2");
+}
+
+// Schema 2 -> 3 rewrites the stream checksums and the factor metadata and
+// keeps every factor: they read back bit-identical, with their responses.
+// A metadata record that cannot be converted (here: damaged) is left for the
+// read to find, which drops that factor only.
+TEST(SqliteSceneStore, MigratesSchemaVersion2KeepingItsFactors) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const RadiositySystem sys = FabricatedSystem<float>(700, 25, 2, 31);
+  const std::vector<EmitterResponse> resp = Responses(700, 2);
+  const SceneRecord scene = MakeRecord("keep", 3 << 16, 5000, 31);
+  {
+    auto store = OpenOrDie(db, Opt(0, 64 << 10));
+    ASSERT_TRUE(store->PutScene(scene).ok());
+    ASSERT_TRUE(store->PutFactor("keep", sys, resp).ok());
+    ASSERT_TRUE(store->PutScene(MakeRecord("damaged", 10, 10, 32)).ok());
+    ASSERT_TRUE(store->PutFactor("damaged", FabricatedSystem<double>(50, 0, 1, 32), {}).ok());
+  }
+  DowngradeToSchema2(db);
+  {
+    RawDb raw(db);  // one byte of the second record's metadata, its checksums left as they were
+    raw.Exec(
+        "UPDATE chunks SET data = substr(data, 1, 39) || x'ff' || substr(data, 41) WHERE "
+        "stream_id = (SELECT id FROM streams WHERE scene_key = 'damaged' AND role = "
+        "'factor/meta')");
+  }
+  {
+    auto store = OpenOrDie(db);
+    auto got = store->GetFactor("keep");
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    ExpectSame(sys, got->system);
+    ASSERT_EQ(got->responses.size(), 2u);
+    EXPECT_EQ(got->responses[1].radiosity, resp[1].radiosity);
+    auto s = store->GetScene("keep");
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    EXPECT_EQ(s->scene_blob, scene.scene_blob);
+    EXPECT_EQ(store->GetFactor("damaged").status().code(), StatusCode::kDataLoss);
+    EXPECT_TRUE(store->GetScene("damaged").ok());
+    EXPECT_FALSE(store->Stat("damaged")->has_factor);
+  }
+  RawDb raw(db);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
 }
 
@@ -396,7 +535,10 @@ TEST(SqliteSceneStore, FactorOfAnotherFormatVersionIsACacheMiss) {
     std::memcpy(meta.data() + 8, &version, 4);
     const uint64_t trailer = XXH3_64bits(meta.data(), meta.size() - 8);
     std::memcpy(meta.data() + meta.size() - 8, &trailer, 8);
-    const int64_t sum = std::bit_cast<int64_t>(XXH3_64bits(meta.data(), meta.size()));
+    const uint64_t chunk_sum = XXH3_64bits(meta.data(), meta.size());
+    const int64_t sum = std::bit_cast<int64_t>(chunk_sum);
+    const int64_t stream_sum =
+        std::bit_cast<int64_t>(internal::StreamChecksum(std::span(&chunk_sum, 1)));
     ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "UPDATE chunks SET data = ?, xxh3 = ? WHERE rowid = ?",
                                  -1, &s, nullptr),
               SQLITE_OK);
@@ -405,7 +547,8 @@ TEST(SqliteSceneStore, FactorOfAnotherFormatVersionIsACacheMiss) {
     sqlite3_bind_int64(s, 3, rowid);
     ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);
     sqlite3_finalize(s);
-    raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(sum) + " WHERE role = 'factor/meta'");
+    raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(stream_sum) +
+             " WHERE role = 'factor/meta'");
   }
   auto got = store->GetFactor("v");
   EXPECT_EQ(got.status().code(), StatusCode::kNotFound) << got.status().ToString();
@@ -548,7 +691,9 @@ TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
   TempDir dir;
   OnceHooks hooks;
   hooks.role = "factor/0/rfp";
-  auto store = OpenOrDie(dir.File("cache.db"), Opt(0, 64 << 10, 0, &hooks));
+  Options o = Opt(0, 64 << 10, 0, &hooks);
+  o.read_threads = 3;  // the RFP stream has 20 chunks: read in parallel
+  auto store = OpenOrDie(dir.File("cache.db"), o);
   const RadiositySystem v1 = FabricatedSystem<float>(800, 20, 1, 21);
   const RadiositySystem v2 = FabricatedSystem<float>(800, 20, 1, 22);
   const uint64_t f1 = SystemFingerprint(v1), f2 = SystemFingerprint(v2);

@@ -1,9 +1,7 @@
-#include "storage/readahead_vfs.h"
+#include "storage/vfs_shim.h"
 
 #include <errno.h>
-#include <fcntl.h>
 #include <sqlite3.h>
-#include <unistd.h>
 
 #include <map>
 #include <memory>
@@ -12,15 +10,6 @@
 namespace relight::storage::internal {
 namespace {
 
-// Advise this far ahead, and renew when the reader is within kRenew of the
-// end of the advised range. 16 MiB in flight hides the disk's latency at
-// the ~1-3 GB/s of the disks measured.
-constexpr sqlite3_int64 kWindow = sqlite3_int64{16} << 20;
-constexpr sqlite3_int64 kRenew = sqlite3_int64{8} << 20;
-// A read this far behind or ahead of the previous one still counts as
-// moving forward (leaf pages sit between a table's overflow runs).
-constexpr sqlite3_int64 kJump = sqlite3_int64{4} << 20;
-
 struct Shim {
   sqlite3_vfs vfs;
   sqlite3_vfs* base;
@@ -28,34 +17,16 @@ struct Shim {
 };
 
 struct ShimFile {
-  sqlite3_file file;   // must be first: SQLite sees this
-  int fd;              // own descriptor for fadvise; -1 for non-main files
-  sqlite3_int64 last;  // end of the previous read
-  sqlite3_int64 advised_end;
+  sqlite3_file file;  // must be first: SQLite sees this
   sqlite3_file* real() { return reinterpret_cast<sqlite3_file*>(this + 1); }
 };
 
 ShimFile* S(sqlite3_file* f) { return reinterpret_cast<ShimFile*>(f); }
 const sqlite3_io_methods* M(sqlite3_file* f) { return S(f)->real()->pMethods; }
 
-int Close(sqlite3_file* f) {
-  if (S(f)->fd >= 0) ::close(S(f)->fd);
-  return M(f)->xClose(S(f)->real());
-}
+int Close(sqlite3_file* f) { return M(f)->xClose(S(f)->real()); }
 int Read(sqlite3_file* f, void* p, int n, sqlite3_int64 off) {
-  ShimFile* s = S(f);
-  if (s->fd >= 0) {
-    const bool forward = off + kJump >= s->last && off <= s->last + kJump;
-    if (forward && off + n + kRenew > s->advised_end) {
-      const sqlite3_int64 from = std::max(off, s->advised_end);
-      (void)::posix_fadvise(s->fd, from, off + kWindow - from, POSIX_FADV_WILLNEED);
-      s->advised_end = off + kWindow;
-    } else if (!forward) {
-      s->advised_end = 0;  // a new position: start a new window on the next step
-    }
-    s->last = off + n;
-  }
-  return M(f)->xRead(s->real(), p, n, off);
+  return M(f)->xRead(S(f)->real(), p, n, off);
 }
 int Write(sqlite3_file* f, const void* p, int n, sqlite3_int64 off) {
   const int rc = M(f)->xWrite(S(f)->real(), p, n, off);
@@ -108,17 +79,11 @@ const sqlite3_io_methods kMethods[4] = {
 int Open(sqlite3_vfs* vfs, sqlite3_filename name, sqlite3_file* f, int flags, int* out_flags) {
   const Shim* shim = static_cast<const Shim*>(vfs->pAppData);
   ShimFile* s = S(f);
-  s->fd = -1;
-  s->last = 0;
-  s->advised_end = 0;
   const int rc = shim->base->xOpen(shim->base, name, s->real(), flags, out_flags);
   const sqlite3_io_methods* m = s->real()->pMethods;
   if (m == nullptr) {
     f->pMethods = nullptr;
     return rc;
-  }
-  if ((flags & SQLITE_OPEN_MAIN_DB) != 0 && name != nullptr) {
-    s->fd = ::open(name, O_RDONLY | O_CLOEXEC);  // -1 is fine: no read-ahead then
   }
   f->pMethods = &kMethods[m->iVersion < 1 ? 1 : m->iVersion > 3 ? 3 : m->iVersion];
   return rc;
@@ -126,7 +91,7 @@ int Open(sqlite3_vfs* vfs, sqlite3_filename name, sqlite3_file* f, int flags, in
 
 }  // namespace
 
-StatusOr<std::string> ReadaheadVfs(const std::string& base_name) {
+StatusOr<std::string> ShimVfs(const std::string& base_name) {
   static std::mutex mu;
   static std::map<std::string, std::unique_ptr<Shim>> shims;  // never freed: SQLite keeps them
   std::lock_guard<std::mutex> l(mu);
@@ -136,7 +101,7 @@ StatusOr<std::string> ReadaheadVfs(const std::string& base_name) {
   if (base == nullptr) return NotFoundError("no SQLite VFS named \"" + base_name + "\"");
   auto shim = std::make_unique<Shim>();
   shim->base = base;
-  shim->name = std::string("relight-readahead-") + base->zName;
+  shim->name = std::string("relight-") + base->zName;
   shim->vfs = *base;  // the other methods take the vfs pointer but not its state
   shim->vfs.zName = shim->name.c_str();
   shim->vfs.szOsFile = static_cast<int>(sizeof(ShimFile)) + base->szOsFile;
@@ -144,7 +109,7 @@ StatusOr<std::string> ReadaheadVfs(const std::string& base_name) {
   shim->vfs.pAppData = shim.get();
   shim->vfs.pNext = nullptr;
   if (sqlite3_vfs_register(&shim->vfs, 0) != SQLITE_OK) {
-    return InternalError("cannot register the read-ahead VFS");
+    return InternalError("cannot register the relight VFS shim");
   }
   std::string name = shim->name;
   shims.emplace(base_name, std::move(shim));
