@@ -49,20 +49,23 @@ struct Flags {
 };
 
 [[noreturn]] void Usage(const char* why) {
-  std::fprintf(stderr,
-               "relight-bench: %s\n"
-               "usage: relight-bench [--quick] [--n N[,N...]] [--scalar float|double|both]\n"
-               "                     [--repeats R] [--json FILE] [--cornell PATCHES[,...]]\n"
-               "  --quick    n = 1000, 2000, float only, fewer repeats (about 20 s)\n"
-               "  --n        patch counts (default 1000,2000,4000,8000)\n"
-               "  --scalar   factor scalar type(s) (default both; quick: float)\n"
-               "  --cornell  the Cornell box pipeline at these patch counts, then the solver figures\n"
-               "             on its matrix (without --n: no synthetic section)\n"
-               "  --storage  the SQLite cache section: 500 MB factor write/read vs the disk, open +\n"
-               "             list (without --n: no synthetic section); --storage-dir DIR picks the\n"
-               "             disk (default $TMPDIR or /tmp), --storage-mb MB the factor size\n"
-               "  --json     also write every figure as one JSON object (docs/benchmark.md)\n",
-               why);
+  std::fprintf(
+      stderr,
+      "relight-bench: %s\n"
+      "usage: relight-bench [--quick] [--n N[,N...]] [--scalar float|double|both]\n"
+      "                     [--repeats R] [--json FILE] [--cornell PATCHES[,...]]\n"
+      "  --quick    n = 1000, 2000, float only, fewer repeats (about 20 s)\n"
+      "  --n        patch counts (default 1000,2000,4000,8000)\n"
+      "  --scalar   factor scalar type(s) (default both; quick: float)\n"
+      "  --cornell  the Cornell box pipeline at these patch counts, then the solver figures\n"
+      "             on its matrix (without --n: no synthetic section)\n"
+      "  --storage  the SQLite cache section: 500 MB factor write/read vs the disk, open +\n"
+      "             list (without --n: no synthetic section); --storage-dir DIR picks the\n"
+      "             disk (default $TMPDIR or /tmp), --storage-mb MB the factor size,\n"
+      "             --storage-cache-gb G also opens and lists a cache of G GB (written\n"
+      "             first: about a minute for 10)\n"
+      "  --json     also write every figure as one JSON object (docs/benchmark.md)\n",
+      why);
   std::exit(2);
 }
 
@@ -81,6 +84,9 @@ Flags ParseFlags(int argc, char** argv) {
       f.storage = true;
     } else if (a == "--storage-dir") {
       f.storage_options.dir = value();
+    } else if (a == "--storage-cache-gb") {
+      f.storage_options.cache_gb = std::atof(value().c_str());
+      if (!(f.storage_options.cache_gb > 0)) Usage("bad --storage-cache-gb value");
     } else if (a == "--storage-mb") {
       f.storage_options.factor_bytes = std::atoll(value().c_str()) * 1'000'000;
       if (f.storage_options.factor_bytes <= 0) Usage("bad --storage-mb value");
@@ -129,13 +135,15 @@ Machine MeasureMachine(const Flags& flags, Json& json) {
   Json& j = json.Set("machine", Json());
   j.Set("blas_core", m.blas_core);
   j.Set("blas_threads", m.blas_threads);
-  j.Set("openblas_coretype_env", std::getenv("OPENBLAS_CORETYPE") ? std::getenv("OPENBLAS_CORETYPE") : "");
+  j.Set("openblas_coretype_env",
+        std::getenv("OPENBLAS_CORETYPE") ? std::getenv("OPENBLAS_CORETYPE") : "");
   j.Set("sgemm_gflops", m.sgemm_gflops);
   j.Set("dgemm_gflops", m.dgemm_gflops);
   j.Set("read_gbps", m.read_gbps);
   j.Set("read_gbps_1thread", m.read_gbps_1thread);
   std::printf("machine: BLAS kernel %s (OPENBLAS_CORETYPE=%s), %d BLAS threads\n",
-              m.blas_core.c_str(), std::getenv("OPENBLAS_CORETYPE") ? std::getenv("OPENBLAS_CORETYPE") : "unset",
+              m.blas_core.c_str(),
+              std::getenv("OPENBLAS_CORETYPE") ? std::getenv("OPENBLAS_CORETYPE") : "unset",
               m.blas_threads);
   std::printf("  peak SGEMM %.1f GFLOP/s, DGEMM %.1f GFLOP/s (n = %d)\n", m.sgemm_gflops,
               m.dgemm_gflops, gemm_n);

@@ -5,6 +5,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -47,18 +48,13 @@ bool DropCache(const std::string& path) {
   return ok;
 }
 
-struct DiskFigures {
-  double write_mbps = 0, read_mbps = 0;
-};
-
-// Sequential write (8 MiB write() calls, then fsync) and cold read of a file
-// of `bytes` bytes: the ceiling the cache is judged against.
-DiskFigures MeasureDisk(const std::string& path, const void* data, std::size_t bytes) {
+// Sequential write of `bytes` bytes in 8 MiB write() calls, then fsync: the
+// ceiling PutFactor is judged against. Leaves the file for ReadColdMbps.
+double WriteMbps(const std::string& path, const void* data, std::size_t bytes) {
   constexpr std::size_t kBlock = std::size_t{8} << 20;
-  DiskFigures d;
-  int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) Fail("cannot create " + path);
-  auto t0 = Clock::now();
+  const auto t0 = Clock::now();
   const auto* p = static_cast<const char*>(data);
   for (std::size_t off = 0; off < bytes;) {
     const ssize_t n = ::write(fd, p + off, std::min(kBlock, bytes - off));
@@ -66,19 +62,58 @@ DiskFigures MeasureDisk(const std::string& path, const void* data, std::size_t b
     off += static_cast<std::size_t>(n);
   }
   if (::fsync(fd) != 0) Fail("fsync " + path);
-  d.write_mbps = double(bytes) / Since(t0) / 1e6;
+  const double mbps = double(bytes) / Since(t0) / 1e6;
   ::close(fd);
+  return mbps;
+}
+
+// Sequential read of the whole file in 8 MiB read() calls after dropping its
+// pages: the ceiling GetFactor is judged against.
+double ReadColdMbps(const std::string& path) {
+  constexpr std::size_t kBlock = std::size_t{8} << 20;
   if (!DropCache(path)) Fail("posix_fadvise(DONTNEED) failed on " + path);
   std::vector<char> buf(kBlock);
-  fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  t0 = Clock::now();
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) Fail("cannot open " + path);
+  const auto t0 = Clock::now();
   std::size_t total = 0;
   for (ssize_t n; (n = ::read(fd, buf.data(), buf.size())) > 0;)
     total += static_cast<std::size_t>(n);
-  d.read_mbps = double(total) / Since(t0) / 1e6;
+  const double mbps = double(total) / Since(t0) / 1e6;
   ::close(fd);
-  ::unlink(path.c_str());
-  return d;
+  return mbps;
+}
+
+// The same read into fresh memory (a new HugeBuffer, as GetFactor's
+// destination is): adds what taking new pages costs on this machine.
+double ReadColdIntoNewMemoryMbps(const std::string& path, std::size_t bytes) {
+  constexpr std::size_t kBlock = std::size_t{8} << 20;
+  if (!DropCache(path)) Fail("posix_fadvise(DONTNEED) failed on " + path);
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) Fail("cannot open " + path);
+  const auto t0 = Clock::now();
+  engine::HugeBuffer<char> buf(bytes);
+  std::size_t total = 0;
+  for (ssize_t n; total < bytes &&
+                  (n = ::read(fd, buf.data() + total, std::min(kBlock, bytes - total))) > 0;) {
+    total += static_cast<std::size_t>(n);
+  }
+  const double mbps = double(total) / Since(t0) / 1e6;
+  ::close(fd);
+  return mbps;
+}
+
+// "3: 4761 4927 5373": how many, then each.
+std::string Runs(const std::vector<double>& v) {
+  std::string out = std::to_string(v.size()) + ":";
+  // append(), not " " + ...: GCC 12 at -O3 warns (-Wrestrict) on that.
+  for (const double x : v) out.append(" ").append(std::to_string(std::lround(x)));
+  return out;
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 == 1 ? v[v.size() / 2] : (v[v.size() / 2 - 1] + v[v.size() / 2]) / 2;
 }
 
 // A float system whose factor has about `bytes` bytes of random contents
@@ -107,6 +142,58 @@ class CommitTimer : public storage::StoreHooks {
   Clock::time_point at;
 };
 
+// The open + list target measured on a cache of o.cache_gb GB rather than
+// argued from a small one: copies of `sys` under new keys (plus the small
+// scenes) until the file is that large, then Open (pages dropped) + List.
+void RunLargeCache(const std::string& dir, const engine::RadiositySystem& sys,
+                   const StorageBenchOptions& o, Json& j) {
+  const std::string db = dir + "/large.db";
+  const auto target = static_cast<int64_t>(o.cache_gb * 1e9);
+  const auto t0 = Clock::now();
+  {
+    auto store = storage::SqliteSceneStore::Open(db, {});
+    Check(store.status(), "open large cache");
+    for (int i = 0; i < o.small_scenes; ++i) {
+      Check((*store)->PutScene({std::string("s").append(std::to_string(i)), "small scene",
+                                std::string(2000, 'x'), std::string(4000, 'y')}),
+            "put small scene");
+    }
+    for (int i = 0;; ++i) {
+      struct stat st {};
+      ::stat(db.c_str(), &st);
+      if (st.st_size >= target) break;
+      const std::string key = std::string("f").append(std::to_string(i));
+      Check(
+          (*store)->PutScene({key, "factor copy", std::string(1000, 's'), std::string(1000, 'p')}),
+          "put scene");
+      Check((*store)->PutFactor(key, sys, {}), "put factor");
+    }
+  }
+  const double fill_s = Since(t0);
+  if (!DropCache(db)) Fail("posix_fadvise(DONTNEED) failed on " + db);
+  auto t1 = Clock::now();
+  auto store = storage::SqliteSceneStore::Open(db, {});
+  Check(store.status(), "reopen large cache");
+  const double open_s = Since(t1);
+  t1 = Clock::now();
+  auto list = (*store)->List();
+  Check(list.status(), "list large cache");
+  const double list_s = Since(t1);
+  struct stat st {};
+  ::stat(db.c_str(), &st);
+  Json& l = j.Set("large_cache", Json());
+  l.Set("file_bytes", static_cast<std::size_t>(st.st_size));
+  l.Set("listed_scenes", list->size());
+  l.Set("fill_s", fill_s);
+  l.Set("open_ms", open_s * 1e3);
+  l.Set("list_ms", list_s * 1e3);
+  l.Set("open_list_ms", (open_s + list_s) * 1e3);
+  std::printf(
+      "  open + list %zu scenes of a %.2f GB cache (written in %.0f s, pages dropped): "
+      "%.2f ms + %.2f ms\n",
+      list->size(), double(st.st_size) / 1e9, fill_s, open_s * 1e3, list_s * 1e3);
+}  // the caller removes the directory
+
 }  // namespace
 
 void RunStorageSection(const StorageBenchOptions& o, Json& root) {
@@ -123,21 +210,32 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
   const engine::RadiositySystem sys = MakeSystem(o.factor_bytes);
   const auto& factor = sys.float_systems()->at(0).factor;
   const std::size_t bytes = factor.data().size_bytes();
-  const DiskFigures disk = MeasureDisk(dir + "/disk-probe", factor.data().data(), bytes);
-
+  const std::string probe = dir + "/disk-probe";  // + round
+  // Writes alternate like the reads below: a new probe file, then PutFactor
+  // of the same bytes under a new key. Both write to new places on the disk
+  // (the probes and the factors are all kept until the end: rewriting a file
+  // just truncated reuses blocks the host has cached, and measures 2-3x
+  // faster here than new data does).
+  constexpr int kWriteRounds = 3;
+  std::vector<double> disk_write, put_mbps_runs, rows_runs, commit_runs;
   CommitTimer timer;
   storage::SqliteSceneStore::Options opts;
   opts.hooks = &timer;
-  double put_s = 0, rows_s = 0;
   {
     auto store = storage::SqliteSceneStore::Open(db, opts);
     Check(store.status(), "open");
-    Check((*store)->PutScene({"bench", "bench", std::string(1000, 's'), std::string(1000, 'p')}),
-          "put scene");
-    const auto t0 = Clock::now();
-    Check((*store)->PutFactor("bench", sys, {}), "put factor");
-    put_s = Since(t0);
-    rows_s = std::chrono::duration<double>(timer.at - t0).count();
+    for (int r = 0; r < kWriteRounds; ++r) {
+      disk_write.push_back(WriteMbps(probe + std::to_string(r), factor.data().data(), bytes));
+      const std::string key = r == 0 ? "bench" : std::string("bench-").append(std::to_string(r));
+      Check((*store)->PutScene({key, "bench", std::string(1000, 's'), std::string(1000, 'p')}),
+            "put scene");
+      const auto t0 = Clock::now();
+      Check((*store)->PutFactor(key, sys, {}), "put factor");
+      const double put_s = Since(t0);
+      put_mbps_runs.push_back(double(bytes) / put_s / 1e6);
+      rows_runs.push_back(std::chrono::duration<double>(timer.at - t0).count());
+      commit_runs.push_back(put_s - rows_runs.back());
+    }
     for (int i = 0; i < o.small_scenes; ++i) {
       // append(), not "s" + ...: GCC 12 at -O3 warns (-Wrestrict) on that.
       Check((*store)->PutScene({std::string("s").append(std::to_string(i)), "small scene",
@@ -145,11 +243,14 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
             "put small scene");
     }
   }  // close: checkpoints the WAL into the main file
-  const bool cold = DropCache(db);
+  const double disk_write_mbps = Median(disk_write);
+  const double put_mbps = Median(put_mbps_runs);
 
-  double open_s = 0, list_s = 0, get_cold_s = 0, get_warm_s = 0;
+  double open_s = 0, list_s = 0;
   std::size_t listed = 0;
+  int read_threads = 0;
   {
+    if (!DropCache(db)) Fail("posix_fadvise(DONTNEED) failed on " + db);
     auto t0 = Clock::now();
     auto store = storage::SqliteSceneStore::Open(db, {});
     Check(store.status(), "reopen");
@@ -159,62 +260,82 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
     Check(list.status(), "list");
     list_s = Since(t0);
     listed = list->size();
-    t0 = Clock::now();
+    read_threads = (*store)->read_threads();
+  }
+  // One cold GetFactor (the cache file's pages dropped, a new store) in
+  // seconds; the first also checks the bytes.
+  auto get_cold = [&](const storage::SqliteSceneStore::Options& ro, bool check) {
+    if (!DropCache(db)) Fail("posix_fadvise(DONTNEED) failed on " + db);
+    auto store = storage::SqliteSceneStore::Open(db, ro);
+    Check(store.status(), "reopen");
+    const auto t0 = Clock::now();
     auto got = (*store)->GetFactor("bench");
+    const double s = Since(t0);
     Check(got.status(), "get factor");
-    get_cold_s = Since(t0);
-    if (std::memcmp(got->system.float_systems()->at(0).factor.data().data(), factor.data().data(),
-                    bytes) != 0) {
+    if (check && std::memcmp(got->system.float_systems()->at(0).factor.data().data(),
+                             factor.data().data(), bytes) != 0) {
       Fail("factor read back differs");
     }
+    return s;
+  };
+  // The disk and the factor read alternate, so that both see the same state
+  // of a shared host (whose own cache makes "cold" reads of recently written
+  // files fast and variable): medians of kRounds each.
+  constexpr int kRounds = 5;
+  std::vector<double> disk_read, disk_read_new, get_mbps_runs;
+  for (int r = 0; r < kRounds; ++r) {
+    disk_read.push_back(ReadColdMbps(probe + "0"));
+    get_mbps_runs.push_back(double(bytes) / get_cold({}, r == 0) / 1e6);
+    disk_read_new.push_back(ReadColdIntoNewMemoryMbps(probe + "0", bytes));
   }
+  for (int r = 0; r < kWriteRounds; ++r) ::unlink((probe + std::to_string(r)).c_str());
+  const double disk_read_mbps = Median(disk_read);
+  const double disk_read_new_mbps = Median(disk_read_new);
+  const double get_mbps = Median(get_mbps_runs);
+  double get_warm_s = 0;
   {
     auto store = storage::SqliteSceneStore::Open(db, {});
     Check(store.status(), "reopen");
+    Check((*store)->GetFactor("bench").status(), "get factor (warm-up)");
     const auto t0 = Clock::now();
     Check((*store)->GetFactor("bench").status(), "get factor (warm)");
     get_warm_s = Since(t0);
   }
-  // The same cold read with and without the read-ahead VFS, alternating, for
-  // a same-run comparison (the median of two each).
-  double ra_s[2][2] = {};
-  for (int round = 0; round < 2; ++round) {
-    for (int ra = 0; ra < 2; ++ra) {
-      DropCache(db);
-      storage::SqliteSceneStore::Options ro;
-      ro.readahead = ra == 1;
-      auto store = storage::SqliteSceneStore::Open(db, ro);
-      Check(store.status(), "reopen");
-      const auto t0 = Clock::now();
-      Check((*store)->GetFactor("bench").status(), "get factor (A/B)");
-      ra_s[ra][round] = Since(t0);
-    }
+  // Same-run comparison, alternating, medians of 3: the default and one
+  // reading thread (Options::read_threads = 1).
+  storage::SqliteSceneStore::Options one_thread;
+  one_thread.read_threads = 1;
+  std::vector<double> default_runs, one_thread_runs;
+  for (int round = 0; round < 3; ++round) {
+    default_runs.push_back(double(bytes) / get_cold({}, false) / 1e6);
+    one_thread_runs.push_back(double(bytes) / get_cold(one_thread, false) / 1e6);
   }
-  const double on_mbps = double(bytes) / ((ra_s[1][0] + ra_s[1][1]) / 2) / 1e6;
-  const double off_mbps = double(bytes) / ((ra_s[0][0] + ra_s[0][1]) / 2) / 1e6;
   struct stat st {};
   ::stat(db.c_str(), &st);
 
-  const double put_mbps = double(bytes) / put_s / 1e6;
-  const double get_mbps = double(bytes) / get_cold_s / 1e6;
   Json& j = root.Set("storage", Json());
   j.Set("dir", base);
   j.Set("factor_n", factor.n());
   j.Set("factor_bytes", bytes);
-  j.Set("disk_write_mbps", disk.write_mbps);
-  j.Set("disk_read_mbps", disk.read_mbps);
-  j.Set("put_factor_s", put_s);
-  j.Set("put_factor_rows_s", rows_s);
-  j.Set("put_factor_commit_s", put_s - rows_s);
+  j.Set("disk_write_mbps", disk_write_mbps);
+  j.Set("disk_read_mbps", disk_read_mbps);
+  j.Set("disk_read_first_mbps", disk_read[0]);
+  j.Set("disk_read_new_memory_mbps", disk_read_new_mbps);
+  j.Set("disk_write_first_mbps", disk_write[0]);
+  j.Set("put_factor_s", double(bytes) / put_mbps / 1e6);
+  j.Set("put_factor_first_mbps", put_mbps_runs[0]);
+  j.Set("put_factor_rows_s", Median(rows_runs));
+  j.Set("put_factor_commit_s", Median(commit_runs));
   j.Set("put_factor_mbps", put_mbps);
-  j.Set("put_write_ratio", put_mbps / disk.write_mbps);
-  j.Set("get_factor_cold", cold);
-  j.Set("get_factor_s", get_cold_s);
+  j.Set("put_write_ratio", put_mbps / disk_write_mbps);
+  j.Set("read_threads", read_threads);
+  j.Set("get_factor_s", double(bytes) / get_mbps / 1e6);
   j.Set("get_factor_mbps", get_mbps);
-  j.Set("get_read_ratio", get_mbps / disk.read_mbps);
+  j.Set("get_factor_first_mbps", get_mbps_runs[0]);
+  j.Set("get_read_ratio", get_mbps / disk_read_mbps);
   j.Set("get_factor_warm_mbps", double(bytes) / get_warm_s / 1e6);
-  j.Set("get_factor_readahead_mbps", on_mbps);
-  j.Set("get_factor_no_readahead_mbps", off_mbps);
+  j.Set("get_factor_default_mbps", Median(default_runs));
+  j.Set("get_factor_one_thread_mbps", Median(one_thread_runs));
   j.Set("cache_file_bytes", static_cast<std::size_t>(st.st_size));
   j.Set("listed_scenes", listed);
   j.Set("open_ms", open_s * 1e3);
@@ -223,20 +344,31 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
 
   std::printf("storage (%s, factor n = %d, %.0f MB float):\n", base.c_str(), factor.n(),
               double(bytes) / 1e6);
-  std::printf("  disk sequential: write+fsync %7.1f MB/s, cold read %7.1f MB/s\n", disk.write_mbps,
-              disk.read_mbps);
+  std::printf("  disk, 8 MiB calls: write+fsync %.1f MB/s (median of %s)\n", disk_write_mbps,
+              Runs(disk_write).c_str());
   std::printf(
-      "  put factor  %6.2f s = %7.1f MB/s = %5.1f%% of disk write "
-      "(rows %.2f s, commit+checkpoint %.2f s)\n",
-      put_s, put_mbps, 100 * put_mbps / disk.write_mbps, rows_s, put_s - rows_s);
-  std::printf("  get factor  %6.2f s = %7.1f MB/s = %5.1f%% of disk read (%s); warm %.1f MB/s\n",
-              get_cold_s, get_mbps, 100 * get_mbps / disk.read_mbps,
-              cold ? "page cache dropped" : "PAGE CACHE NOT DROPPED",
-              double(bytes) / get_warm_s / 1e6);
-  std::printf("  get factor, cold, mean of 2: read-ahead VFS %.1f MB/s, without %.1f MB/s\n",
-              on_mbps, off_mbps);
-  std::printf("  open + list %zu scenes of a %.0f MB cache: %.2f ms + %.2f ms\n\n", listed,
+      "  put factor %.1f MB/s = %5.1f%% of disk write (median of %s, alternating with the disk;"
+      " rows %.2f s, commit+checkpoint %.2f s)\n",
+      put_mbps, 100 * put_mbps / disk_write_mbps, Runs(put_mbps_runs).c_str(), Median(rows_runs),
+      Median(commit_runs));
+  std::printf("  disk, 8 MiB calls: cold read %.1f MB/s (median of %s)\n", disk_read_mbps,
+              Runs(disk_read).c_str());
+  std::printf("  the same read into a new 500 MB buffer: %.1f MB/s (median of %s)\n",
+              disk_read_new_mbps, Runs(disk_read_new).c_str());
+  std::printf(
+      "  get factor, cold, %d threads: %.1f MB/s = %5.1f%% of disk read, %.1f%% of the read into"
+      " new memory (median of %s, alternating with the disk); warm %.1f MB/s\n",
+      read_threads, get_mbps, 100 * get_mbps / disk_read_mbps, 100 * get_mbps / disk_read_new_mbps,
+      Runs(get_mbps_runs).c_str(), double(bytes) / get_warm_s / 1e6);
+  std::printf(
+      "  get factor, cold, alternating: %d threads %.1f MB/s (median of %s), one thread "
+      "%.1f MB/s (median of %s)\n",
+      read_threads, Median(default_runs), Runs(default_runs).c_str(), Median(one_thread_runs),
+      Runs(one_thread_runs).c_str());
+  std::printf("  open + list %zu scenes of a %.0f MB cache: %.2f ms + %.2f ms\n", listed,
               double(st.st_size) / 1e6, open_s * 1e3, list_s * 1e3);
+  if (o.cache_gb > 0) RunLargeCache(dir, sys, o, j);
+  std::printf("\n");
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
 }

@@ -15,6 +15,7 @@ struct StorageBenchOptions {
   std::string dir;                     // a directory on the disk to measure ("" = $TMPDIR or /tmp)
   int64_t factor_bytes = 500'000'000;  // one float factor of about this size
   int small_scenes = 1000;             // extra scene records for the open + list timing
+  double cache_gb = 0;                 // > 0: also open + list a cache of this many GB
 };
 
 // Sets root["storage"]. Exits the process with a message if a step fails.
