@@ -274,8 +274,18 @@ TEST_F(ClientFaultsTest, ThousandDisconnectsLeaveDescriptorsAndMemoryFlat) {
   // ASan's quarantine keeps freed memory out of reuse: only a loose bound there.
   EXPECT_LT(rss1 - rss0, (kUnderSanitizer ? int64_t{512} : int64_t{20}) << 20);
 
-  // No work left behind, and the server still answers correctly.
+  // No work left behind, and the server still answers correctly. The last
+  // abandoned streams' requests can still be in the batcher for a moment after
+  // their clients left (seen under ASan: 3 pending right after the loop), so
+  // wait for the queues to drain, bounded: work that never drains still fails.
   auto stats = server_.client().GetServerStats();
+  auto busy = [&] {
+    return stats.ok() && stats->pending_solves() + stats->queued_jobs() + stats->running_jobs() != 0;
+  };
+  for (const Clock::time_point end = Clock::now() + std::chrono::seconds(10); busy() && Clock::now() < end;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    stats = server_.client().GetServerStats();
+  }
   ASSERT_TRUE(stats.ok()) << stats.status().ToString();
   EXPECT_EQ(stats->pending_solves(), 0u);
   EXPECT_EQ(stats->queued_jobs(), 0u);
