@@ -14,14 +14,6 @@
 namespace relight::fuzz {
 namespace {
 
-void CheckError(const Status& s, const char* where) {
-  if (s.ok()) return;
-  if (s.code() != StatusCode::kInvalidArgument && s.code() != StatusCode::kNotFound) {
-    Fail(std::string(where) + " returned an unexpected code: " + s.ToString());
-  }
-  if (s.message().empty()) Fail(std::string(where) + " returned an error without a message");
-}
-
 bool Valid(float v) { return v >= 0.0f && std::isfinite(v); }
 
 void Run(const uint8_t* data, size_t size) {
@@ -30,7 +22,7 @@ void Run(const uint8_t* data, size_t size) {
   const service::ServedScene& scene = FuzzServedScene();
   const std::size_t stride = 3 * static_cast<std::size_t>(scene.num_patches());
   StatusOr<service::EmissionPlan> plan = service::PlanEmission(scene, request);
-  CheckError(plan.status(), "PlanEmission");
+  CheckError(plan.status(), "PlanEmission", StatusCode::kNotFound);
   if (!plan.ok()) return;
   std::vector<float> radiosity;
   if (plan->group_fast_path) {
@@ -52,7 +44,7 @@ void Run(const uint8_t* data, size_t size) {
   }
   v1::RelightResponse response;
   const Status filled = service::FillResponse(scene, request, radiosity, &response);
-  CheckError(filled, "FillResponse");
+  CheckError(filled, "FillResponse", StatusCode::kNotFound);
   if (!filled.ok()) return;
   const std::size_t want = request.patch_subset().empty()
                                ? static_cast<std::size_t>(scene.num_patches())

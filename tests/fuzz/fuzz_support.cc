@@ -131,4 +131,12 @@ void Fail(const std::string& what) {
   std::abort();
 }
 
+void CheckError(const Status& s, const char* where, StatusCode also_allowed) {
+  if (s.ok()) return;
+  if (s.code() != StatusCode::kInvalidArgument && s.code() != also_allowed) {
+    Fail(std::string(where) + " returned an unexpected code: " + s.ToString());
+  }
+  if (s.message().empty()) Fail(std::string(where) + " returned an error without a message");
+}
+
 }  // namespace relight::fuzz

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "relight/v1/relight.pb.h"
+#include "server/common/status.h"
 #include "server/service/served_scene.h"
 #include "server/service/upload_assembler.h"
 
@@ -41,5 +42,9 @@ void QuietProtobuf();
 
 // Aborts with the message: a fuzz invariant does not hold.
 [[noreturn]] void Fail(const std::string& what);
+
+// The error invariant of both targets: `s` is OK, or INVALID_ARGUMENT or
+// `also_allowed`, with a message; otherwise Fail, naming `where`.
+void CheckError(const Status& s, const char* where, StatusCode also_allowed);
 
 }  // namespace relight::fuzz

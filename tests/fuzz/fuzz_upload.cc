@@ -15,14 +15,6 @@
 namespace relight::fuzz {
 namespace {
 
-void CheckError(const Status& s, const char* where) {
-  if (s.ok()) return;
-  if (s.code() != StatusCode::kInvalidArgument && s.code() != StatusCode::kResourceExhausted) {
-    Fail(std::string(where) + " returned an unexpected code: " + s.ToString());
-  }
-  if (s.message().empty()) Fail(std::string(where) + " returned an error without a message");
-}
-
 void Run(std::string_view input) {
   const service::UploadLimits limits = FuzzLimits();
   service::UploadAssembler assembler(limits);
@@ -31,17 +23,17 @@ void Run(std::string_view input) {
     // gRPC would refuse an undecodable message before the handler sees it.
     if (!message.ParseFromArray(record.data(), static_cast<int>(record.size()))) return;
     const Status s = assembler.OnMessage(message);
-    CheckError(s, "OnMessage");
+    CheckError(s, "OnMessage", StatusCode::kResourceExhausted);
     if (!s.ok()) return;  // the handler finishes the call at the first error
   }
   StatusOr<service::UploadedScene> up = assembler.Finish();
-  CheckError(up.status(), "Finish");
+  CheckError(up.status(), "Finish", StatusCode::kResourceExhausted);
   if (!up.ok()) return;
   if (Status v = engine::ValidateScene(up->scene, limits.scene); !v.ok()) {
     Fail("accepted scene fails validation: " + v.ToString());
   }
   StatusOr<engine::Mesh> mesh = engine::MeshScene(up->scene, up->mesh_options, limits.scene);
-  CheckError(mesh.status(), "MeshScene");
+  CheckError(mesh.status(), "MeshScene", StatusCode::kResourceExhausted);
   if (!mesh.ok()) return;
   if (mesh->num_patches() > limits.scene.max_patches) Fail("mesh above max_patches");
   for (const engine::Patch& p : mesh->patches) {
