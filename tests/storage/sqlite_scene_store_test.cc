@@ -78,11 +78,34 @@ class RawDb {
         << sql << ": " << (err ? err : "");
     sqlite3_free(err);
   }
+  // Overwrites chunk row `rowid` with `bytes` and their XXH3-64, which it
+  // returns (the stream's checksum is the caller's to set).
+  uint64_t ReplaceChunk(int64_t rowid, const std::string& bytes) {
+    const uint64_t sum = XXH3_64bits(bytes.data(), bytes.size());
+    sqlite3_stmt* s = nullptr;
+    EXPECT_EQ(sqlite3_prepare_v2(db_, "UPDATE chunks SET data = ?, xxh3 = ? WHERE rowid = ?", -1,
+                                 &s, nullptr),
+              SQLITE_OK);
+    sqlite3_bind_blob(s, 1, bytes.data(), int(bytes.size()), SQLITE_STATIC);
+    sqlite3_bind_int64(s, 2, std::bit_cast<int64_t>(sum));
+    sqlite3_bind_int64(s, 3, rowid);
+    EXPECT_EQ(sqlite3_step(s), SQLITE_DONE);
+    sqlite3_finalize(s);
+    return sum;
+  }
   sqlite3* get() { return db_; }
 
  private:
   sqlite3* db_ = nullptr;
 };
+
+// Rewrites a factor metadata record's format version, and its trailer to
+// match, as a binary writing that version would.
+void SetMetaVersion(std::string* record, uint32_t version) {
+  std::memcpy(record->data() + 8, &version, 4);
+  const uint64_t trailer = XXH3_64bits(record->data(), record->size() - 8);
+  std::memcpy(record->data() + record->size() - 8, &trailer, 8);
+}
 
 void ExpectSame(const RadiositySystem& a, const RadiositySystem& b) {
   std::string why;
@@ -383,26 +406,14 @@ void DowngradeToSchema2(const std::string& path) {
         meta->factors[k].coupling_xxh3 = whole[id(internal::CouplingRole(int(k)))];
       }
       std::string record = internal::EncodeFactorMeta(*meta);
-      const uint32_t version = 1;
-      std::memcpy(record.data() + 8, &version, 4);
-      const uint64_t trailer = XXH3_64bits(record.data(), record.size() - 8);
-      std::memcpy(record.data() + record.size() - 8, &trailer, 8);
+      SetMetaVersion(&record, 1);
       metas.push_back({sqlite3_column_int64(s, 0), sqlite3_column_int64(s, 1), std::move(record)});
     }
     sqlite3_finalize(s);
   }
   for (const Meta& m : metas) {
-    sqlite3_stmt* s = nullptr;
-    ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "UPDATE chunks SET data = ?, xxh3 = ? WHERE rowid = ?",
-                                 -1, &s, nullptr),
-              SQLITE_OK);
-    const uint64_t sum = XXH3_64bits(m.record.data(), m.record.size());
-    sqlite3_bind_blob(s, 1, m.record.data(), int(m.record.size()), SQLITE_STATIC);
-    sqlite3_bind_int64(s, 2, std::bit_cast<int64_t>(sum));
-    sqlite3_bind_int64(s, 3, m.chunk_rowid);
-    ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);
-    sqlite3_finalize(s);
-    whole[m.stream_id] = sum;  // one chunk: the blob's hash is the chunk's
+    // One chunk: the blob's hash is the chunk's.
+    whole[m.stream_id] = raw.ReplaceChunk(m.chunk_rowid, m.record);
   }
   for (const auto& [id, sum] : whole) {
     raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(std::bit_cast<int64_t>(sum)) +
@@ -531,22 +542,10 @@ TEST(SqliteSceneStore, FactorOfAnotherFormatVersionIsACacheMiss) {
     ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);  // one chunk
     sqlite3_finalize(s);
     ASSERT_EQ(meta.substr(0, 8), "RLFACTOR");
-    const uint32_t version = 99;
-    std::memcpy(meta.data() + 8, &version, 4);
-    const uint64_t trailer = XXH3_64bits(meta.data(), meta.size() - 8);
-    std::memcpy(meta.data() + meta.size() - 8, &trailer, 8);
-    const uint64_t chunk_sum = XXH3_64bits(meta.data(), meta.size());
-    const int64_t sum = std::bit_cast<int64_t>(chunk_sum);
+    SetMetaVersion(&meta, 99);
+    const uint64_t chunk_sum = raw.ReplaceChunk(rowid, meta);
     const int64_t stream_sum =
         std::bit_cast<int64_t>(internal::StreamChecksum(std::span(&chunk_sum, 1)));
-    ASSERT_EQ(sqlite3_prepare_v2(raw.get(), "UPDATE chunks SET data = ?, xxh3 = ? WHERE rowid = ?",
-                                 -1, &s, nullptr),
-              SQLITE_OK);
-    sqlite3_bind_blob(s, 1, meta.data(), int(meta.size()), SQLITE_STATIC);
-    sqlite3_bind_int64(s, 2, sum);
-    sqlite3_bind_int64(s, 3, rowid);
-    ASSERT_EQ(sqlite3_step(s), SQLITE_DONE);
-    sqlite3_finalize(s);
     raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(stream_sum) +
              " WHERE role = 'factor/meta'");
   }
