@@ -1,1 +1,2 @@
 relight_test(common_status_test status_test.cc)
+relight_test(common_check_test check_test.cc)
