@@ -7,7 +7,9 @@
 #include <cstring>
 #include <new>
 #include <sstream>
+#include <tuple>
 
+#include "server/common/check.h"
 #include "server/engine/blas.h"
 #include "server/engine/parallel.h"
 
@@ -370,6 +372,30 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
                                   " must be non-negative and finite");
     }
   }
+  std::vector<std::span<const IO>> in(static_cast<std::size_t>(count));
+  std::vector<std::span<IO>> out(static_cast<std::size_t>(count));
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    in[k] = emission.subspan(k * stride, stride);
+    out[k] = radiosity.subspan(k * stride, stride);
+  }
+  return SolveColumnsImpl<IO>(in, out);
+}
+
+Status RadiositySystem::SolveColumns(std::span<const std::span<const float>> emissions,
+                                     std::span<const std::span<float>> radiosity) const {
+  return SolveColumnsImpl<float>(emissions, radiosity);
+}
+
+template <typename IO>
+Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> emission,
+                                         std::span<const std::span<IO>> radiosity) const {
+  const std::size_t stride = static_cast<std::size_t>(num_patches_) * kNumChannels;
+  CHECK_EQ(emission.size(), radiosity.size());
+  for (std::size_t k = 0; k < emission.size(); ++k) {
+    CHECK_EQ(emission[k].size(), stride);
+    CHECK_EQ(radiosity[k].size(), stride);
+  }
+  const int count = static_cast<int>(emission.size());
   if (count == 0) return OkStatus();
 
   auto solve = [&](const auto& systems) {
@@ -391,32 +417,41 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
       const int np = static_cast<int>(sys.passive.size());
       // Column (e, ci) of the block: emission e, channel channels[ci]; local
       // column `col` of this call is column first + col of the block.
-      auto src = [&](int col, std::size_t patch) {
+      // The column's emission and radiosity, and the channel's offset in
+      // each patch's RGB triple.
+      auto column = [&](int col) {
         const int c = first + col;
-        return static_cast<std::size_t>(c / nc) * stride + patch * kNumChannels +
-               static_cast<std::size_t>(channels[static_cast<std::size_t>(c % nc)]);
+        const auto e = static_cast<std::size_t>(c / nc);
+        return std::tuple{emission[e].data(), radiosity[e].data(),
+                          static_cast<std::size_t>(channels[static_cast<std::size_t>(c % nc)])};
+      };
+      auto at = [](std::int32_t patch, std::size_t channel) {
+        return static_cast<std::size_t>(patch) * kNumChannels + channel;
       };
       for (int col = 0; col < ncols; ++col) {  // rho = 0: B = E exactly
+        const auto [e, b, ch] = column(col);
         for (int p = 0; p < np; ++p) {
-          const std::size_t at = src(col, static_cast<std::size_t>(sys.passive[static_cast<std::size_t>(p)]));
-          radiosity[at] = emission[at];
+          const std::size_t i = at(sys.passive[static_cast<std::size_t>(p)], ch);
+          b[i] = e[i];
         }
       }
       if (na == 0) return;
       T* w = Scratch<T>(0, static_cast<std::size_t>(na) * ncols);
       for (int col = 0; col < ncols; ++col) {
+        const auto [e, b, ch] = column(col);
         T* wc = w + static_cast<std::size_t>(col) * na;
         for (int a = 0; a < na; ++a) {
-          wc[a] = sys.sqrt_d[static_cast<std::size_t>(a)] *
-                  static_cast<T>(emission[src(col, static_cast<std::size_t>(sys.active[static_cast<std::size_t>(a)]))]);
+          const auto ia = static_cast<std::size_t>(a);
+          wc[a] = sys.sqrt_d[ia] * static_cast<T>(e[at(sys.active[ia], ch)]);
         }
       }
       if (np > 0) {  // W += C E_0: the emission of black patches lights the rest
         T* e0 = Scratch<T>(1, static_cast<std::size_t>(np) * ncols);
         for (int col = 0; col < ncols; ++col) {
+          const auto [e, b, ch] = column(col);
           for (int p = 0; p < np; ++p) {
             e0[static_cast<std::size_t>(col) * np + p] =
-                static_cast<T>(emission[src(col, static_cast<std::size_t>(sys.passive[static_cast<std::size_t>(p)]))]);
+                static_cast<T>(e[at(sys.passive[static_cast<std::size_t>(p)], ch)]);
           }
         }
         blas::Ops<T>::gemm('N', 'N', na, ncols, np, T(1), sys.passive_coupling.data(), na, e0, np,
@@ -424,10 +459,11 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
       }
       sys.factor.SolveMany(w, ncols, na, threads);
       for (int col = 0; col < ncols; ++col) {
+        const auto [e, b, ch] = column(col);
         const T* wc = w + static_cast<std::size_t>(col) * na;
         for (int a = 0; a < na; ++a) {
-          radiosity[src(col, static_cast<std::size_t>(sys.active[static_cast<std::size_t>(a)]))] =
-              static_cast<IO>(wc[a] / sys.sqrt_d[static_cast<std::size_t>(a)]);
+          const auto ia = static_cast<std::size_t>(a);
+          b[at(sys.active[ia], ch)] = static_cast<IO>(wc[a] / sys.sqrt_d[ia]);
         }
       }
     };
@@ -481,7 +517,9 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
   return OkStatus();
 }
 
-template Status RadiositySystem::SolveBatchImpl<float>(int, std::span<const float>, std::span<float>) const;
-template Status RadiositySystem::SolveBatchImpl<double>(int, std::span<const double>, std::span<double>) const;
+template Status RadiositySystem::SolveBatchImpl<float>(int, std::span<const float>,
+                                                       std::span<float>) const;
+template Status RadiositySystem::SolveBatchImpl<double>(int, std::span<const double>,
+                                                        std::span<double>) const;
 
 }  // namespace relight::engine

@@ -120,6 +120,18 @@ class RadiositySystem {
   Status SolveBatch(int count, std::span<const double> emission,
                     std::span<double> radiosity) const;
 
+  // The same multi-right-hand-side solve for emissions that have already
+  // been validated, each in its own buffer: emission k is read from
+  // emissions[k] and its radiosity written to radiosity[k], so a batch of
+  // requests is solved without gathering them into one block or slicing the
+  // result out of one (the service's request path, SolveBatcher).
+  // REQUIRES: emissions.size() == radiosity.size(); every span holds
+  // num_patches() * 3 values (both CHECKed); every emission value is
+  // non-negative and finite (the caller's validation; not re-read here).
+  // Errors: RESOURCE_EXHAUSTED when scratch memory runs out.
+  Status SolveColumns(std::span<const std::span<const float>> emissions,
+                      std::span<const std::span<float>> radiosity) const;
+
   // Resident bytes of factor k's Cholesky factor (the RFP array).
   std::size_t factor_bytes(int k) const;
   // The channel systems, for storage: exactly one alternative is non-empty,
@@ -132,6 +144,9 @@ class RadiositySystem {
   friend class SystemBuilder;
   template <typename IO>
   Status SolveBatchImpl(int count, std::span<const IO> emission, std::span<IO> radiosity) const;
+  template <typename IO>
+  Status SolveColumnsImpl(std::span<const std::span<const IO>> emission,
+                          std::span<const std::span<IO>> radiosity) const;
 
   int num_patches_ = 0;
   Scalar scalar_ = Scalar::kFloat;

@@ -4,7 +4,10 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
+#include <span>
+#include <tuple>
 
 #include "tests/support/compare.h"
 #include "tests/support/synthetic_system.h"
@@ -223,6 +226,54 @@ TEST(RadiositySystemTest, SideBySideBatchEqualsSingleSolves) {
   ASSERT_TRUE(solver.ok());
   ASSERT_EQ(solver->report().num_factors, 3);
   ExpectBatchEqualsSingleSolves(*solver, n, 5, 60, 1e-5);
+}
+
+// SolveColumns reads each emission from, and writes each radiosity to, a
+// buffer of its own (the service's request path): bit-identical to
+// SolveBatch of the same emissions laid end to end, for every factor layout
+// (one shared factor, three factors one after another, three side by side),
+// black patches included.
+TEST(RadiositySystemTest, SolveColumnsEqualsSolveBatchBitForBit) {
+  const int big = RfpCholesky<float>::kMinMultiRhsOrder + 7;
+  for (const auto& [n, seed, grey] : {std::tuple{300, 21, true}, std::tuple{300, 22, false},
+                                      std::tuple{big, 23, false}}) {
+    SyntheticOptions options = RandomOptions(n, static_cast<uint64_t>(seed));
+    options.distinct_channels = !grey;
+    options.zero_rho_fraction = 0.1;  // black patches: the passive coupling too
+    const SyntheticSystem sys = MakeSyntheticSystem(options);
+    auto solver = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kFloat});
+    ASSERT_TRUE(solver.ok());
+    const int count = 5;
+    const std::size_t stride = static_cast<std::size_t>(n) * 3;
+    std::vector<float> all;
+    std::vector<std::vector<float>> each, out(count, std::vector<float>(stride, -1.0f));
+    for (int k = 0; k < count; ++k) {
+      each.push_back(RandomEmission(n, 0.1 + 0.1 * k, static_cast<uint64_t>(seed * 10 + k)));
+      all.insert(all.end(), each.back().begin(), each.back().end());
+    }
+    std::vector<float> batch_b(all.size());
+    ASSERT_TRUE(solver->SolveBatch(count, all, batch_b).ok());
+    std::vector<std::span<const float>> in(each.begin(), each.end());
+    std::vector<std::span<float>> to(out.begin(), out.end());
+    ASSERT_TRUE(solver->SolveColumns(in, to).ok());
+    for (int k = 0; k < count; ++k) {
+      const auto first = batch_b.begin() + static_cast<std::ptrdiff_t>(k * stride);
+      EXPECT_TRUE(std::equal(first, first + static_cast<std::ptrdiff_t>(stride),
+                             out[static_cast<std::size_t>(k)].begin()))
+          << "n " << n << " factors " << solver->report().num_factors << " emission " << k;
+    }
+  }
+}
+
+TEST(RadiositySystemDeathTest, SolveColumnsChecksItsSizes) {
+  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(20, 5));
+  auto solver = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(solver.ok());
+  const std::vector<float> e(59, 1.0f);
+  std::vector<float> b(60);
+  const std::span<const float> in[] = {e};
+  const std::span<float> out[] = {b};
+  EXPECT_DEATH((void)solver->SolveColumns(in, out), "CHECK failed.*\\(59 vs 60\\)");
 }
 
 TEST(RadiositySystemTest, ResidentFactorIsHalfStorage) {
