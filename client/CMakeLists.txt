@@ -6,7 +6,8 @@ find_package(tinyobjloader CONFIG REQUIRED)
 add_library(relight_client client.cc scene_import.cc)
 target_include_directories(relight_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_client PUBLIC relight_proto relight_common gRPC::grpc++
-                      PRIVATE tinyobjloader::tinyobjloader_double relight_warnings)
+                      PRIVATE relight_grpc_status tinyobjloader::tinyobjloader_double
+                              relight_warnings)
 
 # relight_render: client-side pictures of relit patches (Embree primary rays
 # through the engine's EmbreeScene, PNG through libpng). Tools that draw

@@ -2,11 +2,9 @@
 
 #include <cstring>
 
-#include "server/service/grpc_status.h"
+#include "server/grpc_status/grpc_status.h"
 
 namespace relight::client {
-
-using service::FromGrpcStatus;
 
 std::unique_ptr<Client> Client::Connect(const ConnectOptions& o) {
   std::shared_ptr<grpc::ChannelCredentials> creds;

@@ -1,15 +1,20 @@
-// The one place where relight::Status becomes grpc::Status (and back, for the
-// client library). Codes are numbered alike, so the mapping is a cast.
+// The one place where relight::Status becomes grpc::Status, and back. Both
+// sides of the wire link this library (relight_grpc_status): the service to
+// answer, the client library to report what it was answered. Codes are
+// numbered alike (server/common/status.h), so the mapping is a cast.
+//
+// Thread-safe: pure functions.
 #pragma once
 
 #include <grpcpp/support/status.h>
 
+#include <cstddef>
 #include <string>
 #include <string_view>
 
 #include "server/common/status.h"
 
-namespace relight::service {
+namespace relight {
 
 // A status message travels in HTTP/2 metadata, percent-encoded (3 bytes for
 // a byte outside printable ASCII), and a client refuses metadata above its
@@ -18,27 +23,16 @@ namespace relight::service {
 // cut to this many encoded bytes.
 inline constexpr std::size_t kMaxStatusMessageWireBytes = 6000;
 
-inline std::string WireSafeMessage(std::string_view m) {
-  std::size_t wire = 0, keep = 0;
-  for (; keep < m.size(); ++keep) {
-    const auto c = static_cast<unsigned char>(m[keep]);
-    wire += (c >= 0x20 && c < 0x7f && c != '%') ? 1 : 3;
-    if (wire > kMaxStatusMessageWireBytes) break;
-  }
-  if (keep == m.size()) return std::string(m);
-  while (keep > 0 && (static_cast<unsigned char>(m[keep]) & 0xC0) == 0x80) --keep;  // whole UTF-8
-  return std::string(m.substr(0, keep)) + "... (" + std::to_string(m.size() - keep) +
-         " more bytes cut)";
-}
+// `m` if its encoded size is within kMaxStatusMessageWireBytes; otherwise its
+// longest prefix that is (cut at a UTF-8 character boundary), followed by
+// "... (N more bytes cut)".
+std::string WireSafeMessage(std::string_view m);
 
-inline grpc::Status ToGrpcStatus(const Status& s) {
-  if (s.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), WireSafeMessage(s.message()));
-}
+// OK -> grpc::Status::OK; otherwise the same code with WireSafeMessage of
+// the message.
+grpc::Status ToGrpcStatus(const Status& s);
 
-inline Status FromGrpcStatus(const grpc::Status& s) {
-  if (s.ok()) return OkStatus();
-  return Status(static_cast<StatusCode>(s.error_code()), s.error_message());
-}
+// The reverse, for a status a client received.
+Status FromGrpcStatus(const grpc::Status& s);
 
-}  // namespace relight::service
+}  // namespace relight

@@ -1,6 +1,7 @@
 # The gRPC service: handlers, scene registry and pipeline, batching.
 find_package(Boost 1.74 REQUIRED)
 add_library(relight_service
+  relight_plan.cc
   relight_service.cc
   scene_manager.cc
   served_scene.cc
@@ -10,6 +11,7 @@ add_library(relight_service
 )
 target_include_directories(relight_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_service
-  PUBLIC relight_engine relight_storage relight_proto gRPC::grpc++ gRPC::grpc++_reflection
+  PUBLIC relight_engine relight_storage relight_proto relight_grpc_status gRPC::grpc++
+         gRPC::grpc++_reflection
          Boost::headers Threads::Threads
   PRIVATE relight_warnings)

@@ -10,7 +10,7 @@
 #include <mutex>
 
 #include "server/common/log.h"
-#include "server/service/grpc_status.h"
+#include "server/grpc_status/grpc_status.h"
 
 namespace relight::service {
 namespace {
@@ -379,70 +379,90 @@ grpc::ServerWriteReactor<v1::PatchChunk>* RelightService::GetPatches(
 
 // ---------------------------------------------------------------- relight --
 
-void RelightService::HandleRelight(const v1::RelightRequest& request, Clock::time_point deadline,
-                                   Done done) {
-  const Clock::time_point received = Clock::now();
+// One relight request in flight. The request and the response live where the
+// transport keeps them (the stream's slot, or gRPC's unary messages); the
+// call points at both and owns what the answer needs meanwhile.
+struct RelightService::Call {
+  const v1::RelightRequest* request;
+  v1::RelightResponse* response;
+  Clock::time_point deadline;
+  Clock::time_point received = Clock::now();
+  Answered answered;
+  std::shared_ptr<const ServedScene> scene;  // set once acquired
+  RelightPlan plan;
+  std::vector<float> scratch;  // the full radiosity when only a subset is sent
+};
+
+void RelightService::HandleRelight(const v1::RelightRequest* request,
+                                   v1::RelightResponse* response, Clock::time_point deadline,
+                                   Answered answered) {
   relight_requests_.fetch_add(1, std::memory_order_relaxed);
-  std::shared_ptr<const ServedScene> scene = manager_->TryAcquireResident(request.scene_id());
-  if (scene) {
-    SolveFor(std::move(scene), request, deadline, received, std::move(done));
+  auto call = std::make_shared<Call>(
+      Call{request, response, deadline, Clock::now(), std::move(answered), nullptr, {}, {}});
+  call->scene = manager_->TryAcquireResident(request->scene_id());
+  if (call->scene) {
+    Answer(std::move(call));
     return;
   }
   // Not resident (or not READY): finding out may need the store.
-  boost::asio::post(control_, [this, request, deadline, received, done = std::move(done)]() mutable {
-    StatusOr<std::shared_ptr<const ServedScene>> s = manager_->Acquire(request.scene_id());
-    if (!s.ok()) {
-      Finish(request, received, s.status(), {}, done);
+  boost::asio::post(control_, [this, call = std::move(call)]() mutable {
+    StatusOr<std::shared_ptr<const ServedScene>> scene =
+        manager_->Acquire(call->request->scene_id());
+    if (!scene.ok()) {
+      Complete(*call, scene.status());
       return;
     }
-    SolveFor(std::move(*s), request, deadline, received, std::move(done));
+    call->scene = std::move(*scene);
+    Answer(std::move(call));
   });
 }
 
-void RelightService::SolveFor(std::shared_ptr<const ServedScene> scene,
-                              const v1::RelightRequest& request, Clock::time_point deadline,
-                              Clock::time_point received, Done done) {
-  StatusOr<EmissionPlan> plan = PlanEmission(*scene, request);
+void RelightService::Answer(std::shared_ptr<Call> call) {
+  StatusOr<RelightPlan> plan = PlanRelight(*call->scene, *call->request);
   if (!plan.ok()) {
-    Finish(request, received, plan.status(), {}, done);
+    Complete(*call, plan.status());
     return;
   }
-  if (plan->group_fast_path) {
+  call->plan = std::move(*plan);
+  const ServedScene& scene = *call->scene;
+  const std::span<float> radiosity =
+      RadiosityOutput(call->plan, scene, call->response, &call->scratch);
+  if (call->plan.path == RelightPlan::Path::kGroupResponses) {
     group_fast_path_.fetch_add(1, std::memory_order_relaxed);
-    const std::vector<float> b = CombineGroupResponses(*scene, *plan);
-    v1::RelightResponse response;
-    response.set_path(v1::GROUP_RESPONSES);
-    response.set_batch_size(1);
-    Status s = FillResponse(*scene, request, b, &response);
-    Finish(request, received, s, std::move(response), done);
+    CombineGroupResponses(call->plan, scene, radiosity);
+    call->response->set_path(v1::GROUP_RESPONSES);
+    call->response->set_batch_size(1);
+    FinishRadiosity(call->plan, scene, radiosity, call->response);
+    Complete(*call, OkStatus());
     return;
   }
-  batcher_->Submit(scene->system, std::move(plan->dense), deadline,
-                   [this, scene, request, received, done](SolveBatcher::Result r) {
-                     v1::RelightResponse response;
-                     Status s = r.status;
-                     if (s.ok()) {
-                       response.set_path(v1::TRIANGULAR_SOLVE);
-                       response.set_batch_size(static_cast<uint32_t>(r.batch_size));
-                       s = FillResponse(*scene, request, r.radiosity, &response);
+  // The batcher reads the emission where the plan found it and writes the
+  // radiosity where RadiosityOutput put it; `call` keeps both alive.
+  const std::span<const float> emission = call->plan.emission;
+  batcher_->Submit(scene.system, emission, radiosity, call->deadline,
+                   [this, call, radiosity](const Status& status, int batch_size) {
+                     if (status.ok()) {
+                       call->response->set_path(v1::TRIANGULAR_SOLVE);
+                       call->response->set_batch_size(static_cast<uint32_t>(batch_size));
+                       FinishRadiosity(call->plan, *call->scene, radiosity, call->response);
                      }
-                     Finish(request, received, s, std::move(response), done);
+                     Complete(*call, status);
                    });
 }
 
-void RelightService::Finish(const v1::RelightRequest& request, Clock::time_point received,
-                            const Status& status, v1::RelightResponse response, const Done& done) {
+void RelightService::Complete(Call& call, const Status& status) {
+  v1::RelightResponse& response = *call.response;
   if (!status.ok()) {
-    response = v1::RelightResponse();
+    response.Clear();
     response.mutable_error()->set_code(static_cast<int32_t>(status.code()));
     response.mutable_error()->set_message(status.message());
     relight_errors_.fetch_add(1, std::memory_order_relaxed);
   }
-  response.set_request_id(request.request_id());
-  const double ms = MsSince(received);
+  response.set_request_id(call.request->request_id());
+  const double ms = MsSince(call.received);
   response.set_server_ms(ms);
   if (status.ok()) latency_.Record(ms);
-  done(std::move(response));
+  call.answered(status);
 }
 
 class RelightService::RelightReactor
@@ -465,10 +485,11 @@ class RelightService::RelightReactor
       return;
     }
     const uint64_t seq = next_seq_++;
-    slots_[seq];  // reserve the slot: responses leave in request order
+    // The slot (a map node: it stays put) keeps the request and receives the
+    // response; responses leave in request order.
+    Slot& slot = slots_[seq];
+    slot.request.Swap(&request_);  // no copy: request_ is empty again for the next read
     ++refs_;
-    const v1::RelightRequest request = request_;
-    request_.Clear();
     const bool more = slots_.size() < static_cast<std::size_t>(kMaxInFlight);
     if (more) {
       StartRead(&request_);
@@ -476,8 +497,9 @@ class RelightService::RelightReactor
       read_paused_ = true;  // back-pressure: wait for writes
     }
     lock.unlock();
-    svc_->HandleRelight(request, SteadyDeadline(ctx_),
-                        [this, seq](v1::RelightResponse r) { Complete(seq, std::move(r)); });
+    // Nothing but this request touches the slot until Answered marks it ready.
+    svc_->HandleRelight(&slot.request, &slot.response, SteadyDeadline(ctx_),
+                        [this, seq](const Status&) { Answered(seq); });
   }
 
   void OnWriteDone(bool ok) override {
@@ -500,17 +522,18 @@ class RelightService::RelightReactor
 
  private:
   struct Slot {
-    bool ready = false;
-    v1::RelightResponse response;
+    bool ready = false;  // guarded by mu_
+    v1::RelightRequest request;
+    v1::RelightResponse response;  // written by the request's answer, then read under mu_
   };
 
-  void Complete(uint64_t seq, v1::RelightResponse r) {
+  // The request's answer (an error included) is in its slot's response.
+  void Answered(uint64_t seq) {
     {
       std::lock_guard<std::mutex> lock(mu_);
       auto it = slots_.find(seq);
       if (it != slots_.end()) {
         it->second.ready = true;
-        it->second.response = std::move(r);
         WriteLocked();
       }
     }
@@ -536,7 +559,7 @@ class RelightService::RelightReactor
   }
   // One reference for gRPC (dropped in OnDone) and one per request in
   // flight: the reactor is deleted when the last of them goes, never while a
-  // solve can still call Complete on it.
+  // solve can still write into a slot or call Answered.
   void Release() {
     bool last = false;
     {
@@ -550,7 +573,7 @@ class RelightService::RelightReactor
   grpc::CallbackServerContext* ctx_;
   std::mutex mu_;
   v1::RelightRequest request_;          // read target; only touched between reads
-  std::map<uint64_t, Slot> slots_;      // guarded by mu_
+  std::map<uint64_t, Slot> slots_;      // guarded by mu_ (a slot's messages: see Slot)
   uint64_t next_seq_ = 0;               // guarded by mu_
   v1::RelightResponse current_;         // being written; guarded by mu_
   int refs_ = 1;                        // guarded by mu_
@@ -567,14 +590,10 @@ grpc::ServerUnaryReactor* RelightService::Solve(grpc::CallbackServerContext* ctx
                                                 v1::RelightResponse* response) {
   grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
   if (RejectUnauthorized(ctx, reactor)) return reactor;
-  HandleRelight(*request, SteadyDeadline(ctx), [reactor, response](v1::RelightResponse r) {
-    if (r.has_error() && r.error().code() != 0) {
-      reactor->Finish(ToGrpcStatus(Status(static_cast<StatusCode>(r.error().code()), r.error().message())));
-      return;
-    }
-    *response = std::move(r);
-    reactor->Finish(grpc::Status::OK);
-  });
+  // gRPC keeps *request and *response until Finish: the answer is written
+  // straight into *response, and an error is the call's status.
+  HandleRelight(request, response, SteadyDeadline(ctx),
+                [reactor](const Status& status) { reactor->Finish(ToGrpcStatus(status)); });
   return reactor;
 }
 

@@ -1,9 +1,15 @@
 // RelightService: the gRPC handlers of relight.v1.Relight (callback API).
 //
 // Handlers are thin: decode, call SceneManager / SolveBatcher, map the
-// Status (grpc_status.h), reply. Nothing slow runs on gRPC's threads: store
-// I/O (finishing an upload, loading a non-resident factor, deleting) is posted
-// to the service's own control pool, solves run on the batcher's workers.
+// Status (server/grpc_status/grpc_status.h), reply. Nothing slow runs on
+// gRPC's threads: store I/O (finishing an upload, loading a non-resident
+// factor, deleting) is posted to the service's own control pool, solves run
+// on the batcher's workers.
+//
+// Relight requests, streamed or unary, take one path (HandleRelight):
+// acquire the scene, PlanRelight (all validation), then the group responses
+// or one batched solve, with the answer written into the transport's own
+// response message (relight_plan.h says where the copies are not).
 //
 // Authentication: with a token configured, every RPC must carry the metadata
 // `authorization: Bearer <token>`; others get UNAUTHENTICATED. The comparison
@@ -25,11 +31,13 @@
 
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
 
 #include "relight/v1/relight.grpc.pb.h"
 #include "server/service/latency_recorder.h"
+#include "server/service/relight_plan.h"
 #include "server/service/scene_manager.h"
 #include "server/service/solve_batcher.h"
 
@@ -84,11 +92,14 @@ class RelightService final : public v1::Relight::CallbackService {
   // when Authorize fails.
   bool RejectUnauthorized(grpc::CallbackServerContext* ctx, grpc::ServerUnaryReactor* reactor) const;
 
-  // Answers one relight request; `done` is called exactly once, from any
-  // thread, with the response (error inside it when the request failed).
-  using Done = std::function<void(v1::RelightResponse)>;
-  void HandleRelight(const v1::RelightRequest& request,
-                     std::chrono::steady_clock::time_point deadline, Done done);
+  // Answers one relight request, from either transport: writes the answer
+  // into *response (on failure: only `error`, request_id and server_ms) and
+  // then calls `answered` exactly once, from any thread, with the status.
+  // REQUIRES: *request and *response stay valid, and are touched by nobody
+  // else, until `answered` runs.
+  using Answered = std::function<void(const Status&)>;
+  void HandleRelight(const v1::RelightRequest* request, v1::RelightResponse* response,
+                     std::chrono::steady_clock::time_point deadline, Answered answered);
 
   boost::asio::thread_pool& control_pool() { return control_; }
   SceneManager* manager() { return manager_; }
@@ -100,11 +111,13 @@ class RelightService final : public v1::Relight::CallbackService {
   class PatchesReactor;
   class RelightReactor;
 
-  void SolveFor(std::shared_ptr<const ServedScene> scene, const v1::RelightRequest& request,
-                std::chrono::steady_clock::time_point deadline,
-                std::chrono::steady_clock::time_point received, Done done);
-  void Finish(const v1::RelightRequest& request, std::chrono::steady_clock::time_point received,
-              const Status& status, v1::RelightResponse response, const Done& done);
+  struct Call;
+  // Plans the call's request on its scene and answers it, by the group
+  // responses here or through the batcher.
+  void Answer(std::shared_ptr<Call> call);
+  // Stamps the response (error, request_id, server_ms), counts it, and calls
+  // the call's `answered`.
+  void Complete(Call& call, const Status& status);
 
   const Options options_;
   SceneManager* const manager_;

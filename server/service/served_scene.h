@@ -14,7 +14,6 @@
 
 #include <cstdint>
 #include <memory>
-#include <span>
 #include <string>
 #include <vector>
 
@@ -50,28 +49,6 @@ void DeriveEmitters(ServedScene* scene);
 // The group's own emission (n x 3) for every group, stacked group-major:
 // the right-hand sides of the group-response solve.
 std::vector<float> GroupEmissions(const ServedScene& scene);
-
-// How a request is answered.
-struct EmissionPlan {
-  bool group_fast_path = false;
-  std::vector<float> dense;               // n x 3, when !group_fast_path
-  std::vector<engine::Rgb> group_scales;  // per group, when group_fast_path
-};
-
-// Turns a request's emission (dense, sparse or by group) into a plan.
-// Errors name the element: INVALID_ARGUMENT for wrong lengths, patch indices
-// out of range, negative or non-finite values, no emission at all;
-// NOT_FOUND for an unknown group or surface name.
-StatusOr<EmissionPlan> PlanEmission(const ServedScene& scene, const v1::RelightRequest& request);
-
-// B = sum_g scale_g * R_g. REQUIRES: plan.group_fast_path.
-std::vector<float> CombineGroupResponses(const ServedScene& scene, const EmissionPlan& plan);
-
-// Writes radiosity (n x 3) into `response` as the request asks: encoding,
-// patch subset (INVALID_ARGUMENT for an index out of range), per-vertex
-// values.
-Status FillResponse(const ServedScene& scene, const v1::RelightRequest& request,
-                    std::span<const float> radiosity, v1::RelightResponse* response);
 
 // The mesh in its stored form and back (DATA_LOSS if inconsistent).
 internal::StoredMesh MeshToStored(const engine::Mesh& mesh);

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "server/common/check.h"
+
 namespace relight::service {
 
 SolveBatcher::SolveBatcher(const Options& options) : options_(options) {
@@ -12,16 +14,20 @@ SolveBatcher::SolveBatcher(const Options& options) : options_(options) {
 SolveBatcher::~SolveBatcher() { Shutdown(); }
 
 void SolveBatcher::Submit(std::shared_ptr<const engine::RadiositySystem> system,
-                          std::vector<float> emission, Clock::time_point deadline, Done done) {
+                          std::span<const float> emission, std::span<float> radiosity,
+                          Clock::time_point deadline, Done done) {
+  const std::size_t values = static_cast<std::size_t>(system->num_patches()) * engine::kNumChannels;
+  CHECK_EQ(emission.size(), values);
+  CHECK_EQ(radiosity.size(), values);
   std::unique_lock<std::mutex> lock(mu_);
   if (stopping_) {
     lock.unlock();
-    done({CancelledError("server is shutting down"), {}, 0});
+    done(CancelledError("server is shutting down"), 0);
     return;
   }
   Queue& q = queues_[system.get()];
   if (!q.system) q.system = std::move(system);
-  q.pending.push_back({std::move(emission), Clock::now(), deadline, std::move(done)});
+  q.pending.push_back({emission, radiosity, Clock::now(), deadline, std::move(done)});
   ++stats_.pending;
   lock.unlock();
   cv_.notify_one();
@@ -78,33 +84,20 @@ void SolveBatcher::WorkerLoop() {
     lock.unlock();
 
     for (Pending& p : expired) {
-      p.done({Status(StatusCode::kDeadlineExceeded, "deadline passed before the solve started"), {}, 0});
+      p.done(Status(StatusCode::kDeadlineExceeded, "deadline passed before the solve started"), 0);
     }
     if (!batch.empty()) {
-      const std::size_t stride = static_cast<std::size_t>(system->num_patches()) * engine::kNumChannels;
-      std::vector<float> e, b;
-      Status status;
+      std::vector<std::span<const float>> emission;
+      std::vector<std::span<float>> radiosity;
+      emission.reserve(batch.size());
+      radiosity.reserve(batch.size());
       for (const Pending& p : batch) {
-        if (p.emission.size() != stride) {
-          status = InvalidArgumentError("emission has " + std::to_string(p.emission.size()) +
-                                        " values, expected " + std::to_string(stride));
-        }
+        emission.push_back(p.emission);
+        radiosity.push_back(p.radiosity);
       }
-      if (status.ok()) {
-        e.reserve(stride * batch.size());
-        for (const Pending& p : batch) e.insert(e.end(), p.emission.begin(), p.emission.end());
-        b.resize(e.size());
-        status = system->SolveBatch(static_cast<int>(batch.size()), e, b);
-      }
+      const Status status = system->SolveColumns(emission, radiosity);
       const int size = static_cast<int>(batch.size());
-      for (std::size_t k = 0; k < batch.size(); ++k) {
-        Result r{status, {}, size};
-        if (status.ok()) {
-          r.radiosity.assign(b.begin() + static_cast<std::ptrdiff_t>(k * stride),
-                             b.begin() + static_cast<std::ptrdiff_t>((k + 1) * stride));
-        }
-        batch[k].done(std::move(r));
-      }
+      for (Pending& p : batch) p.done(status, size);
     }
 
     lock.lock();
@@ -134,7 +127,7 @@ void SolveBatcher::Shutdown() {
   cv_.notify_all();
   for (std::thread& t : workers_) t.join();
   workers_.clear();
-  for (Pending& p : cancelled) p.done({CancelledError("server is shutting down"), {}, 0});
+  for (Pending& p : cancelled) p.done(CancelledError("server is shutting down"), 0);
 }
 
 SolveBatcher::Stats SolveBatcher::stats() const {

@@ -31,6 +31,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <thread>
 #include <vector>
 
@@ -49,24 +50,25 @@ class SolveBatcher {
     int num_workers = 1;  // each solve already uses every BLAS thread
   };
 
-  // Outcome of one request: radiosity (n x 3, patch-major) when OK.
-  struct Result {
-    Status status;
-    std::vector<float> radiosity;
-    int batch_size = 0;
-  };
-  using Done = std::function<void(Result)>;
+  // Called once per request with the batch's outcome and the number of
+  // requests solved together (0 when the request never reached a solve).
+  using Done = std::function<void(const Status& status, int batch_size)>;
 
   explicit SolveBatcher(const Options& options);
   ~SolveBatcher();
   SolveBatcher(const SolveBatcher&) = delete;
   SolveBatcher& operator=(const SolveBatcher&) = delete;
 
-  // Queues `emission` (n x 3 for system->num_patches()) for solving with
-  // `system`. `done` is called exactly once, on a worker thread.
-  // REQUIRES: emission.size() == 3 * system->num_patches() (validated by the
-  // caller; a mismatch is answered INVALID_ARGUMENT by the solve).
-  void Submit(std::shared_ptr<const engine::RadiositySystem> system, std::vector<float> emission,
+  // Queues a solve of `emission` with `system`, writing the radiosity into
+  // `radiosity`; `done` is called exactly once, on a worker thread (or on
+  // the caller's when the batcher is shutting down), after `radiosity` is
+  // written (OK) or with the reason it was not (DEADLINE_EXCEEDED,
+  // CANCELLED, RESOURCE_EXHAUSTED).
+  // REQUIRES: both spans hold 3 * system->num_patches() values (CHECKed) and
+  // stay valid until `done` runs; every emission value non-negative and
+  // finite (validated by the caller: PlanRelight).
+  void Submit(std::shared_ptr<const engine::RadiositySystem> system,
+              std::span<const float> emission, std::span<float> radiosity,
               Clock::time_point deadline, Done done);
 
   // Answers everything pending CANCELLED and stops the workers. Idempotent.
@@ -83,7 +85,8 @@ class SolveBatcher {
 
  private:
   struct Pending {
-    std::vector<float> emission;
+    std::span<const float> emission;
+    std::span<float> radiosity;
     Clock::time_point enqueued;
     Clock::time_point deadline;
     Done done;

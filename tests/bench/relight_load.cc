@@ -511,12 +511,13 @@ int Main(int argc, char** argv) {
     std::sort(v.begin(), v.end());
     return v[v.size() / 2];
   };
-  std::vector<double> e2e, up_bytes, down_bytes, engine_ms;
+  std::vector<double> e2e, server_ms, up_bytes, down_bytes, engine_ms;
   for (int k = 0; k < 15; ++k) {
     v1::RelightRequest r = dense(0, static_cast<uint64_t>(k));
     Clock::time_point s = Clock::now();
     auto resp = c->Solve(r);
     e2e.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+    if (resp.ok()) server_ms.push_back(resp->server_ms());
     v1::RelightRequest bad = r;
     bad.mutable_dense()->set_rgb(3 * n - 1, NAN);
     s = Clock::now();
@@ -547,6 +548,14 @@ int Main(int argc, char** argv) {
     serving.Set("engine_solve_ms", eng);
     serving.Set("single_over_engine_plus_transfer", e2e_ms / (eng + transfer_ms));
     std::printf("; engine solve %.2f ms => %.2fx of (engine + transfer)", eng, e2e_ms / (eng + transfer_ms));
+    if (!server_ms.empty()) {
+      // The server's own share: receive to send, less the engine's solve.
+      const double srv = median(server_ms);
+      serving.Set("single_server_ms", srv);
+      serving.Set("single_server_over_engine_ms", srv - eng);
+      std::printf("\n  server receive-to-send %.2f ms, %.2f ms above the engine solve", srv,
+                  srv - eng);
+    }
   }
   std::printf("\n");
   auto stats = c->GetServerStats();

@@ -1,14 +1,17 @@
 // relight_fuzz_request: request decoding and planning. The input is one
-// serialized RelightRequest, planned by PlanEmission against a small fixed
-// ServedScene (fuzz_support.h) and written out by FillResponse, as the
-// Relight and Solve handlers do (with stand-in radiosity: no solve).
+// serialized RelightRequest, planned by PlanRelight against a small fixed
+// ServedScene (fuzz_support.h) and written out by RadiosityOutput and
+// FinishRadiosity, as the Relight and Solve handlers do (with stand-in
+// radiosity: no solve).
 // Invariants: no crash or sanitizer report; errors are INVALID_ARGUMENT or
 // NOT_FOUND with a message; an accepted plan has the right size and only
 // finite, non-negative emission; the response has what the request asked for.
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 
+#include "server/service/relight_plan.h"
 #include "tests/fuzz/fuzz_support.h"
 
 namespace relight::fuzz {
@@ -21,11 +24,16 @@ void Run(const uint8_t* data, size_t size) {
   if (!request.ParseFromArray(data, static_cast<int>(size))) return;
   const service::ServedScene& scene = FuzzServedScene();
   const std::size_t stride = 3 * static_cast<std::size_t>(scene.num_patches());
-  StatusOr<service::EmissionPlan> plan = service::PlanEmission(scene, request);
-  CheckError(plan.status(), "PlanEmission", StatusCode::kNotFound);
+  StatusOr<service::RelightPlan> plan = service::PlanRelight(scene, request);
+  CheckError(plan.status(), "PlanRelight", StatusCode::kNotFound);
   if (!plan.ok()) return;
-  std::vector<float> radiosity;
-  if (plan->group_fast_path) {
+  v1::RelightResponse response;
+  std::vector<float> scratch;
+  const std::span<float> radiosity = service::RadiosityOutput(*plan, scene, &response, &scratch);
+  if (radiosity.size() != stride) {
+    Fail("radiosity output of " + std::to_string(radiosity.size()) + " values");
+  }
+  if (plan->path == service::RelightPlan::Path::kGroupResponses) {
     if (plan->group_scales.size() != scene.group_names.size())
       Fail("group scales of the wrong size");
     for (const engine::Rgb& k : plan->group_scales) {
@@ -33,19 +41,16 @@ void Run(const uint8_t* data, size_t size) {
         if (!Valid(v)) Fail("accepted group scale " + std::to_string(v));
       }
     }
-    radiosity = service::CombineGroupResponses(scene, *plan);
+    service::CombineGroupResponses(*plan, scene, radiosity);
   } else {
-    if (plan->dense.size() != stride)
-      Fail("dense plan of " + std::to_string(plan->dense.size()) + " values");
-    for (float v : plan->dense) {
+    if (plan->emission.size() != stride)
+      Fail("dense plan of " + std::to_string(plan->emission.size()) + " values");
+    for (float v : plan->emission) {
       if (!Valid(v)) Fail("accepted emission " + std::to_string(v));
     }
-    radiosity = plan->dense;
+    std::copy(plan->emission.begin(), plan->emission.end(), radiosity.begin());
   }
-  v1::RelightResponse response;
-  const Status filled = service::FillResponse(scene, request, radiosity, &response);
-  CheckError(filled, "FillResponse", StatusCode::kNotFound);
-  if (!filled.ok()) return;
+  service::FinishRadiosity(*plan, scene, radiosity, &response);
   const std::size_t want = request.patch_subset().empty()
                                ? static_cast<std::size_t>(scene.num_patches())
                                : static_cast<std::size_t>(request.patch_subset_size());

@@ -33,7 +33,7 @@ std::string FrameRecords(const std::vector<std::string>& records);
 std::vector<std::string_view> SplitRecords(std::string_view input);
 
 // The box meshed at 0.5 m (24 patches) with stand-in group responses: what
-// PlanEmission and FillResponse need, without a factorization. Built once.
+// PlanRelight and FinishRadiosity need, without a factorization. Built once.
 const service::ServedScene& FuzzServedScene();
 
 // Drops protobuf's log lines (invalid UTF-8 in a string field is logged on

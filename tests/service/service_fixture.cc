@@ -7,6 +7,7 @@
 #include "server/common/log.h"
 #include "server/engine/form_factors.h"
 #include "server/engine/mesher.h"
+#include "server/service/relight_plan.h"
 #include "server/service/upload_assembler.h"
 
 namespace relight::testing {
@@ -109,9 +110,11 @@ std::vector<float> DirectSolver::Solve(const std::vector<float>& emission) const
 }
 
 std::vector<float> DirectSolver::EmissionOf(const v1::RelightRequest& request) const {
-  StatusOr<service::EmissionPlan> plan = service::PlanEmission(served_, request);
+  StatusOr<service::RelightPlan> plan = service::PlanRelight(served_, request);
   EXPECT_TRUE(plan.ok()) << plan.status().ToString();
-  if (!plan->group_fast_path) return plan->dense;
+  if (plan->path == service::RelightPlan::Path::kTriangularSolve) {
+    return std::vector<float>(plan->emission.begin(), plan->emission.end());
+  }
   std::vector<float> e(served_.own_emission.size(), 0.0f);
   for (int p = 0; p < served_.num_patches(); ++p) {
     const int g = served_.surface_group[static_cast<std::size_t>(served_.mesh.patches[static_cast<std::size_t>(p)].surface)];

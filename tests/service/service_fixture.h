@@ -33,7 +33,7 @@ class DirectSolver {
   const service::ServedScene& served() const { return served_; }
   std::vector<float> Solve(const std::vector<float>& emission) const;
   // The dense emission a request describes (through the service's own
-  // PlanEmission, which the service tests cover separately).
+  // PlanRelight, which the service tests cover separately).
   std::vector<float> EmissionOf(const v1::RelightRequest& request) const;
 
  private:

@@ -1,0 +1,249 @@
+#include "server/service/relight_plan.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <string>
+
+#include "server/common/check.h"
+
+namespace relight::service {
+namespace {
+
+constexpr const char* kChannel[3] = {"r", "g", "b"};
+
+bool ValidScale(float v) { return v >= 0.0f && std::isfinite(v); }
+
+Status CheckRgb(const v1::Rgb& c, const std::string& what) {
+  const float v[3] = {c.r(), c.g(), c.b()};
+  for (int k = 0; k < 3; ++k) {
+    if (!ValidScale(v[k])) {
+      return InvalidArgumentError(what + "." + kChannel[k] + " = " + std::to_string(v[k]) +
+                                  " must be non-negative and finite");
+    }
+  }
+  return OkStatus();
+}
+
+std::string OutOfRange(const char* what, int k, uint32_t patch, int n) {
+  return std::string(what) + " entry " + std::to_string(k) + ": patch " + std::to_string(patch) +
+         " out of range (" + std::to_string(n) + " patches)";
+}
+
+std::size_t Index(int patch) { return static_cast<std::size_t>(patch); }
+
+Status PlanDense(const ServedScene& s, const v1::DenseEmission& dense, RelightPlan* plan) {
+  const std::size_t stride = 3 * Index(s.num_patches());
+  const auto& rgb = dense.rgb();
+  if (static_cast<std::size_t>(rgb.size()) != stride) {
+    return InvalidArgumentError("dense emission has " + std::to_string(rgb.size()) +
+                                " values, expected " + std::to_string(stride) + " (3 per patch, " +
+                                std::to_string(s.num_patches()) + " patches)");
+  }
+  plan->emission = std::span<const float>(rgb.data(), stride);
+  for (std::size_t v = 0; v < stride; ++v) {
+    if (!ValidScale(plan->emission[v])) {
+      return InvalidArgumentError("dense emission of patch " + std::to_string(v / 3) + "." +
+                                  kChannel[v % 3] + " = " + std::to_string(plan->emission[v]) +
+                                  " must be non-negative and finite");
+    }
+  }
+  return OkStatus();
+}
+
+Status PlanSparse(const ServedScene& s, const v1::SparseEmission& sp, RelightPlan* plan) {
+  const int n = s.num_patches();
+  if (sp.rgb_size() != 3 * sp.patches_size()) {
+    return InvalidArgumentError("sparse emission has " + std::to_string(sp.patches_size()) +
+                                " patches but " + std::to_string(sp.rgb_size()) +
+                                " values (expected 3 per patch)");
+  }
+  std::vector<float>& e = plan->built_emission;
+  e.assign(3 * Index(n), 0.0f);
+  for (int k = 0; k < sp.patches_size(); ++k) {
+    const uint32_t p = sp.patches(k);
+    if (p >= static_cast<uint32_t>(n)) {
+      return InvalidArgumentError(OutOfRange("sparse emission", k, p, n));
+    }
+    for (int c = 0; c < 3; ++c) {
+      const float v = sp.rgb(3 * k + c);
+      if (!ValidScale(v)) {
+        return InvalidArgumentError("sparse emission entry " + std::to_string(k) + " (patch " +
+                                    std::to_string(p) + ")." + kChannel[c] + " = " +
+                                    std::to_string(v) + " must be non-negative and finite");
+      }
+      e[3 * static_cast<std::size_t>(p) + static_cast<std::size_t>(c)] = v;
+    }
+  }
+  plan->emission = e;
+  return OkStatus();
+}
+
+Status PlanGroups(const ServedScene& s, const v1::GroupEmission& ge, RelightPlan* plan) {
+  std::vector<engine::Rgb> scales(s.group_names.size(), engine::Rgb{0, 0, 0});
+  for (const auto& [name, rgb] : ge.scales()) {
+    auto it = std::lower_bound(s.group_names.begin(), s.group_names.end(), name);
+    if (it == s.group_names.end() || *it != name) {
+      return NotFoundError("emitter group \"" + name + "\" is not in scene " + s.id);
+    }
+    RELIGHT_RETURN_IF_ERROR(CheckRgb(rgb, "scale of group \"" + name + "\""));
+    scales[static_cast<std::size_t>(it - s.group_names.begin())] = {rgb.r(), rgb.g(), rgb.b()};
+  }
+  if (ge.surface_overrides().empty()) {
+    plan->path = RelightPlan::Path::kGroupResponses;
+    plan->group_scales = std::move(scales);
+    return OkStatus();
+  }
+  // Overrides: build the dense emission and take the full solve path.
+  std::map<std::string, engine::Rgb> overrides;
+  for (const auto& [name, rgb] : ge.surface_overrides()) {
+    RELIGHT_RETURN_IF_ERROR(CheckRgb(rgb, "override of surface \"" + name + "\""));
+    overrides[name] = {rgb.r(), rgb.g(), rgb.b()};
+  }
+  std::vector<const engine::Rgb*> surface_override(s.surfaces.size(), nullptr);
+  for (const auto& [name, rgb] : overrides) {
+    auto it = std::find_if(s.surfaces.begin(), s.surfaces.end(),
+                           [&want = name](const engine::Surface& x) { return x.name == want; });
+    if (it == s.surfaces.end()) {
+      return NotFoundError("surface \"" + name + "\" is not in scene " + s.id);
+    }
+    surface_override[static_cast<std::size_t>(it - s.surfaces.begin())] = &rgb;
+  }
+  std::vector<float>& e = plan->built_emission;
+  e.assign(3 * Index(s.num_patches()), 0.0f);
+  for (int p = 0; p < s.num_patches(); ++p) {
+    const auto surf = static_cast<std::size_t>(s.mesh.patches[Index(p)].surface);
+    const int g = s.surface_group[surf];
+    for (std::size_t c = 0; c < 3; ++c) {
+      float v = 0;
+      if (surface_override[surf] != nullptr) {
+        v = (*surface_override[surf])[c];
+      } else if (g >= 0) {
+        v = s.own_emission[3 * Index(p) + c] * scales[static_cast<std::size_t>(g)][c];
+      }
+      e[3 * Index(p) + c] = v;
+    }
+  }
+  plan->emission = e;
+  return OkStatus();
+}
+
+void PlanOwn(const ServedScene& s, RelightPlan* plan) {
+  // Every group at scale 1 is the scene's own emission exactly when no
+  // surface emits outside a group; then the group responses answer it.
+  bool all_grouped = !s.group_names.empty();
+  for (std::size_t i = 0; i < s.surfaces.size(); ++i) {
+    const engine::Rgb& e = s.surfaces[i].emission_w_m2;
+    if (s.surface_group[i] < 0 && (e[0] > 0 || e[1] > 0 || e[2] > 0)) all_grouped = false;
+  }
+  if (all_grouped && s.group_responses.size() == s.group_names.size()) {
+    plan->path = RelightPlan::Path::kGroupResponses;
+    plan->group_scales.assign(s.group_names.size(), engine::Rgb{1, 1, 1});
+  } else {
+    plan->emission = s.own_emission;
+  }
+}
+
+}  // namespace
+
+StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const v1::RelightRequest& req) {
+  RelightPlan plan;
+  switch (req.emission_case()) {
+    case v1::RelightRequest::kDense:
+      RELIGHT_RETURN_IF_ERROR(PlanDense(s, req.dense(), &plan));
+      break;
+    case v1::RelightRequest::kSparse:
+      RELIGHT_RETURN_IF_ERROR(PlanSparse(s, req.sparse(), &plan));
+      break;
+    case v1::RelightRequest::kGroups:
+      RELIGHT_RETURN_IF_ERROR(PlanGroups(s, req.groups(), &plan));
+      break;
+    case v1::RelightRequest::kOwn:
+      PlanOwn(s, &plan);
+      break;
+    case v1::RelightRequest::EMISSION_NOT_SET:
+      return InvalidArgumentError("request " + std::to_string(req.request_id()) +
+                                  " has no emission (dense, sparse, groups or own)");
+  }
+  const int n = s.num_patches();
+  for (int k = 0; k < req.patch_subset_size(); ++k) {
+    if (req.patch_subset(k) >= static_cast<uint32_t>(n)) {
+      return InvalidArgumentError(OutOfRange("patch_subset", k, req.patch_subset(k), n));
+    }
+  }
+  plan.patch_subset = std::span<const uint32_t>(req.patch_subset().data(),
+                                                static_cast<std::size_t>(req.patch_subset_size()));
+  plan.float_le_bytes = req.encoding() == v1::FLOAT_LE_BYTES;
+  plan.per_vertex = req.per_vertex();
+  return plan;
+}
+
+std::span<float> RadiosityOutput(const RelightPlan& plan, const ServedScene& s,
+                                 v1::RelightResponse* response, std::vector<float>* scratch) {
+  const std::size_t values = 3 * Index(s.num_patches());
+  if (!plan.patch_subset.empty()) {
+    scratch->resize(values);
+    return *scratch;
+  }
+  if (plan.float_le_bytes) {
+    static_assert(std::endian::native == std::endian::little, "relight targets little-endian hosts");
+    std::string* bytes = response->mutable_radiosity_le();
+    bytes->resize(values * sizeof(float));
+    // The string's buffer is the float array the client receives.
+    return std::span<float>(reinterpret_cast<float*>(bytes->data()), values);
+  }
+  auto* floats = response->mutable_radiosity();
+  floats->Resize(static_cast<int>(values), 0.0f);
+  return std::span<float>(floats->mutable_data(), values);
+}
+
+void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s,
+                           std::span<float> b) {
+  CHECK(plan.path == RelightPlan::Path::kGroupResponses);
+  CHECK_EQ(plan.group_scales.size(), s.group_responses.size());
+  CHECK_EQ(b.size(), 3 * Index(s.num_patches()));
+  std::fill(b.begin(), b.end(), 0.0f);
+  for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
+    const engine::Rgb& k = plan.group_scales[g];
+    if (k[0] == 0 && k[1] == 0 && k[2] == 0) continue;
+    const float* r = s.group_responses[g].data();
+    CHECK_EQ(s.group_responses[g].size(), b.size());
+    for (std::size_t v = 0; v < b.size(); v += 3) {
+      b[v] += k[0] * r[v];
+      b[v + 1] += k[1] * r[v + 1];
+      b[v + 2] += k[2] * r[v + 2];
+    }
+  }
+}
+
+void FinishRadiosity(const RelightPlan& plan, const ServedScene& s,
+                     std::span<const float> radiosity, v1::RelightResponse* response) {
+  CHECK_EQ(radiosity.size(), 3 * Index(s.num_patches()));
+  if (plan.patch_subset.empty()) {
+    response->set_num_patches(static_cast<uint32_t>(s.num_patches()));
+  } else {
+    const std::size_t values = 3 * plan.patch_subset.size();
+    float* out = nullptr;
+    if (plan.float_le_bytes) {
+      std::string* bytes = response->mutable_radiosity_le();
+      bytes->resize(values * sizeof(float));
+      out = reinterpret_cast<float*>(bytes->data());
+    } else {
+      response->mutable_radiosity()->Resize(static_cast<int>(values), 0.0f);
+      out = response->mutable_radiosity()->mutable_data();
+    }
+    for (std::size_t k = 0; k < plan.patch_subset.size(); ++k) {
+      std::memcpy(out + 3 * k, radiosity.data() + 3 * std::size_t{plan.patch_subset[k]},
+                  3 * sizeof(float));
+    }
+    response->set_num_patches(static_cast<uint32_t>(plan.patch_subset.size()));
+  }
+  if (plan.per_vertex) {
+    const std::vector<float> v = engine::PatchToVertexValues(s.mesh, radiosity, 3);
+    response->mutable_vertex_radiosity()->Add(v.begin(), v.end());
+  }
+}
+
+}  // namespace relight::service

@@ -1,0 +1,74 @@
+// RelightPlan: one relight request, decoded and validated once, at the edge.
+//
+// The Relight stream and the unary Solve answer a request the same way
+// (RelightService::HandleRelight): PlanRelight checks everything the request
+// says against its scene (emission sizes, patch indices, signs and
+// finiteness, group and surface names, the output subset), and nothing below
+// checks it again: SolveBatcher and RadiositySystem::SolveColumns state these
+// as preconditions and CHECK the sizes.
+//
+// Copies of the emission: a dense emission is read where the request holds
+// it and the scene's own emission where the scene holds it; only sparse
+// emission and surface overrides build an n x 3 vector, the one copy between
+// the decoded message and the solver. The radiosity is written straight into
+// the response's buffer (RadiosityOutput) unless the request asks for a patch
+// subset, which is taken from a scratch buffer afterwards.
+//
+// Lifetime: a plan points into its request and its scene; both must outlive
+// it. A plan is a value; moving it keeps those views valid.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "relight/v1/relight.pb.h"
+#include "server/common/status.h"
+#include "server/engine/radiosity_system.h"
+#include "server/service/served_scene.h"
+
+namespace relight::service {
+
+struct RelightPlan {
+  enum class Path {
+    kGroupResponses,   // B = sum_g scale_g * R_g from the stored group responses
+    kTriangularSolve,  // a solve of `emission` on the scene's factor
+  };
+  Path path = Path::kTriangularSolve;
+  // kGroupResponses: one scale per group of the scene, each channel >= 0.
+  std::vector<engine::Rgb> group_scales;
+  // kTriangularSolve: n x 3 values, each >= 0 and finite; a view of the
+  // request, of the scene, or of built_emission.
+  std::span<const float> emission;
+  std::vector<float> built_emission;
+  // Patch indices to answer, each < n; empty: every patch. A view of the
+  // request.
+  std::span<const uint32_t> patch_subset;
+  bool float_le_bytes = false;  // radiosity_le rather than repeated radiosity
+  bool per_vertex = false;      // also vertex_radiosity
+};
+
+// Plans `request` for `scene`. Errors name the element: INVALID_ARGUMENT for
+// wrong lengths, patch indices out of range (emission or patch_subset),
+// negative or non-finite values, no emission at all; NOT_FOUND for an unknown
+// group or surface name.
+StatusOr<RelightPlan> PlanRelight(const ServedScene& scene, const v1::RelightRequest& request);
+
+// Where the radiosity of all n patches (n x 3, patch-major) is to be written:
+// the response's own radiosity buffer (sized here) when the plan has no patch
+// subset, else `scratch` (resized here).
+std::span<float> RadiosityOutput(const RelightPlan& plan, const ServedScene& scene,
+                                 v1::RelightResponse* response, std::vector<float>* scratch);
+
+// Writes B = sum_g scale_g * R_g into `radiosity` (n x 3).
+// REQUIRES: plan.path == kGroupResponses, and the scene has a response for
+// every group (CHECKed).
+void CombineGroupResponses(const RelightPlan& plan, const ServedScene& scene,
+                           std::span<float> radiosity);
+
+// Completes the response once `radiosity` (what RadiosityOutput returned)
+// holds the answer: the patch subset, per-vertex values, num_patches.
+void FinishRadiosity(const RelightPlan& plan, const ServedScene& scene,
+                     std::span<const float> radiosity, v1::RelightResponse* response);
+
+}  // namespace relight::service
