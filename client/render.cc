@@ -12,15 +12,11 @@
 #include <numbers>
 #include <thread>
 
+#include "server/common/vec3.h"
 #include "server/engine/embree_scene.h"
-#include "server/engine/geometry.h"
 
 namespace relight::client {
 namespace {
-
-using engine::Vec3;
-
-Vec3 ToVec3(Vec3f v) { return {v.x, v.y, v.z}; }
 
 // Each patch is one triangle, or a quad split as (0,1,2) + (0,2,3): the same
 // split EmbreeScene::Build makes, so primitive k maps to (patch, half).
@@ -73,14 +69,14 @@ uint8_t EncodeSrgb(float v) {
 
 Camera CornellBoxCamera() {
   Camera c;
-  c.eye = {0.278f, 0.273f, -0.800f};
-  c.target = {0.278f, 0.273f, 0.0f};
+  c.eye = {0.278, 0.273, -0.800};
+  c.target = {0.278, 0.273, 0.0};
   c.up = {0, 1, 0};
   c.vertical_fov_deg = static_cast<float>(2 * std::atan(12.5 / 35.0) * 180 / std::numbers::pi);
   return c;
 }
 
-Camera FramingCamera(const Patches& p, Vec3f from, Vec3f up) {
+Camera FramingCamera(const Patches& p, Vec3 from, Vec3 up) {
   Vec3 lo{std::numeric_limits<double>::max(), std::numeric_limits<double>::max(),
           std::numeric_limits<double>::max()};
   Vec3 hi = -1 * lo;
@@ -93,11 +89,10 @@ Camera FramingCamera(const Patches& p, Vec3f from, Vec3f up) {
   c.up = up;
   if (p.vertex_positions.empty()) return c;
   const Vec3 centre = 0.5 * (lo + hi);
-  const double radius = std::max(1e-6, 0.5 * engine::Length(hi - lo));
+  const double radius = std::max(1e-6, 0.5 * Length(hi - lo));
   const double distance = 1.1 * radius / std::tan(0.5 * c.vertical_fov_deg * std::numbers::pi / 180);
-  const Vec3 eye = centre + distance * engine::Normalize(ToVec3(from));
-  c.eye = {static_cast<float>(eye.x), static_cast<float>(eye.y), static_cast<float>(eye.z)};
-  c.target = {static_cast<float>(centre.x), static_cast<float>(centre.y), static_cast<float>(centre.z)};
+  c.eye = centre + distance * Normalize(from);
+  c.target = centre;
   return c;
 }
 
@@ -122,17 +117,17 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
                                 " values for " + std::to_string(p.num_vertices()) +
                                 " vertices (expected 3 per vertex)");
   }
-  const Vec3 eye = ToVec3(camera.eye);
-  const Vec3 forward = engine::Normalize(ToVec3(camera.target) - eye);
-  const Vec3 right = engine::Normalize(engine::Cross(forward, ToVec3(camera.up)));
-  if (!std::isfinite(forward.x + right.x + right.y + right.z) || engine::Length(right) < 0.5) {
+  const Vec3 eye = camera.eye;
+  const Vec3 forward = Normalize(camera.target - eye);
+  const Vec3 right = Normalize(Cross(forward, camera.up));
+  if (!std::isfinite(forward.x + right.x + right.y + right.z) || Length(right) < 0.5) {
     return InvalidArgumentError("camera: eye, target and up must not be collinear");
   }
   if (!(camera.vertical_fov_deg > 0 && camera.vertical_fov_deg < 179)) {
     return InvalidArgumentError("camera: vertical field of view " + std::to_string(camera.vertical_fov_deg) +
                                 " must be in (0, 179) degrees");
   }
-  const Vec3 up = engine::Cross(right, forward);
+  const Vec3 up = Cross(right, forward);
   const double tan_half = std::tan(0.5 * camera.vertical_fov_deg * std::numbers::pi / 180);
   const double aspect = double(o.width) / o.height;
 
@@ -169,7 +164,7 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
       const TriangleRef& t = triangles[rh.hit.primID];
       const auto pi = static_cast<std::size_t>(t.patch);
       const Vec3 normal{p.normals[3 * pi], p.normals[3 * pi + 1], p.normals[3 * pi + 2]};
-      if (engine::Dot(normal, dir) >= 0) {  // the back of a patch: look through it
+      if (Dot(normal, dir) >= 0) {  // the back of a patch: look through it
         tnear = std::nextafter(rh.ray.tfar, std::numeric_limits<float>::infinity()) * (1 + 1e-6f);
         continue;
       }
@@ -202,7 +197,7 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
             const double u = (2 * (x + (sx + 0.5) / s) / o.width - 1) * tan_half * aspect;
             const double v = (1 - 2 * (y + (sy + 0.5) / s) / o.height) * tan_half;
             float l[3];
-            if (trace(engine::Normalize(forward + u * right + v * up), l)) {
+            if (trace(Normalize(forward + u * right + v * up), l)) {
               for (int c = 0; c < 3; ++c) acc[c] += l[c];
               centre_hit = true;
             }

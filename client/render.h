@@ -23,17 +23,14 @@
 
 #include "client/client.h"
 #include "server/common/status.h"
+#include "server/common/vec3.h"
 
 namespace relight::client {
 
-struct Vec3f {
-  float x = 0, y = 0, z = 0;
-};
-
 struct Camera {
-  Vec3f eye;
-  Vec3f target;
-  Vec3f up{0, 1, 0};
+  Vec3 eye;  // metres, in the scene's frame
+  Vec3 target;
+  Vec3 up{0, 1, 0};
   float vertical_fov_deg = 40;
 };
 
@@ -45,7 +42,7 @@ Camera CornellBoxCamera();
 // A camera looking at the centre of the patches' bounding box from the
 // direction `from` (any length; the default is the front, -z, slightly
 // above), far enough away that the whole box is in view.
-Camera FramingCamera(const Patches& patches, Vec3f from = {0, 0.25f, -1}, Vec3f up = {0, 1, 0});
+Camera FramingCamera(const Patches& patches, Vec3 from = {0, 0.25, -1}, Vec3 up = {0, 1, 0});
 
 struct RenderOptions {
   int width = 512;

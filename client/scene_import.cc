@@ -16,6 +16,8 @@
 #include <unordered_map>
 #include <utility>
 
+#include "server/common/vec3.h"
+
 namespace relight::client {
 namespace {
 
@@ -368,47 +370,24 @@ struct Material {
   std::string emitter_group;  // from the suffix or the groups file
 };
 
-struct Vec {
-  double x, y, z;
-};
-Vec Sub(Vec a, Vec b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-Vec Cross(Vec a, Vec b) {
-  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
-}
-double Dot(Vec a, Vec b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-double Length(Vec a) { return std::sqrt(Dot(a, a)); }
-
-// Newell's normal: |n| is twice the polygon's area, exact for planar ones.
-Vec NewellNormal(const std::vector<Vec>& p) {
-  Vec n{0, 0, 0};
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    const Vec& a = p[i];
-    const Vec& b = p[(i + 1) % p.size()];
-    n.x += (a.y - b.y) * (a.z + b.z);
-    n.y += (a.z - b.z) * (a.x + b.x);
-    n.z += (a.x - b.x) * (a.y + b.y);
-  }
-  return n;
-}
-
 // 10x tighter than the server's default (SceneLimits::max_quad_nonplanarity_rel
-// = 1e-4), so a quad kept here is never rejected there as non-planar.
+// = 1e-4), so a quad kept here is never rejected there as non-planar (both
+// measure against the same NewellNormal).
 constexpr double kQuadPlanarityRel = 1e-5;
 
-bool QuadIsPlanarAndConvex(const std::vector<Vec>& p) {
-  const Vec n = NewellNormal(p);
+bool QuadIsPlanarAndConvex(const std::vector<Vec3>& p) {
+  const Vec3 n = NewellNormal(p, static_cast<int>(p.size()));
   const double len = Length(n);
   if (len == 0) return false;
-  const Vec u{n.x / len, n.y / len, n.z / len};
-  const Vec c{(p[0].x + p[1].x + p[2].x + p[3].x) / 4, (p[0].y + p[1].y + p[2].y + p[3].y) / 4,
-              (p[0].z + p[1].z + p[2].z + p[3].z) / 4};
-  const double diagonal = std::max(Length(Sub(p[2], p[0])), Length(Sub(p[3], p[1])));
-  for (const Vec& v : p) {
-    if (std::abs(Dot(Sub(v, c), u)) > kQuadPlanarityRel * diagonal) return false;
+  const Vec3 u = Normalize(n);
+  const Vec3 c = 0.25 * (p[0] + p[1] + p[2] + p[3]);
+  const double diagonal = std::max(Length(p[2] - p[0]), Length(p[3] - p[1]));
+  for (const Vec3& v : p) {
+    if (std::abs(Dot(v - c, u)) > kQuadPlanarityRel * diagonal) return false;
   }
   for (std::size_t i = 0; i < 4; ++i) {
-    const Vec e0 = Sub(p[(i + 1) % 4], p[i]);
-    const Vec e1 = Sub(p[(i + 2) % 4], p[(i + 1) % 4]);
+    const Vec3 e0 = p[(i + 1) % 4] - p[i];
+    const Vec3 e1 = p[(i + 2) % 4] - p[(i + 1) % 4];
     if (Dot(Cross(e0, e1), u) <= 0) return false;
   }
   return true;
@@ -418,14 +397,12 @@ bool QuadIsPlanarAndConvex(const std::vector<Vec>& p) {
 // quad's way (the one through the reflex vertex of a concave quad); the
 // shorter one when both do. A bow-tie or degenerate quad gets 0-2 and is
 // left to the server's validation.
-std::array<std::array<int, 3>, 2> SplitQuad(const std::vector<Vec>& p) {
-  const Vec n = NewellNormal(p);
-  auto facing = [&](int a, int b, int c) {
-    return Dot(Cross(Sub(p[b], p[a]), Sub(p[c], p[a])), n) > 0;
-  };
+std::array<std::array<int, 3>, 2> SplitQuad(const std::vector<Vec3>& p) {
+  const Vec3 n = NewellNormal(p, static_cast<int>(p.size()));
+  auto facing = [&](int a, int b, int c) { return Dot(Cross(p[b] - p[a], p[c] - p[a]), n) > 0; };
   const bool d02 = facing(0, 1, 2) && facing(0, 2, 3);
   const bool d13 = facing(0, 1, 3) && facing(1, 2, 3);
-  const bool use13 = d13 && (!d02 || Length(Sub(p[3], p[1])) < Length(Sub(p[2], p[0])));
+  const bool use13 = d13 && (!d02 || Length(p[3] - p[1]) < Length(p[2] - p[0]));
   if (use13) return {{{0, 1, 3}, {1, 2, 3}}};
   return {{{0, 1, 2}, {0, 2, 3}}};
 }
@@ -726,7 +703,7 @@ class Importer {
     result_.scene.faces.insert(result_.scene.faces.end(), {surface, a, b, c, d});
   }
 
-  Vec Position(uint32_t v) const {
+  Vec3 Position(uint32_t v) const {
     const float* p = &result_.scene.vertices[3 * static_cast<std::size_t>(v)];
     return {p[0], p[1], p[2]};
   }
@@ -738,7 +715,7 @@ class Importer {
       Push(surface, v[0], v[1], v[2], kTri);
       return OkStatus();
     }
-    std::vector<Vec> p;
+    std::vector<Vec3> p;
     p.reserve(v.size());
     for (uint32_t i : v) p.push_back(Position(i));
     if (v.size() == 4) {
@@ -754,11 +731,11 @@ class Importer {
     // common where an exporter keeps T-junction vertices) add nothing and are
     // dropped; one facing against the polygon means the fan would overlap.
     ++result_.polygons_triangulated;
-    const Vec n = NewellNormal(p);
+    const Vec3 n = NewellNormal(p, static_cast<int>(p.size()));
     const double twice_area = Length(n);
     for (std::size_t i = 1; i + 1 < v.size(); ++i) {
       const double twice_signed =
-          twice_area > 0 ? Dot(Cross(Sub(p[i], p[0]), Sub(p[i + 1], p[0])), n) / twice_area : 0;
+          twice_area > 0 ? Dot(Cross(p[i] - p[0], p[i + 1] - p[0]), n) / twice_area : 0;
       if (twice_area > 0 && twice_signed < -1e-9 * twice_area) {
         return LineError(obj_name_, line,
                          "face " + std::to_string(ordinal) + ": polygon with " +

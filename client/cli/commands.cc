@@ -22,6 +22,7 @@
 #include "client/cli/scene_source.h"
 #include "client/client.h"
 #include "client/render.h"
+#include "server/common/vec3.h"
 
 namespace relight::cli {
 namespace {
@@ -230,13 +231,15 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id, const Em
   return std::nullopt;
 }
 
-StatusOr<client::Vec3f> ParseVec3(const std::string& text, const std::string& what) {
+// Each coordinate is parsed as a float: the range and rounding the camera
+// flags have always had.
+StatusOr<Vec3> ParseVec3(const std::string& text, const std::string& what) {
   const std::vector<std::string> parts = SplitCommas(text);
   std::optional<float> v[3];
   bool ok = parts.size() == 3;
   for (std::size_t k = 0; ok && k < 3; ++k) ok = (v[k] = ParseFloat(parts[k])).has_value();
   if (!ok) return InvalidArgumentError(what + " \"" + text + "\": expected X,Y,Z");
-  return client::Vec3f{*v[0], *v[1], *v[2]};
+  return Vec3{*v[0], *v[1], *v[2]};
 }
 
 bool LooksLikeCornellBox(const v1::SceneStatus& scene) {

@@ -32,7 +32,7 @@ client::SceneData ToSceneData(const engine::Scene& scene) {
     d.surfaces.push_back(std::move(w));
   }
   d.vertices.reserve(3 * scene.vertices_m.size());
-  for (const engine::Vec3& v : scene.vertices_m) {
+  for (const Vec3& v : scene.vertices_m) {
     d.vertices.insert(d.vertices.end(), {static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)});
   }
   d.faces.reserve(5 * scene.faces.size());

@@ -24,7 +24,7 @@
 #include <vector>
 
 #include "server/common/status.h"
-#include "server/engine/geometry.h"
+#include "server/common/vec3.h"
 #include "server/engine/scene.h"
 
 namespace relight::engine {

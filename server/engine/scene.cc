@@ -9,12 +9,6 @@
 
 namespace relight::engine {
 
-std::string Vec3::ToString() const {
-  char buf[96];
-  std::snprintf(buf, sizeof(buf), "(%.9g, %.9g, %.9g)", x, y, z);
-  return buf;
-}
-
 namespace {
 
 // Collects problems; the message is capped so a hostile upload cannot make a

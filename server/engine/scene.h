@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "server/common/status.h"
-#include "server/engine/geometry.h"
+#include "server/common/vec3.h"
 #include "server/engine/radiosity_system.h"
 
 namespace relight::engine {

@@ -37,8 +37,8 @@ void Run(std::string_view input) {
   if (!mesh.ok()) return;
   if (mesh->num_patches() > limits.scene.max_patches) Fail("mesh above max_patches");
   for (const engine::Patch& p : mesh->patches) {
-    if (!(p.area_m2 > 0) || !std::isfinite(p.area_m2) || !engine::IsFinite(p.normal) ||
-        !engine::IsFinite(p.centroid_m)) {
+    if (!(p.area_m2 > 0) || !std::isfinite(p.area_m2) || !IsFinite(p.normal) ||
+        !IsFinite(p.centroid_m)) {
       Fail("mesh has a degenerate or non-finite patch of face " + std::to_string(p.face));
     }
   }

@@ -1,12 +1,16 @@
-// Vec3: the small double-precision 3-vector of the scene, mesher and form
-// factors (positions in metres, unit normals). A plain value type; all
-// functions are pure and thread-safe.
+// Vec3: the project's one 3-vector, double precision: scene positions in
+// metres, unit normals, camera frames. The engine (scene, mesher, form
+// factors), the thin client (OBJ import, rendering) and the tests all use it;
+// it lives in relight_common so the client can include it without linking the
+// engine. Why not Eigen's Vector3d: docs/architecture.md, "Vector maths".
+//
+// A plain value type; all functions are pure and thread-safe.
 #pragma once
 
 #include <cmath>
 #include <string>
 
-namespace relight::engine {
+namespace relight {
 
 struct Vec3 {
   double x = 0, y = 0, z = 0;
@@ -50,4 +54,4 @@ Vec3 NewellNormal(const Points& p, int count) {
   return n;
 }
 
-}  // namespace relight::engine
+}  // namespace relight
