@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
-# Installs dependencies, builds with warnings as errors, runs the whole test
-# suite; then does the same in an AddressSanitizer + UBSan build.
-# Exit status is non-zero if any build or test fails. CI runs this (.ci/run).
+# Installs dependencies, checks the formatting (deploy/check-format.sh), builds
+# with warnings as errors, runs the whole test suite; then does the same in an
+# AddressSanitizer + UBSan build.
+# Exit status is non-zero if the format check, a build or a test fails. CI
+# runs this (.ci/run).
 # RELIGHT_SKIP_SANITIZE=1 skips the sanitizer pass (for a quick local loop).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./deploy/install-deps.sh
 start=$(date +%s)
+./deploy/check-format.sh
 
 ./deploy/build.sh build-ci -DRELIGHT_WERROR=ON
 (cd build-ci && ctest --output-on-failure -j "$(nproc)" --timeout 600)
