@@ -1,10 +1,11 @@
 // HugeBuffer<T>: a move-only, uninitialised array for the large dense buffers
 // of the engine (factors, couplings, right-hand-side blocks).
 //
-// Why not std::vector: first touch of fresh memory in 4 KiB pages runs at only
-// 0.3-0.4 GB/s on the virtual machines relight targets, so a 512 MB factor
-// would spend over a second in page faults. The buffer is 2 MiB aligned and
-// advised with MADV_HUGEPAGE, which brings first touch to several GB/s and
+// Why not std::vector: first touch of fresh memory in 4 KiB pages is slow on
+// the virtual machines relight targets, so a factor-sized buffer would spend
+// longer in page faults than in the solves that use it (docs/performance.md,
+// "First touch of fresh memory"). The buffer is 2 MiB aligned and advised with
+// MADV_HUGEPAGE, which makes first touch an order of magnitude faster and
 // cuts TLB misses of the bandwidth-bound solves. Elements are not
 // initialised: every user writes the whole buffer before reading it.
 // Not thread-safe for concurrent mutation; const access from many threads is.

@@ -2,9 +2,9 @@
 // float: the shape of a batch of concurrent relight requests.
 //
 // OpenBLAS 0.3.21's ?gemm/?trsm with 2-15 columns run their edge kernels at
-// near single-core speed and pack the big operand first, so at n = 8000 a
-// factor takes 26 ms for 8 columns against 4.7 ms for one column through
-// ?gemv (docs/performance.md). These kernels stream the factor once per call
+// near single-core speed and pack the big operand first, so a large factor
+// takes several times longer for 8 columns than for one column through ?gemv
+// (docs/performance.md, "Small batches"). These kernels stream the factor once per call
 // without packing and keep the right-hand sides in registers: y -= M x as
 // column sweeps (8 columns x 16 rows x 4 right-hand sides per step), y -= M^T
 // x as dot products (4 columns x 2 right-hand sides). AVX2 + FMA, chosen at

@@ -82,8 +82,8 @@ class RfpCholesky {
   void SolveMany(T* b, int nrhs, int ldb, int threads = 0) const;
   static constexpr int kMaxMultiRhs = 32;
   // Below this order the factor fits in cache and OpenBLAS's packed level-3
-  // kernels win (n = 2000, 16 columns: 0.28x of single per request against
-  // 0.48x; n = 4000: 0.29x against 0.22x).
+  // kernels win; above it the few-right-hand-side kernels do (measured at
+  // n = 2000 and 4000: docs/performance.md, "Small batches").
   static constexpr int kMinMultiRhsOrder = 3000;
   // Whether SolveMany(nrhs, threads) takes the few-right-hand-side kernels:
   // 2..kMaxMultiRhs columns, or one column on one thread (a piece of a
