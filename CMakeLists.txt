@@ -1,15 +1,8 @@
 cmake_minimum_required(VERSION 3.25)
 project(relight VERSION 0.1.0 LANGUAGES CXX)
 
-# relight: a relighting server. One library per folder (see docs/architecture.md):
-#   proto/           relight_proto     generated relight.v1 Protobuf + gRPC code
-#   server/common    relight_common    Status, logging
-#   server/engine    relight_engine    radiosity numerics, scenes, form factors (no gRPC)
-#   server/service   relight_service   gRPC handlers, scene registry, batching
-#   server/relightd  relightd          the server executable (flags, signals)
-#   storage/         relight_storage   SQLite cache of scenes and factors
-#   client/          relight_client    C++ client library
-#   tests/           unit/integration tests, the relight-bench benchmark
+# relight: a relighting server. One library per folder; the table of folders
+# and libraries, and of the options below, is in docs/architecture.md.
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
