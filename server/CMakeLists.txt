@@ -1,4 +1,5 @@
 add_subdirectory(common)
 add_subdirectory(engine)
+add_subdirectory(record)
 add_subdirectory(service)
 add_subdirectory(relightd)

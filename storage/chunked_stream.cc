@@ -32,17 +32,21 @@ uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums) {
 
 StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_view role,
                                const void* data, std::size_t bytes, int64_t chunk_bytes,
-                               const ChunkObserver& after_chunk) {
+                               const ChunkObserver& after_chunk, int kind) {
   const auto* p = static_cast<const unsigned char*>(data);
   const auto chunk = static_cast<std::size_t>(chunk_bytes);
   const int64_t num_chunks = static_cast<int64_t>((bytes + chunk - 1) / chunk);
   {
     RELIGHT_ASSIGN_OR_RETURN(
-        Stmt s, Stmt::Prepare(db,
-                              "INSERT INTO streams(scene_key, role, size_bytes, chunk_bytes, "
-                              "num_chunks, xxh3) VALUES(?, ?, ?, ?, ?, ?)"));
+        Stmt s, Stmt::Prepare(db, kind < 0 ? "INSERT INTO streams(scene_key, role, size_bytes, "
+                                             "chunk_bytes, num_chunks, xxh3) "
+                                             "VALUES(?, ?, ?, ?, ?, ?)"
+                                           : "INSERT INTO streams(scene_key, role, size_bytes, "
+                                             "chunk_bytes, num_chunks, xxh3, kind) "
+                                             "VALUES(?, ?, ?, ?, ?, ?, ?)"));
     s.Bind(1, key).Bind(2, role).Bind(3, static_cast<int64_t>(bytes)).Bind(4, chunk_bytes);
     s.Bind(5, num_chunks).Bind(6, int64_t{0});  // set below, once hashed
+    if (kind >= 0) s.Bind(7, int64_t{kind});
     RELIGHT_RETURN_IF_ERROR(s.Run("insert stream " + std::string(role)));
   }
   const int64_t stream_id = sqlite3_last_insert_rowid(db);
@@ -79,8 +83,41 @@ StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key
   s.Bind(1, key).Bind(2, role);
   RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find stream"));
   if (!row) return std::optional<StreamInfo>();
-  StreamInfo info{s.Int(0), s.Int(1), s.Int(2), s.Int(3), FromSql(s.Int(4))};
+  StreamInfo info{s.Int(0), s.Int(1), s.Int(2), s.Int(3), FromSql(s.Int(4)), std::string(role), 0};
   return std::optional<StreamInfo>(info);
+}
+
+StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, bool factor_half) {
+  RELIGHT_ASSIGN_OR_RETURN(
+      Stmt s, Stmt::Prepare(db,
+                            "SELECT id, size_bytes, chunk_bytes, num_chunks, xxh3, role, kind "
+                            "FROM streams WHERE scene_key = ? AND (kind >= 2) = ? ORDER BY role"));
+  s.Bind(1, key).Bind(2, int64_t{factor_half ? 1 : 0});
+  std::vector<StreamInfo> out;
+  for (;;) {
+    RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list streams"));
+    if (!row) break;
+    out.push_back({s.Int(0), s.Int(1), s.Int(2), s.Int(3), FromSql(s.Int(4)), s.Text(5),
+                   static_cast<int>(s.Int(6))});
+  }
+  return out;
+}
+
+uint64_t ManifestChecksum(std::span<const StreamInfo> streams) {
+  static_assert(std::endian::native == std::endian::little);  // the bytes are the LE values
+  std::string bytes;  // a few dozen bytes per stream: hashed in one call
+  auto put = [&bytes](const void* p, std::size_t n) {
+    bytes.append(static_cast<const char*>(p), n);
+  };
+  for (const StreamInfo& s : streams) {
+    const auto kind = static_cast<uint32_t>(s.kind);
+    const auto size = static_cast<uint64_t>(s.size_bytes);
+    put(s.role.c_str(), s.role.size() + 1);  // the NUL ends the role
+    put(&kind, sizeof kind);
+    put(&size, sizeof size);
+    put(&s.xxh3, sizeof s.xxh3);
+  }
+  return XXH3_64bits(bytes.data(), bytes.size());
 }
 
 namespace {
@@ -251,6 +288,21 @@ Status DeleteStreams(sqlite3* db, std::string_view key, std::string_view role_pr
                            Stmt::Prepare(db, "DELETE FROM streams WHERE " + std::string(kMatch)));
   s.Bind(1, key).Bind(2, role_prefix);
   return s.Run("delete streams");
+}
+
+Status DeleteFactorStreams(sqlite3* db, std::string_view key) {
+  {
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt s, Stmt::Prepare(db,
+                              "DELETE FROM chunks WHERE stream_id IN (SELECT id FROM streams "
+                              "WHERE scene_key = ? AND kind >= 2)"));
+    s.Bind(1, key);
+    RELIGHT_RETURN_IF_ERROR(s.Run("delete factor chunks"));
+  }
+  RELIGHT_ASSIGN_OR_RETURN(
+      Stmt s, Stmt::Prepare(db, "DELETE FROM streams WHERE scene_key = ? AND kind >= 2"));
+  s.Bind(1, key);
+  return s.Run("delete factor streams");
 }
 
 }  // namespace relight::storage::internal

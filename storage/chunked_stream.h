@@ -18,6 +18,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "server/common/status.h"
 
@@ -29,6 +30,8 @@ struct StreamInfo {
   int64_t chunk_bytes = 0;
   int64_t num_chunks = 0;
   uint64_t xxh3 = 0;
+  std::string role;  // filled by ListStreams
+  int kind = 0;      // StreamKind; filled by ListStreams
 };
 
 using ChunkObserver = std::function<void(int64_t seq)>;
@@ -38,12 +41,24 @@ using ChunkObserver = std::function<void(int64_t seq)>;
 uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums);
 
 // Inserts the stream `role` of `key` with `bytes` bytes from `data` and
-// returns its stream checksum.
+// returns its stream checksum. `kind` (a StreamKind) goes to the streams
+// row; a negative one is for the migrations to schemas before 4, whose rows
+// have no kind column.
 // REQUIRES: inside a write transaction; no stream (key, role) exists.
 // Errors are SQLite's (SqlStatus); the caller rolls back.
 StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_view role,
                                const void* data, std::size_t bytes, int64_t chunk_bytes,
-                               const ChunkObserver& after_chunk);
+                               const ChunkObserver& after_chunk, int kind = -1);
+
+// The stream rows of `key` of one half (kinds 0-1: the scene half; 2-3: the
+// factor half), in role order. REQUIRES: schema 4.
+StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, bool factor_half);
+
+// The manifest checksum of a half whose streams are `streams` in role order:
+// XXH3-64 over, per stream, its role and a NUL, its kind (u32), size (u64)
+// and stream checksum (u64), little-endian. It pins which streams a half has
+// and what each holds, so none can be swapped, dropped, added or truncated.
+uint64_t ManifestChecksum(std::span<const StreamInfo> streams);
 
 // The stream row of (key, role), or nullopt if there is none.
 StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key,
@@ -78,5 +93,9 @@ StatusOr<std::string> ReadStreamToString(sqlite3* db, std::string_view key, std:
 // Deletes the streams of `key` whose role starts with `role_prefix` ("" =
 // all) and their chunks.
 Status DeleteStreams(sqlite3* db, std::string_view key, std::string_view role_prefix);
+
+// Deletes the factor half's streams of `key` (kinds 2-3) and their chunks.
+// REQUIRES: schema 4.
+Status DeleteFactorStreams(sqlite3* db, std::string_view key);
 
 }  // namespace relight::storage::internal

@@ -1,16 +1,20 @@
-// SceneStore: the persistent cache of scenes and their factored radiosity
-// systems, keyed by the scene's content hash.
+// SceneStore: the persistent cache of records, keyed by a scene's content
+// hash. Storage is generic: it keeps keyed, checksummed, versioned byte
+// streams and a small row per record, and never interprets the bytes (the
+// record codec, server/record/, gives them their meaning).
 //
 // A record has two halves that are written separately, because a scene is
 // known (QUEUED) long before its factor exists:
-//   - the scene half (PutScene): name, the opaque scene blob (validated scene
-//     plus meshing/quality options, serialized by the engine) and the opaque
-//     patch-data blob. Storage never interprets either blob.
-//   - the factor half (PutFactor): a whole engine::RadiositySystem and the
-//     emitter-group responses computed from it, if any.
-// Every byte read back is verified against the checksums written with it; a
-// mismatch is DATA_LOSS and the damaged half is dropped (quarantined) so the
-// caller recomputes it. Corrupt bytes are never returned.
+//   - the scene half (PutScene): a display name and a few small streams;
+//   - the factor half (PutFactor): a FactorSummary (kept in the row, so
+//     List() and Stat() need no blob) and streams, some of them large.
+// A stream is a role (its name inside the record) and bytes. Every byte read
+// back is verified against the checksums written with it, and the set of
+// streams of a half (roles, kinds, sizes, stream checksums) against a
+// manifest checksum kept in the row, so a stream cannot be swapped, dropped,
+// added or truncated unnoticed. A mismatch is DATA_LOSS and the damaged half
+// is dropped (quarantined) so the caller recomputes it. Corrupt bytes are
+// never returned.
 //
 // Thread safety: every method of an implementation is safe to call from many
 // threads at once. Reads run concurrently with each other and with one write;
@@ -21,32 +25,51 @@
 // keeps no reference to arguments after a call returns.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
+#include <map>
 #include <span>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "server/common/status.h"
-#include "server/engine/radiosity_system.h"
 
 namespace relight::storage {
 
-// The scene half of a record, as written by PutScene.
-struct SceneRecord {
-  // The content hash computed by the caller: 1 to 256 characters from
-  // [0-9A-Za-z._-] (a hex digest in practice). Storage treats it as opaque.
-  std::string key;
-  std::string name;        // display name, any UTF-8, may be empty
-  std::string scene_blob;  // opaque; validated scene + meshing/quality options
-  std::string patch_blob;  // opaque; areas, normals, centroids, corners, ...
+// What a stream's bytes count as in SceneInfo; it also names the half the
+// stream belongs to (kScene and kPatches: the scene half; kFactor and
+// kResponses: the factor half).
+enum class StreamKind : int {
+  kScene = 0,      // the source needed to recompute everything (scene_bytes)
+  kPatches = 1,    // derived, cheap data kept with the source (patch_bytes)
+  kFactor = 2,     // the factor and its description (factor_bytes)
+  kResponses = 3,  // precomputed responses (response_bytes)
 };
 
-// One named emitter group's precomputed response: n x 3 floats, patch-major
-// (B_0r B_0g B_0b B_1r ...), n = the factor's num_patches.
-struct EmitterResponse {
-  std::string name;
-  std::vector<float> radiosity;
+// One stream to write. The bytes are read in place (never copied) and must
+// stay valid for the duration of the Put call. Roles are 1 to 128 characters
+// from [0-9A-Za-z._/-], unique within the record (both halves together).
+struct StreamRef {
+  std::string role;
+  StreamKind kind = StreamKind::kScene;
+  std::span<const std::byte> bytes;
+};
+
+// A StreamRef over a string's (or any contiguous range's) bytes.
+inline StreamRef StreamOf(std::string role, StreamKind kind, const void* data, std::size_t size) {
+  return {std::move(role), kind, {static_cast<const std::byte*>(data), size}};
+}
+inline StreamRef StreamOf(std::string role, StreamKind kind, std::string_view bytes) {
+  return StreamOf(std::move(role), kind, bytes.data(), bytes.size());
+}
+
+// What the row of a factor half says about it; storage keeps it without
+// interpreting it.
+struct FactorSummary {
+  uint32_t format_version = 0;  // the codec's format of the streams
+  int num_patches = 0;          // reported in SceneInfo
+  int kind = 0;                 // an opaque label reported in SceneInfo (the codec's scalar type)
 };
 
 // What List() and Stat() report about a record; read without touching blobs.
@@ -55,26 +78,40 @@ struct SceneInfo {
   std::string name;
   int64_t created_unix_ms = 0;
   int64_t last_used_unix_ms = 0;  // PutScene, PutFactor, GetScene, GetFactor
-  int64_t scene_bytes = 0;        // scene_blob size
-  int64_t patch_bytes = 0;        // patch_blob size
-  int64_t factor_bytes = 0;       // all factor streams (0 without a factor)
-  int64_t response_bytes = 0;     // emitter responses stream (0 if none)
+  int64_t scene_bytes = 0;        // StreamKind::kScene streams
+  int64_t patch_bytes = 0;        // StreamKind::kPatches streams
+  int64_t factor_bytes = 0;       // StreamKind::kFactor streams (0 without a factor)
+  int64_t response_bytes = 0;     // StreamKind::kResponses streams (0 if none)
   int64_t total_bytes() const { return scene_bytes + patch_bytes + factor_bytes + response_bytes; }
   bool has_factor = false;
-  int num_patches = 0;                             // of the factor; 0 without one
-  engine::Scalar scalar = engine::Scalar::kFloat;  // of the factor, if any
+  // The FactorSummary of the factor half; zeros without one.
+  uint32_t factor_format = 0;
+  int num_patches = 0;
+  int factor_kind = 0;
   std::string ToString() const;
 };
 
+// The scene half as read back: every stream, by role.
 struct StoredScene {
   SceneInfo info;
-  std::string scene_blob;
-  std::string patch_blob;
+  std::map<std::string, std::string, std::less<>> streams;
 };
 
-struct StoredFactor {
-  engine::RadiositySystem system;  // solvable; rebuilt through FromParts
-  std::vector<EmitterResponse> responses;
+// Where GetFactor puts the factor half's streams. Called on the reading
+// thread, one stream at a time, in role order.
+class FactorSink {
+ public:
+  virtual ~FactorSink() = default;
+  // Called once, before any stream: the row of the record being read (its
+  // summary says which format the streams are in). An error aborts the read
+  // and is returned by GetFactor (see there for what each code does).
+  virtual Status Begin(const SceneInfo& info) = 0;
+  // Returns the destination of stream `role` of `size` bytes: at least `size`
+  // writable bytes that stay valid until GetFactor returns. Large streams are
+  // read straight into it, possibly by several threads. An error (nullptr is
+  // INTERNAL) aborts the read as for Begin. If the read then fails, the
+  // destinations hold unspecified bytes that the sink must discard.
+  virtual StatusOr<void*> Allocate(std::string_view role, StreamKind kind, uint64_t size) = 0;
 };
 
 class SceneStore {
@@ -85,41 +122,58 @@ class SceneStore {
   SceneStore& operator=(const SceneStore&) = delete;
 
   // Writes the scene half of a record, durably, in one transaction.
-  // If the key exists the stored blobs are kept (same key = same content) and
-  // only the name and last-used time are updated; the factor is untouched.
-  // May evict least-recently-used unpinned records to stay under the size
-  // budget (never this key). Errors (nothing is written):
-  //   INVALID_ARGUMENT for a malformed key;
+  // `key`: the content hash computed by the caller, 1 to 256 characters from
+  // [0-9A-Za-z._-] (a hex digest in practice); opaque to storage. `name`: a
+  // display name, any UTF-8, may be empty.
+  // If the key exists the stored streams are kept (same key = same content)
+  // and only the name and last-used time are updated; the factor is
+  // untouched. May evict least-recently-used unpinned records to stay under
+  // the size budget (never this key). Errors (nothing is written):
+  //   INVALID_ARGUMENT for a malformed key or role, a repeated role, or a
+  //     stream of a factor-half kind;
   //   RESOURCE_EXHAUSTED when the disk (or the configured file limit) is full
   //     or the record alone exceeds the budget;
   //   UNAVAILABLE when another writer holds the database past the timeout.
-  virtual Status PutScene(const SceneRecord& record) = 0;
+  virtual Status PutScene(std::string_view key, std::string_view name,
+                          std::span<const StreamRef> streams) = 0;
 
-  // Writes the factor half of `key`, replacing any stored factor, in one
-  // transaction: after a crash it is either whole or absent. Returns once it
-  // is durable (fsync'ed unless the store was opened with sync = false).
-  // REQUIRES: each response has system.num_patches() * 3 values.
+  // Writes the factor half of `key` (summary and streams), replacing any
+  // stored factor half, in one transaction: after a crash it is either whole
+  // or absent. Returns once it is durable (fsync'ed unless the store was
+  // opened with sync = false).
   // Errors (the previously stored factor, if any, stays):
   //   NOT_FOUND if the scene half of `key` is absent;
-  //   INVALID_ARGUMENT for a malformed key or response size;
+  //   INVALID_ARGUMENT for a malformed key or role, a repeated role (also one
+  //     of the scene half), or a stream of a scene-half kind;
   //   RESOURCE_EXHAUSTED / UNAVAILABLE as PutScene.
-  virtual Status PutFactor(std::string_view key, const engine::RadiositySystem& system,
-                           std::span<const EmitterResponse> responses) = 0;
+  virtual Status PutFactor(std::string_view key, const FactorSummary& summary,
+                           std::span<const StreamRef> streams) = 0;
 
-  // Reads the scene half. NOT_FOUND if absent. DATA_LOSS if a checksum does
-  // not match or a row is unreadable: the whole record is then dropped.
+  // Reads the scene half. NOT_FOUND if absent. DATA_LOSS if a checksum or
+  // the manifest does not match or a row is unreadable: the whole record is
+  // then dropped.
   virtual StatusOr<StoredScene> GetScene(std::string_view key) = 0;
 
-  // Reads the factor half and rebuilds the system. The record is pinned while
-  // it is read, so eviction skips it. Errors (nothing is returned):
-  //   NOT_FOUND if the scene or its factor is absent, or the stored factor
-  //     has a format version this binary does not read (a cache miss: the
-  //     factor is dropped so it will be recomputed);
-  //   DATA_LOSS if a checksum does not match, a row is unreadable or the
-  //     parts are inconsistent: the factor half is dropped (the scene half
-  //     stays, so the scene can be refactored without a new upload);
-  //   RESOURCE_EXHAUSTED when the destination buffers cannot be allocated.
-  virtual StatusOr<StoredFactor> GetFactor(std::string_view key) = 0;
+  // Reads the factor half into the destinations `sink` allocates, verifying
+  // every byte and the manifest before returning OK. The record is pinned
+  // while it is read, so eviction skips it. Errors:
+  //   NOT_FOUND if the scene or its factor is absent;
+  //   DATA_LOSS if a checksum or the manifest does not match or a row is
+  //     unreadable, or the sink returned DATA_LOSS: the factor half is
+  //     dropped (the scene half stays, so the scene can be refactored without
+  //     a new upload);
+  //   any other error of the sink (e.g. RESOURCE_EXHAUSTED when it cannot
+  //     allocate, UNIMPLEMENTED for a format it does not read) is returned
+  //     as it is and nothing is dropped.
+  virtual Status GetFactor(std::string_view key, FactorSink& sink) = 0;
+
+  // Drops the factor half of `key` that storage read back intact but the
+  // caller found unusable (inconsistent parts, a format it does not read),
+  // logging `reason` in the quarantine log, so it is recomputed rather than
+  // served. OK if there was no factor half. NOT_FOUND if the record is absent.
+  virtual Status DropFactor(std::string_view key, const Status& reason) = 0;
+  // Likewise for the whole record (a scene half the caller cannot parse).
+  virtual Status DropRecord(std::string_view key, const Status& reason) = 0;
 
   // Metadata of one record / of every record, most recently used first.
   // Reads only the small metadata table (no blob is touched).

@@ -3,22 +3,22 @@
 #include <bit>
 #include <optional>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "storage/chunked_stream.h"
-#include "storage/factor_format.h"
 #include "storage/sqlite_db.h"
 
 namespace relight::storage::internal {
 namespace {
 
-// Versions 2 and 3 (3 changed what streams.xxh3 holds, not the tables).
+// The tables of versions 2 and 3 (3 changed what streams.xxh3 holds, not the
+// tables); version 4 is made from them by MigrateV3ToV4, also for a new file,
+// so that a new and a migrated file have the same tables.
 // Column order matters for speed: in `chunks` the blob is last so
 // that seq and xxh3 sit in the leaf cell and listing a stream's chunks never
 // touches overflow pages; `scenes` rows hold no blob at all, so List() reads
 // only this small table.
-constexpr const char* kSchema = R"sql(
+constexpr const char* kSchemaV3 = R"sql(
 CREATE TABLE scenes(
   key TEXT PRIMARY KEY NOT NULL,
   name TEXT NOT NULL,
@@ -64,7 +64,7 @@ CREATE TABLE quarantine(
 // trusted: they are dropped (a cache miss; the scene is refactored on use).
 Status MigrateV1ToV2(sqlite3* db, int64_t chunk_bytes) {
   RELIGHT_RETURN_IF_ERROR(Exec(db, "ALTER TABLE scenes RENAME TO scenes_v1"));
-  RELIGHT_RETURN_IF_ERROR(Exec(db, kSchema));
+  RELIGHT_RETURN_IF_ERROR(Exec(db, kSchemaV3));
   RELIGHT_ASSIGN_OR_RETURN(
       Stmt rows, Stmt::Prepare(db,
                                "SELECT key, name, created_unix_ms, last_used_unix_ms, scene, "
@@ -88,10 +88,10 @@ Status MigrateV1ToV2(sqlite3* db, int64_t chunk_bytes) {
     ins.Bind(5, ++seq).Bind(6, scene_bytes).Bind(7, patch_bytes);
     RELIGHT_RETURN_IF_ERROR(ins.Run("migrate scene row"));
     ins.Reset();
-    RELIGHT_RETURN_IF_ERROR(WriteStream(db, key, kSceneRole, scene,
-                                        static_cast<std::size_t>(scene_bytes), chunk_bytes, {})
-                                .status());
-    RELIGHT_RETURN_IF_ERROR(WriteStream(db, key, kPatchesRole, patches,
+    RELIGHT_RETURN_IF_ERROR(
+        WriteStream(db, key, "scene", scene, static_cast<std::size_t>(scene_bytes), chunk_bytes, {})
+            .status());
+    RELIGHT_RETURN_IF_ERROR(WriteStream(db, key, "patches", patches,
                                         static_cast<std::size_t>(patch_bytes), chunk_bytes, {})
                                 .status());
   }
@@ -100,14 +100,13 @@ Status MigrateV1ToV2(sqlite3* db, int64_t chunk_bytes) {
 
 // v2 -> v3: a stream's checksum becomes the XXH3-64 of its chunks' checksums
 // (StreamChecksum) instead of the XXH3-64 of the whole blob, so that chunks
-// can be verified in any order, by several threads, in one hash pass; factor
-// metadata records repeat the large streams' checksums and move from format 1
-// to 2. Only small rows and metadata records are read (the chunk data and
-// their checksums are unchanged, and every read still verifies them): 30 ms
-// for a 500 MB cache with its page cache dropped. A metadata record that cannot be
-// converted (damaged, or not format 1) is left as it is: the first GetFactor
-// then drops the factor through the usual quarantine path.
-Status MigrateV2ToV3(sqlite3* db, int64_t chunk_bytes) {
+// can be verified in any order, by several threads, in one hash pass. Only
+// small rows are read (the chunk data and their checksums are unchanged, and
+// every read still verifies them): 30 ms for a 500 MB cache with its page
+// cache dropped. (Until schema 4 this step also rewrote the factor metadata
+// records from format 1 to 2; storage no longer reads them, and the codec
+// reads both.)
+Status MigrateV2ToV3(sqlite3* db) {
   {
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt chunks,
@@ -139,42 +138,54 @@ Status MigrateV2ToV3(sqlite3* db, int64_t chunk_bytes) {
     empty.Bind(1, std::bit_cast<int64_t>(StreamChecksum({})));
     RELIGHT_RETURN_IF_ERROR(empty.Run("migrate empty stream checksums"));
   }
+  return OkStatus();
+}
+
+// v3 -> v4: storage becomes generic. Stream rows get the kind their role
+// had by convention until now; scenes rows get a manifest checksum per half,
+// computed from the stream rows (no blob is read), and existing factor halves
+// are marked with kLegacyFactorFormat, the layout they were written in, which
+// the codec reads. The `scalar` column becomes the opaque `factor_kind`: its
+// values (1 float, 2 double) are the codec's kind labels already.
+Status MigrateV3ToV4(sqlite3* db) {
+  RELIGHT_RETURN_IF_ERROR(Exec(db, R"sql(
+ALTER TABLE scenes RENAME COLUMN scalar TO factor_kind;
+ALTER TABLE scenes ADD COLUMN factor_format INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE scenes ADD COLUMN scene_manifest INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE scenes ADD COLUMN factor_manifest INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE streams ADD COLUMN kind INTEGER NOT NULL DEFAULT 0;
+UPDATE streams SET kind = CASE
+  WHEN role = 'patches' THEN 1
+  WHEN role = 'responses' THEN 3
+  WHEN substr(role, 1, 7) = 'factor/' THEN 2
+  ELSE 0 END;
+)sql"));
+  RELIGHT_ASSIGN_OR_RETURN(Stmt legacy, Stmt::Prepare(db,
+                                                      "UPDATE scenes SET factor_format = ? "
+                                                      "WHERE has_factor != 0"));
+  legacy.Bind(1, int64_t{kLegacyFactorFormat});
+  RELIGHT_RETURN_IF_ERROR(legacy.Run("mark legacy factors"));
   std::vector<std::string> keys;
   {
-    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
-                             Stmt::Prepare(db, "SELECT scene_key FROM streams WHERE role = ?"));
-    s.Bind(1, kMetaRole);
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, "SELECT key FROM scenes"));
     for (;;) {
-      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list factor metadata"));
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list scenes"));
       if (!row) break;
       keys.push_back(s.Text(0));
     }
   }
+  RELIGHT_ASSIGN_OR_RETURN(
+      Stmt up, Stmt::Prepare(db,
+                             "UPDATE scenes SET scene_manifest = ?, factor_manifest = ? "
+                             "WHERE key = ?"));
   for (const std::string& key : keys) {
-    StatusOr<std::string> bytes = ReadStreamToString(db, key, kMetaRole, {});
-    if (!bytes.ok() && bytes.status().code() != StatusCode::kDataLoss) return bytes.status();
-    if (!bytes.ok()) continue;  // damaged: left for the read to find
-    StatusOr<FactorMeta> meta = DecodeFactorMeta(*bytes, /*version=*/1);
-    if (!meta.ok()) continue;  // likewise
-    bool complete = true;
-    for (std::size_t k = 0; k < meta->factors.size() && complete; ++k) {
-      FactorMetaEntry& e = meta->factors[k];
-      for (const auto& [role, bytes_field, sum_field] :
-           {std::tuple{RfpRole(static_cast<int>(k)), &e.rfp_bytes, &e.rfp_xxh3},
-            std::tuple{CouplingRole(static_cast<int>(k)), &e.coupling_bytes, &e.coupling_xxh3}}) {
-        RELIGHT_ASSIGN_OR_RETURN(const std::optional<StreamInfo> info, FindStream(db, key, role));
-        if (!info || static_cast<uint64_t>(info->size_bytes) != *bytes_field) {
-          complete = false;
-          break;
-        }
-        *sum_field = info->xxh3;
-      }
-    }
-    if (!complete) continue;
-    const std::string record = EncodeFactorMeta(*meta);
-    RELIGHT_RETURN_IF_ERROR(DeleteStreams(db, key, kMetaRole));
-    RELIGHT_RETURN_IF_ERROR(
-        WriteStream(db, key, kMetaRole, record.data(), record.size(), chunk_bytes, {}).status());
+    RELIGHT_ASSIGN_OR_RETURN(const std::vector<StreamInfo> scene, ListStreams(db, key, false));
+    RELIGHT_ASSIGN_OR_RETURN(const std::vector<StreamInfo> factor, ListStreams(db, key, true));
+    up.Bind(1, std::bit_cast<int64_t>(ManifestChecksum(scene)));
+    up.Bind(2, std::bit_cast<int64_t>(ManifestChecksum(factor)));
+    up.Bind(3, key);
+    RELIGHT_RETURN_IF_ERROR(up.Run("set manifests"));
+    up.Reset();
   }
   return OkStatus();
 }
@@ -197,10 +208,12 @@ Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes) {
       if (tables != 0) {
         return FailedPreconditionError("file has tables but no relight schema version");
       }
-      RELIGHT_RETURN_IF_ERROR(Exec(db, kSchema));
+      RELIGHT_RETURN_IF_ERROR(Exec(db, kSchemaV3));
+      RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
     } else {
       if (version == 1) RELIGHT_RETURN_IF_ERROR(MigrateV1ToV2(db, chunk_bytes));
-      RELIGHT_RETURN_IF_ERROR(MigrateV2ToV3(db, chunk_bytes));
+      if (version <= 2) RELIGHT_RETURN_IF_ERROR(MigrateV2ToV3(db));
+      RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
     }
     return Exec(db, "PRAGMA user_version = " + std::to_string(kCurrentSchemaVersion));
   };

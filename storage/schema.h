@@ -6,8 +6,12 @@
 //                   scene, patches and factor as single unchecksummed blobs.
 //   user_version 2: scenes + streams + chunks + quarantine; a stream's
 //                   checksum is the XXH3-64 of the whole blob.
-//   user_version 3: current: the same tables; a stream's checksum is the
-//                   XXH3-64 of its chunks' checksums (chunked_stream.h).
+//   user_version 3: the same tables; a stream's checksum is the XXH3-64 of
+//                   its chunks' checksums (chunked_stream.h).
+//   user_version 4: current: storage is generic. Each stream row has a kind
+//                   (StreamKind, which also names its half); each scenes row
+//                   has a manifest checksum per half and the factor half's
+//                   summary (codec format version, patch count, kind label).
 #pragma once
 
 #include <sqlite3.h>
@@ -18,7 +22,11 @@
 
 namespace relight::storage::internal {
 
-inline constexpr int kCurrentSchemaVersion = 3;
+inline constexpr int kCurrentSchemaVersion = 4;
+
+// The factor format the v3 -> v4 migration records for factor halves
+// written before schema 4 (SqliteSceneStore::kLegacyFactorFormat).
+inline constexpr uint32_t kLegacyFactorFormat = 2;
 
 // Brings the database to kCurrentSchemaVersion in one transaction (BEGIN
 // IMMEDIATE): creates it if empty, else runs each migration in turn.

@@ -6,16 +6,17 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <bit>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <functional>
 #include <new>
 #include <optional>
+#include <set>
 #include <thread>
 
 #include "storage/chunked_stream.h"
-#include "storage/factor_format.h"
 #include "storage/schema.h"
 #include "storage/sqlite_db.h"
 #include "storage/vfs_shim.h"
@@ -28,12 +29,14 @@ using internal::SqlStatus;
 using internal::Stmt;
 
 static_assert(SqliteSceneStore::kSchemaVersion == internal::kCurrentSchemaVersion);
+static_assert(SqliteSceneStore::kLegacyFactorFormat == internal::kLegacyFactorFormat);
 
 std::string SceneInfo::ToString() const {
   return "scene " + key + " \"" + name + "\": " + std::to_string(total_bytes()) + " bytes" +
-         (has_factor ? ", factored (" + std::to_string(num_patches) + " patches, " +
-                           std::string(engine::ScalarName(scalar)) + ")"
-                     : ", no factor");
+         (has_factor
+              ? ", factored (" + std::to_string(num_patches) + " patches, format " +
+                    std::to_string(factor_format) + ", kind " + std::to_string(factor_kind) + ")"
+              : ", no factor");
 }
 
 namespace {
@@ -57,9 +60,48 @@ Status ValidateKey(std::string_view key) {
   return OkStatus();
 }
 
+// Roles, kinds and uniqueness of the streams of one half.
+Status ValidateStreams(std::span<const StreamRef> streams, bool factor_half) {
+  std::set<std::string_view> roles;
+  for (const StreamRef& s : streams) {
+    if (s.role.empty() || s.role.size() > 128) {
+      return InvalidArgumentError("stream role must have 1 to 128 characters, has " +
+                                  std::to_string(s.role.size()));
+    }
+    for (char c : s.role) {
+      const bool ok = (c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') ||
+                      c == '.' || c == '_' || c == '-' || c == '/';
+      if (!ok) return InvalidArgumentError("stream role " + s.role + " has a bad character");
+    }
+    const bool factor_kind = s.kind == StreamKind::kFactor || s.kind == StreamKind::kResponses;
+    if (factor_kind != factor_half) {
+      return InvalidArgumentError("stream " + s.role + " is of the other half's kind");
+    }
+    if (!roles.insert(s.role).second) {
+      return InvalidArgumentError("stream role " + s.role + " is repeated");
+    }
+  }
+  return OkStatus();
+}
+
+int64_t BytesOfKind(std::span<const StreamRef> streams, StreamKind kind) {
+  int64_t bytes = 0;
+  for (const StreamRef& s : streams) {
+    if (s.kind == kind) bytes += static_cast<int64_t>(s.bytes.size());
+  }
+  return bytes;
+}
+
 constexpr const char* kInfoColumns =
     "key, name, created_unix_ms, last_used_unix_ms, scene_bytes, patch_bytes, factor_bytes, "
-    "response_bytes, has_factor, num_patches, scalar, lru_seq";
+    "response_bytes, has_factor, num_patches, factor_kind, lru_seq, factor_format, "
+    "scene_manifest, factor_manifest";
+
+// A scenes row, with the manifests that SceneInfo does not report.
+struct Row {
+  SceneInfo info;
+  uint64_t scene_manifest = 0, factor_manifest = 0;
+};
 
 SceneInfo InfoFromRow(const Stmt& s) {
   SceneInfo i;
@@ -73,69 +115,9 @@ SceneInfo InfoFromRow(const Stmt& s) {
   i.response_bytes = s.Int(7);
   i.has_factor = s.Int(8) != 0;
   i.num_patches = static_cast<int>(s.Int(9));
-  i.scalar =
-      s.Int(10) == internal::kScalarFloat64 ? engine::Scalar::kDouble : engine::Scalar::kFloat;
+  i.factor_kind = static_cast<int>(s.Int(10));
+  i.factor_format = static_cast<uint32_t>(s.Int(12));
   return i;
-}
-
-// Emitter responses stream: u32 count, then per response u32 name length,
-// name bytes, u64 float count, floats (little-endian).
-std::string EncodeResponses(std::span<const EmitterResponse> responses) {
-  std::string out;
-  auto put = [&out](const void* p, std::size_t n) {
-    if (n > 0) out.append(static_cast<const char*>(p), n);  // p may be null when n == 0
-  };
-  const auto count = static_cast<uint32_t>(responses.size());
-  put(&count, 4);
-  for (const EmitterResponse& r : responses) {
-    const auto len = static_cast<uint32_t>(r.name.size());
-    const uint64_t floats = r.radiosity.size();
-    put(&len, 4);
-    put(r.name.data(), len);
-    put(&floats, 8);
-    put(r.radiosity.data(), floats * sizeof(float));
-  }
-  return out;
-}
-
-StatusOr<std::vector<EmitterResponse>> DecodeResponses(std::string_view in, int num_patches) {
-  std::size_t pos = 0;
-  auto get = [&](void* p, std::size_t n) {
-    if (in.size() - pos < n) return false;
-    if (n > 0) std::memcpy(p, in.data() + pos, n);
-    pos += n;
-    return true;
-  };
-  auto bad = [] { return DataLossError("emitter responses: malformed record"); };
-  uint32_t count = 0;
-  if (!get(&count, 4)) return bad();
-  std::vector<EmitterResponse> out;
-  for (uint32_t k = 0; k < count; ++k) {
-    uint32_t len = 0;
-    uint64_t floats = 0;
-    EmitterResponse r;
-    if (!get(&len, 4) || in.size() - pos < len) return bad();
-    r.name.assign(in.data() + pos, len);
-    pos += len;
-    if (!get(&floats, 8) || floats != static_cast<uint64_t>(num_patches) * 3 ||
-        (in.size() - pos) / sizeof(float) < floats) {
-      return bad();
-    }
-    r.radiosity.resize(floats);
-    (void)get(r.radiosity.data(), floats * sizeof(float));
-    out.push_back(std::move(r));
-  }
-  if (pos != in.size()) return bad();
-  return out;
-}
-
-template <typename T>
-const std::vector<engine::ChannelSystem<T>>* SystemsOf(const engine::RadiositySystem& s) {
-  if constexpr (std::is_same_v<T, float>) {
-    return s.float_systems();
-  } else {
-    return s.double_systems();
-  }
 }
 
 }  // namespace
@@ -348,12 +330,12 @@ Status SqliteSceneStore::ApplyTouchesLocked() {
 Status SqliteSceneStore::DeleteLocked(const std::string& key, bool factor_only) {
   sqlite3* db = writer_->db();
   if (factor_only) {
-    RELIGHT_RETURN_IF_ERROR(internal::DeleteStreams(db, key, "factor/"));
-    RELIGHT_RETURN_IF_ERROR(internal::DeleteStreams(db, key, internal::kResponsesRole));
-    RELIGHT_ASSIGN_OR_RETURN(
-        Stmt s, Stmt::Prepare(db,
-                              "UPDATE scenes SET has_factor = 0, factor_bytes = 0, "
-                              "response_bytes = 0, num_patches = 0, scalar = 0 WHERE key = ?"));
+    RELIGHT_RETURN_IF_ERROR(internal::DeleteFactorStreams(db, key));
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
+                             Stmt::Prepare(db,
+                                           "UPDATE scenes SET has_factor = 0, factor_bytes = 0, "
+                                           "response_bytes = 0, num_patches = 0, factor_kind = 0, "
+                                           "factor_format = 0, factor_manifest = 0 WHERE key = ?"));
     s.Bind(1, key);
     return s.Run("drop factor");
   }
@@ -420,8 +402,38 @@ Status InWriteTxn(sqlite3* db, StoreHooks* hooks, std::string_view key,
 
 }  // namespace
 
-Status SqliteSceneStore::PutScene(const SceneRecord& record) {
-  RELIGHT_RETURN_IF_ERROR(ValidateKey(record.key));
+StatusOr<uint64_t> SqliteSceneStore::WriteHalfLocked(const std::string& key,
+                                                     std::span<const StreamRef> streams) {
+  sqlite3* db = writer_->db();
+  std::vector<internal::StreamInfo> written;
+  written.reserve(streams.size());
+  for (const StreamRef& s : streams) {
+    internal::ChunkObserver obs;
+    if (options_.hooks != nullptr) {
+      obs = [this, &key, &s](int64_t seq) { options_.hooks->AfterChunkWritten(key, s.role, seq); };
+    }
+    RELIGHT_ASSIGN_OR_RETURN(
+        const uint64_t sum,
+        internal::WriteStream(db, key, s.role, s.bytes.data(), s.bytes.size(), options_.chunk_bytes,
+                              obs, static_cast<int>(s.kind)));
+    internal::StreamInfo info;
+    info.size_bytes = static_cast<int64_t>(s.bytes.size());
+    info.xxh3 = sum;
+    info.role = s.role;
+    info.kind = static_cast<int>(s.kind);
+    written.push_back(std::move(info));
+  }
+  // The manifest is over the streams in role order, as ListStreams reads them.
+  std::sort(written.begin(), written.end(),
+            [](const auto& a, const auto& b) { return a.role < b.role; });
+  return internal::ManifestChecksum(written);
+}
+
+Status SqliteSceneStore::PutScene(std::string_view key_view, std::string_view name,
+                                  std::span<const StreamRef> streams) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
+  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, /*factor_half=*/false));
+  const std::string key(key_view);
   std::lock_guard<std::mutex> w(write_mu_);
   sqlite3* db = writer_->db();
   int64_t seq;
@@ -430,112 +442,45 @@ Status SqliteSceneStore::PutScene(const SceneRecord& record) {
     seq = next_seq_++;
   }
   const int64_t now = NowUnixMs();
-  return InWriteTxn(db, options_.hooks, record.key, [&]() -> Status {
+  return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
     {
       RELIGHT_ASSIGN_OR_RETURN(
           Stmt up, Stmt::Prepare(db,
                                  "UPDATE scenes SET name = ?, last_used_unix_ms = ?, lru_seq = ? "
                                  "WHERE key = ?"));
-      up.Bind(1, record.name).Bind(2, now).Bind(3, seq).Bind(4, record.key);
+      up.Bind(1, name).Bind(2, now).Bind(3, seq).Bind(4, key);
       RELIGHT_RETURN_IF_ERROR(up.Run("update scene"));
       if (sqlite3_changes(db) > 0) return OkStatus();
     }
-    const auto scene_bytes = static_cast<int64_t>(record.scene_blob.size());
-    const auto patch_bytes = static_cast<int64_t>(record.patch_blob.size());
-    RELIGHT_RETURN_IF_ERROR(EvictForLocked(record.key, scene_bytes + patch_bytes));
+    const int64_t scene_bytes = BytesOfKind(streams, StreamKind::kScene);
+    const int64_t patch_bytes = BytesOfKind(streams, StreamKind::kPatches);
+    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, scene_bytes + patch_bytes));
     {
       RELIGHT_ASSIGN_OR_RETURN(
           Stmt ins, Stmt::Prepare(db,
                                   "INSERT INTO scenes(key, name, created_unix_ms, "
                                   "last_used_unix_ms, lru_seq, scene_bytes, patch_bytes) "
                                   "VALUES(?, ?, ?, ?, ?, ?, ?)"));
-      ins.Bind(1, record.key).Bind(2, record.name).Bind(3, now).Bind(4, now).Bind(5, seq);
+      ins.Bind(1, key).Bind(2, name).Bind(3, now).Bind(4, now).Bind(5, seq);
       ins.Bind(6, scene_bytes).Bind(7, patch_bytes);
       RELIGHT_RETURN_IF_ERROR(ins.Run("insert scene"));
     }
-    auto observer = [&](std::string_view role) -> internal::ChunkObserver {
-      if (options_.hooks == nullptr) return {};
-      return [this, &record, role](int64_t s) {
-        options_.hooks->AfterChunkWritten(record.key, role, s);
-      };
-    };
-    RELIGHT_RETURN_IF_ERROR(internal::WriteStream(db, record.key, internal::kSceneRole,
-                                                  record.scene_blob.data(),
-                                                  record.scene_blob.size(), options_.chunk_bytes,
-                                                  observer(internal::kSceneRole))
-                                .status());
-    return internal::WriteStream(db, record.key, internal::kPatchesRole, record.patch_blob.data(),
-                                 record.patch_blob.size(), options_.chunk_bytes,
-                                 observer(internal::kPatchesRole))
-        .status();
+    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt up, Stmt::Prepare(db, "UPDATE scenes SET scene_manifest = ? WHERE key = ?"));
+    up.Bind(1, std::bit_cast<int64_t>(manifest)).Bind(2, key);
+    return up.Run("set scene manifest");
   });
 }
 
-Status SqliteSceneStore::PutFactor(std::string_view key_view, const engine::RadiositySystem& system,
-                                   std::span<const EmitterResponse> responses) {
+Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummary& summary,
+                                   std::span<const StreamRef> streams) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
+  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, /*factor_half=*/true));
   const std::string key(key_view);
-  const int n = system.num_patches();
-  for (const EmitterResponse& r : responses) {
-    if (r.radiosity.size() != static_cast<std::size_t>(n) * 3) {
-      return InvalidArgumentError("emitter response " + r.name + " has " +
-                                  std::to_string(r.radiosity.size()) + " values, expected " +
-                                  std::to_string(static_cast<std::size_t>(n) * 3));
-    }
-  }
-  const std::string response_record =
-      responses.empty() ? std::string() : EncodeResponses(responses);
-  const engine::AssemblyReport& report = system.report();
-  const bool is_float = system.scalar() == engine::Scalar::kFloat;
-  const std::size_t scalar_bytes = is_float ? sizeof(float) : sizeof(double);
-
-  // The large arrays, without copying them: (role, pointer, bytes) per stream.
-  struct Big {
-    std::string role;
-    const void* data;
-    std::size_t bytes;
-  };
-  std::vector<Big> big;
-  internal::FactorMeta meta;
-  meta.scalar = is_float ? internal::kScalarFloat32 : internal::kScalarFloat64;
-  meta.num_patches = n;
-  meta.report = report;
-  auto collect = [&](const auto* systems) {
-    for (std::size_t k = 0; k < systems->size(); ++k) {
-      const auto& cs = (*systems)[k];
-      internal::FactorMetaEntry e;
-      e.n = static_cast<int32_t>(cs.active.size());
-      e.num_passive = static_cast<int32_t>(cs.passive.size());
-      e.layout = internal::kLayoutRfpTransrNUploL;
-      for (int c = 0; c < engine::kNumChannels; ++c) {
-        if (report.channel_factor[static_cast<std::size_t>(c)] == static_cast<int>(k)) {
-          e.channel_mask |= 1u << c;
-        }
-      }
-      e.active = cs.active;
-      e.passive = cs.passive;
-      e.sqrt_d_bytes.assign(reinterpret_cast<const char*>(cs.sqrt_d.data()),
-                            cs.sqrt_d.size() * scalar_bytes);
-      e.rfp_bytes = cs.factor.data().size_bytes();
-      e.coupling_bytes = cs.passive_coupling.size_bytes();
-      meta.factors.push_back(std::move(e));
-      big.push_back({internal::RfpRole(static_cast<int>(k)), cs.factor.data().data(),
-                     cs.factor.data().size_bytes()});
-      big.push_back({internal::CouplingRole(static_cast<int>(k)), cs.passive_coupling.data(),
-                     cs.passive_coupling.size_bytes()});
-    }
-  };
-  if (is_float) {
-    collect(system.float_systems());
-  } else {
-    collect(system.double_systems());
-  }
-  int64_t factor_bytes = 0;
-  for (const Big& b : big) factor_bytes += static_cast<int64_t>(b.bytes);
-  // The metadata record's size does not depend on the checksums it will
-  // carry, so encoding it now (with zero checksums) gives its exact size.
-  factor_bytes += static_cast<int64_t>(internal::EncodeFactorMeta(meta).size());
+  const int64_t factor_bytes = BytesOfKind(streams, StreamKind::kFactor);
+  const int64_t response_bytes = BytesOfKind(streams, StreamKind::kResponses);
 
   std::lock_guard<std::mutex> w(write_mu_);
   sqlite3* db = writer_->db();
@@ -556,48 +501,43 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const engine::Radi
       if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
       scene_part = s.Int(0);
     }
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/true));
-    const auto response_bytes = static_cast<int64_t>(response_record.size());
-    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, scene_part + factor_bytes + response_bytes));
-    for (std::size_t i = 0; i < big.size(); ++i) {
-      const std::string& role = big[i].role;
-      internal::ChunkObserver obs;
-      if (options_.hooks != nullptr) {
-        obs = [this, &key, &role](int64_t s) { options_.hooks->AfterChunkWritten(key, role, s); };
+    {
+      RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> scene_half,
+                               internal::ListStreams(db, key, /*factor_half=*/false));
+      for (const internal::StreamInfo& s : scene_half) {
+        for (const StreamRef& f : streams) {
+          if (f.role == s.role) {
+            return InvalidArgumentError("stream role " + f.role + " is the scene half's");
+          }
+        }
       }
-      RELIGHT_ASSIGN_OR_RETURN(const uint64_t sum,
-                               internal::WriteStream(db, key, role, big[i].data, big[i].bytes,
-                                                     options_.chunk_bytes, obs));
-      internal::FactorMetaEntry& e = meta.factors[i / 2];
-      (i % 2 == 0 ? e.rfp_xxh3 : e.coupling_xxh3) = sum;
     }
-    const std::string meta_record = internal::EncodeFactorMeta(meta);
-    RELIGHT_RETURN_IF_ERROR(internal::WriteStream(db, key, internal::kMetaRole, meta_record.data(),
-                                                  meta_record.size(), options_.chunk_bytes, {})
-                                .status());
-    if (!responses.empty()) {
-      RELIGHT_RETURN_IF_ERROR(internal::WriteStream(db, key, internal::kResponsesRole,
-                                                    response_record.data(), response_record.size(),
-                                                    options_.chunk_bytes, {})
-                                  .status());
-    }
-    RELIGHT_ASSIGN_OR_RETURN(Stmt up,
-                             Stmt::Prepare(db,
-                                           "UPDATE scenes SET has_factor = 1, factor_bytes = ?, "
-                                           "response_bytes = ?, num_patches = ?, scalar = ?, "
-                                           "last_used_unix_ms = ?, lru_seq = ? WHERE key = ?"));
-    up.Bind(1, factor_bytes).Bind(2, response_bytes).Bind(3, int64_t{n});
-    up.Bind(4, int64_t{meta.scalar}).Bind(5, now).Bind(6, seq).Bind(7, key);
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/true));
+    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, scene_part + factor_bytes + response_bytes));
+    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt up, Stmt::Prepare(db,
+                               "UPDATE scenes SET has_factor = 1, factor_bytes = ?, "
+                               "response_bytes = ?, num_patches = ?, factor_kind = ?, "
+                               "factor_format = ?, factor_manifest = ?, last_used_unix_ms = ?, "
+                               "lru_seq = ? WHERE key = ?"));
+    up.Bind(1, factor_bytes).Bind(2, response_bytes).Bind(3, int64_t{summary.num_patches});
+    up.Bind(4, int64_t{summary.kind}).Bind(5, int64_t{summary.format_version});
+    up.Bind(6, std::bit_cast<int64_t>(manifest)).Bind(7, now).Bind(8, seq).Bind(9, key);
     return up.Run("mark factored");
   });
 }
 
-void SqliteSceneStore::Quarantine(const std::string& key, bool factor_only, const Status& why) {
+Status SqliteSceneStore::Quarantine(const std::string& key, bool factor_only, const Status& why) {
   std::lock_guard<std::mutex> w(write_mu_);
   sqlite3* db = writer_->db();
-  // Best effort: if even this fails (a damaged file), the read still reported
-  // DATA_LOSS and returned nothing; the next read will find the damage again.
-  (void)InWriteTxn(db, nullptr, key, [&]() -> Status {
+  return InWriteTxn(db, nullptr, key, [&]() -> Status {
+    {
+      RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, "SELECT 1 FROM scenes WHERE key = ?"));
+      s.Bind(1, key);
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
+      if (!row) return NotFoundError("scene " + key + " is not stored");
+    }
     RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, factor_only));
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt s, Stmt::Prepare(db, "INSERT INTO quarantine(key, unix_ms, reason) VALUES(?, ?, ?)"));
@@ -607,15 +547,49 @@ void SqliteSceneStore::Quarantine(const std::string& key, bool factor_only, cons
   });
 }
 
+Status SqliteSceneStore::DropFactor(std::string_view key, const Status& reason) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
+  return Quarantine(std::string(key), /*factor_only=*/true, reason);
+}
+
+Status SqliteSceneStore::DropRecord(std::string_view key, const Status& reason) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
+  return Quarantine(std::string(key), /*factor_only=*/false, reason);
+}
+
 namespace {
 
-StatusOr<std::optional<SceneInfo>> ReadInfo(sqlite3* db, std::string_view key) {
+StatusOr<std::optional<Row>> ReadRow(sqlite3* db, std::string_view key) {
   RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, std::string("SELECT ") + kInfoColumns +
                                                          " FROM scenes WHERE key = ?"));
   s.Bind(1, key);
   RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("read scene row"));
-  if (!row) return std::optional<SceneInfo>();
-  return std::optional<SceneInfo>(InfoFromRow(s));
+  if (!row) return std::optional<Row>();
+  return std::optional<Row>(
+      Row{InfoFromRow(s), std::bit_cast<uint64_t>(s.Int(13)), std::bit_cast<uint64_t>(s.Int(14))});
+}
+
+// The stream rows of a half, checked against the row's manifest and byte
+// counts before any chunk is read.
+StatusOr<std::vector<internal::StreamInfo>> ListHalf(sqlite3* db, const Row& row,
+                                                     bool factor_half) {
+  RELIGHT_ASSIGN_OR_RETURN(std::vector<internal::StreamInfo> streams,
+                           internal::ListStreams(db, row.info.key, factor_half));
+  const uint64_t want = factor_half ? row.factor_manifest : row.scene_manifest;
+  if (internal::ManifestChecksum(streams) != want) {
+    return DataLossError(std::string(factor_half ? "factor" : "scene") +
+                         " streams do not match the record's manifest");
+  }
+  int64_t bytes[4] = {0, 0, 0, 0};
+  for (const internal::StreamInfo& s : streams) {
+    if (s.kind < 0 || s.kind > 3) return DataLossError("stream " + s.role + " has a bad kind");
+    bytes[s.kind] += s.size_bytes;
+  }
+  const SceneInfo& i = row.info;
+  const bool sizes_ok = factor_half ? bytes[2] == i.factor_bytes && bytes[3] == i.response_bytes
+                                    : bytes[0] == i.scene_bytes && bytes[1] == i.patch_bytes;
+  if (!sizes_ok) return DataLossError("stream sizes disagree with the scene row");
+  return streams;
 }
 
 }  // namespace
@@ -627,9 +601,9 @@ StatusOr<R> SqliteSceneStore::ReadPinned(const std::string& key, Fn&& read) {
     RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
     ReadLease lease(this, conn);
     RELIGHT_RETURN_IF_ERROR(lease.Begin());
-    RELIGHT_ASSIGN_OR_RETURN(const std::optional<SceneInfo> info, ReadInfo(conn->db(), key));
-    if (!info) return NotFoundError("scene " + key + " is not stored");
-    return read(*conn, *info);
+    RELIGHT_ASSIGN_OR_RETURN(const std::optional<Row> row, ReadRow(conn->db(), key));
+    if (!row) return NotFoundError("scene " + key + " is not stored");
+    return read(*conn, *row);
   }();
   Unpin(key);
   if (result.ok()) RecordTouch(key);
@@ -640,158 +614,86 @@ StatusOr<StoredScene> SqliteSceneStore::GetScene(std::string_view key_view) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
   const std::string key(key_view);
   StatusOr<StoredScene> result =
-      ReadPinned<StoredScene>(key, [&](Conn& conn, const SceneInfo& info) -> StatusOr<StoredScene> {
+      ReadPinned<StoredScene>(key, [&](Conn& conn, const Row& row) -> StatusOr<StoredScene> {
         sqlite3* db = conn.db();
-        auto observer = [&](std::string_view role) -> internal::ChunkObserver {
-          if (options_.hooks == nullptr) return {};
-          return [this, &key, role](int64_t s) { options_.hooks->AfterChunkRead(key, role, s); };
-        };
+        RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
+                                 ListHalf(db, row, /*factor_half=*/false));
         StoredScene out;
-        out.info = info;
-        RELIGHT_ASSIGN_OR_RETURN(out.scene_blob,
-                                 internal::ReadStreamToString(db, key, internal::kSceneRole,
-                                                              observer(internal::kSceneRole)));
-        RELIGHT_ASSIGN_OR_RETURN(out.patch_blob,
-                                 internal::ReadStreamToString(db, key, internal::kPatchesRole,
-                                                              observer(internal::kPatchesRole)));
-        if (static_cast<int64_t>(out.scene_blob.size()) != info.scene_bytes ||
-            static_cast<int64_t>(out.patch_blob.size()) != info.patch_bytes) {
-          return DataLossError("scene " + key + ": blob sizes disagree with the scene row");
+        out.info = row.info;
+        for (const internal::StreamInfo& s : streams) {
+          internal::ChunkObserver obs;
+          if (options_.hooks != nullptr) {
+            obs = [this, &key, &s](int64_t seq) {
+              options_.hooks->AfterChunkRead(key, s.role, seq);
+            };
+          }
+          std::string bytes(static_cast<std::size_t>(s.size_bytes), '\0');
+          RELIGHT_RETURN_IF_ERROR(internal::ReadStream(db, s, bytes.data(), obs));
+          out.streams.emplace(s.role, std::move(bytes));
         }
         return out;
       });
   if (!result.ok() && result.status().code() == StatusCode::kDataLoss) {
-    Quarantine(key, /*factor_only=*/false, result.status());
+    (void)Quarantine(key, /*factor_only=*/false, result.status());  // best effort
     return result.status().WithContext("scene " + key + " (dropped; upload it again)");
   }
   return result;
 }
 
-template <typename T>
-StatusOr<StoredFactor> SqliteSceneStore::ReadFactor(Conn& conn, const std::string& key,
-                                                    const std::string& meta_bytes,
-                                                    int num_patches) {
-  sqlite3* db = conn.db();
-  RELIGHT_ASSIGN_OR_RETURN(internal::FactorMeta meta, internal::DecodeFactorMeta(meta_bytes));
-  const uint32_t want_scalar =
-      std::is_same_v<T, float> ? internal::kScalarFloat32 : internal::kScalarFloat64;
-  if (meta.scalar != want_scalar || meta.num_patches != num_patches) {
-    return DataLossError("factor metadata disagrees with the scene row (scalar or patch count)");
-  }
-  // Helpers for the large arrays: idle pooled connections, each with a
-  // snapshot taken now, just after this one's (ReadStream falls back to `db`
-  // for anything a newer snapshot shows differently).
-  uint64_t largest = 0;
-  for (const internal::FactorMetaEntry& e : meta.factors) {
-    largest = std::max({largest, e.rfp_bytes, e.coupling_bytes});
-  }
-  std::vector<std::unique_ptr<ReadLease>> helper_leases;
-  std::vector<sqlite3*> helpers;
-  if (largest >= static_cast<uint64_t>(internal::kParallelReadMinChunks * options_.chunk_bytes)) {
-    while (static_cast<int>(helpers.size()) + 1 < read_threads_) {
-      StatusOr<Conn*> c = AcquireReader(/*wait=*/false);
-      if (!c.ok() || *c == nullptr) break;  // fewer helpers, not an error
-      auto lease = std::make_unique<ReadLease>(this, *c);
-      if (!lease->BeginSnapshot().ok()) break;
-      helpers.push_back(lease->conn().db());
-      helper_leases.push_back(std::move(lease));
-    }
-  }
-  // Reads stream `role` straight into `dest`, after checking it is the
-  // stream the metadata names (size and stream checksum).
-  auto read_into = [&](const std::string& role, void* dest, uint64_t bytes,
-                       uint64_t xxh3) -> Status {
-    RELIGHT_ASSIGN_OR_RETURN(const std::optional<internal::StreamInfo> info,
-                             internal::FindStream(db, key, role));
-    if (!info) return DataLossError("stream " + role + " is missing");
-    if (static_cast<uint64_t>(info->size_bytes) != bytes || info->xxh3 != xxh3) {
-      return DataLossError("stream " + role + " does not match the factor metadata");
-    }
-    internal::ChunkObserver obs;
-    if (options_.hooks != nullptr) {
-      obs = [this, &key, &role](int64_t s) { options_.hooks->AfterChunkRead(key, role, s); };
-    }
-    return internal::ReadStream(db, *info, dest, obs, helpers);
-  };
-  std::vector<engine::ChannelSystem<T>> systems;
-  try {
-    for (std::size_t k = 0; k < meta.factors.size(); ++k) {
-      internal::FactorMetaEntry& e = meta.factors[k];
-      engine::ChannelSystem<T> cs;
-      cs.active = std::move(e.active);
-      cs.passive = std::move(e.passive);
-      cs.sqrt_d.resize(static_cast<std::size_t>(e.n));
-      if (e.n > 0) std::memcpy(cs.sqrt_d.data(), e.sqrt_d_bytes.data(), e.sqrt_d_bytes.size());
-      const std::size_t packed = engine::RfpCholesky<T>::PackedSize(e.n);
-      if (e.rfp_bytes != packed * sizeof(T) ||
-          e.coupling_bytes !=
-              static_cast<uint64_t>(e.n) * static_cast<uint64_t>(e.num_passive) * sizeof(T)) {
-        return DataLossError("factor " + std::to_string(k) +
-                             ": array sizes do not match its order");
-      }
-      engine::HugeBuffer<T> rfp(packed);
-      RELIGHT_RETURN_IF_ERROR(
-          read_into(internal::RfpRole(static_cast<int>(k)), rfp.data(), e.rfp_bytes, e.rfp_xxh3));
-      cs.passive_coupling = engine::HugeBuffer<T>(e.coupling_bytes / sizeof(T));
-      RELIGHT_RETURN_IF_ERROR(read_into(internal::CouplingRole(static_cast<int>(k)),
-                                        cs.passive_coupling.data(), e.coupling_bytes,
-                                        e.coupling_xxh3));
-      StatusOr<engine::RfpCholesky<T>> f =
-          engine::RfpCholesky<T>::FromRfpArray(e.n, /*factored=*/true, std::move(rfp));
-      if (!f.ok()) return DataLossError(f.status().message());
-      cs.factor = std::move(f).value();
-      systems.push_back(std::move(cs));
-    }
-  } catch (const std::bad_alloc&) {
-    return ResourceExhaustedError("out of memory reading the factor of scene " + key);
-  }
-  RELIGHT_ASSIGN_OR_RETURN(std::optional<internal::StreamInfo> resp,
-                           internal::FindStream(db, key, internal::kResponsesRole));
-  std::vector<EmitterResponse> responses;
-  if (resp) {
-    std::string bytes(static_cast<std::size_t>(std::max<int64_t>(resp->size_bytes, 0)), '\0');
-    RELIGHT_RETURN_IF_ERROR(internal::ReadStream(db, *resp, bytes.data(), {}));
-    RELIGHT_ASSIGN_OR_RETURN(responses, DecodeResponses(bytes, num_patches));
-  }
-  RELIGHT_ASSIGN_OR_RETURN(engine::RadiositySystem system,
-                           engine::RadiositySystem::FromParts<T>(
-                               num_patches, std::move(meta.report), std::move(systems)));
-  return StoredFactor{std::move(system), std::move(responses)};
-}
-
-StatusOr<StoredFactor> SqliteSceneStore::GetFactor(std::string_view key_view) {
+Status SqliteSceneStore::GetFactor(std::string_view key_view, FactorSink& sink) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
   const std::string key(key_view);
-  StatusOr<StoredFactor> result = ReadPinned<StoredFactor>(
-      key, [&](Conn& conn, const SceneInfo& info) -> StatusOr<StoredFactor> {
-        if (!info.has_factor) return NotFoundError("scene " + key + " has no stored factor");
-        RELIGHT_ASSIGN_OR_RETURN(
-            const std::string meta,
-            internal::ReadStreamToString(conn.db(), key, internal::kMetaRole, {}));
-        return info.scalar == engine::Scalar::kFloat
-                   ? ReadFactor<float>(conn, key, meta, info.num_patches)
-                   : ReadFactor<double>(conn, key, meta, info.num_patches);
-      });
-  if (result.ok()) return result;
-  const StatusCode code = result.status().code();
-  if (code == StatusCode::kDataLoss) {
-    Quarantine(key, /*factor_only=*/true, result.status());
+  // ReadPinned wants a value; the streams land in the sink's memory.
+  StatusOr<bool> result = ReadPinned<bool>(key, [&](Conn& conn, const Row& row) -> StatusOr<bool> {
+    if (!row.info.has_factor) return NotFoundError("scene " + key + " has no stored factor");
+    sqlite3* db = conn.db();
+    RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
+                             ListHalf(db, row, /*factor_half=*/true));
+    RELIGHT_RETURN_IF_ERROR(sink.Begin(row.info));
+    // Helpers for the large streams: idle pooled connections, each with a
+    // snapshot taken now, just after this one's (ReadStream falls back to
+    // `db` for anything a newer snapshot shows differently).
+    int64_t largest = 0;
+    for (const internal::StreamInfo& s : streams) largest = std::max(largest, s.size_bytes);
+    std::vector<std::unique_ptr<ReadLease>> helper_leases;
+    std::vector<sqlite3*> helpers;
+    if (largest >= internal::kParallelReadMinChunks * options_.chunk_bytes) {
+      while (static_cast<int>(helpers.size()) + 1 < read_threads_) {
+        StatusOr<Conn*> c = AcquireReader(/*wait=*/false);
+        if (!c.ok() || *c == nullptr) break;  // fewer helpers, not an error
+        auto lease = std::make_unique<ReadLease>(this, *c);
+        if (!lease->BeginSnapshot().ok()) break;
+        helpers.push_back(lease->conn().db());
+        helper_leases.push_back(std::move(lease));
+      }
+    }
+    for (const internal::StreamInfo& s : streams) {
+      RELIGHT_ASSIGN_OR_RETURN(void* dest, sink.Allocate(s.role, static_cast<StreamKind>(s.kind),
+                                                         static_cast<uint64_t>(s.size_bytes)));
+      if (dest == nullptr) return InternalError("factor sink gave no memory for " + s.role);
+      internal::ChunkObserver obs;
+      if (options_.hooks != nullptr) {
+        obs = [this, &key, &s](int64_t seq) { options_.hooks->AfterChunkRead(key, s.role, seq); };
+      }
+      RELIGHT_RETURN_IF_ERROR(internal::ReadStream(db, s, dest, obs, helpers));
+    }
+    return true;
+  });
+  if (result.ok()) return OkStatus();
+  if (result.status().code() == StatusCode::kDataLoss) {
+    (void)Quarantine(key, /*factor_only=*/true, result.status());  // best effort
     return result.status().WithContext("factor of scene " + key + " (dropped; refactor it)");
   }
-  if (code == StatusCode::kUnimplemented) {  // another format version: a cache miss
-    Quarantine(key, /*factor_only=*/true, result.status());
-    return NotFoundError("factor of scene " + key + " is in an unsupported format (" +
-                         result.status().message() + "); dropped, refactor it");
-  }
-  return result;
+  return result.status();
 }
 
 StatusOr<SceneInfo> SqliteSceneStore::Stat(std::string_view key) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
   RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
   ReadLease lease(this, conn);
-  RELIGHT_ASSIGN_OR_RETURN(std::optional<SceneInfo> info, ReadInfo(conn->db(), key));
-  if (!info) return NotFoundError("scene " + std::string(key) + " is not stored");
+  RELIGHT_ASSIGN_OR_RETURN(const std::optional<Row> row, ReadRow(conn->db(), key));
+  if (!row) return NotFoundError("scene " + std::string(key) + " is not stored");
+  std::optional<SceneInfo> info = row->info;
   std::lock_guard<std::mutex> l(mu_);
   auto it = pending_touches_.find(key);
   if (it != pending_touches_.end()) info->last_used_unix_ms = it->second.unix_ms;

@@ -1,12 +1,13 @@
 // SqliteSceneStore: the SceneStore in one embedded SQLite database file.
 //
-// Layout and guarantees (docs/storage.md): WAL mode, 64 KiB pages; every blob
-// is split into chunk rows of about 1 MiB, each with an XXH3-64 checksum, and
-// every stream (blob) carries a checksum over its chunks' checksums; a factor
+// Layout and guarantees (docs/storage.md): WAL mode, 64 KiB pages; every
+// stream is split into chunk rows of about 1 MiB, each with an XXH3-64
+// checksum, and every stream carries a checksum over its chunks' checksums;
+// each half of a record carries a manifest checksum over its streams; a half
 // is written in one BEGIN IMMEDIATE transaction, so after a crash it is whole
-// or absent. Reads stream chunk rows straight into the destination buffers
-// (sqlite3_blob_read into the HugeBuffer; no second full copy) and verify both
-// checksums before returning anything.
+// or absent. Reads stream chunk rows straight into the destinations the
+// caller's FactorSink allocates (sqlite3_blob_read into a HugeBuffer; no
+// second full copy) and verify every checksum before returning OK.
 //
 // Thread safety: thread-safe (see SceneStore). One write connection guarded by
 // a mutex, and a pool of read connections (one per concurrent reader, up to
@@ -104,13 +105,21 @@ class SqliteSceneStore final : public SceneStore {
   int read_threads() const { return read_threads_; }
 
   // The schema version this binary writes (PRAGMA user_version).
-  static constexpr int kSchemaVersion = 3;
+  static constexpr int kSchemaVersion = 4;
 
-  Status PutScene(const SceneRecord& record) override;
-  Status PutFactor(std::string_view key, const engine::RadiositySystem& system,
-                   std::span<const EmitterResponse> responses) override;
+  // The FactorSummary::format_version the schema 4 migration gives factor
+  // halves written before it (schemas 2 and 3), whose streams were laid out
+  // by the storage of those days; the codec knows that layout by this value.
+  static constexpr uint32_t kLegacyFactorFormat = 2;
+
+  Status PutScene(std::string_view key, std::string_view name,
+                  std::span<const StreamRef> streams) override;
+  Status PutFactor(std::string_view key, const FactorSummary& summary,
+                   std::span<const StreamRef> streams) override;
   StatusOr<StoredScene> GetScene(std::string_view key) override;
-  StatusOr<StoredFactor> GetFactor(std::string_view key) override;
+  Status GetFactor(std::string_view key, FactorSink& sink) override;
+  Status DropFactor(std::string_view key, const Status& reason) override;
+  Status DropRecord(std::string_view key, const Status& reason) override;
   StatusOr<SceneInfo> Stat(std::string_view key) override;
   StatusOr<std::vector<SceneInfo>> List() override;
   Status Delete(std::string_view key) override;
@@ -153,15 +162,15 @@ class SqliteSceneStore final : public SceneStore {
   Status ApplyTouchesLocked();
   Status EvictForLocked(const std::string& keep, int64_t incoming_bytes);
   Status DeleteLocked(const std::string& key, bool factor_only);
-  // Drops a damaged record or factor after a failed read (takes write_mu_).
-  void Quarantine(const std::string& key, bool factor_only, const Status& why);
-
-  template <typename T>
-  StatusOr<StoredFactor> ReadFactor(Conn& conn, const std::string& key, const std::string& meta,
-                                    int num_patches);
+  // Drops a damaged record or factor after a failed read, logging why
+  // (takes write_mu_). NOT_FOUND if the record is absent.
+  Status Quarantine(const std::string& key, bool factor_only, const Status& why);
+  // Writes the streams of one half and returns its manifest checksum.
+  // REQUIRES: write_mu_ held, inside a transaction.
+  StatusOr<uint64_t> WriteHalfLocked(const std::string& key, std::span<const StreamRef> streams);
   // The shared frame of GetScene and GetFactor: pins `key` (eviction skips
   // it), opens a read transaction on a pooled connection, checks the scene
-  // row exists (NOT_FOUND otherwise), runs read(conn, info), unpins, and
+  // row exists (NOT_FOUND otherwise), runs read(conn, row), unpins, and
   // records the use when the read succeeded.
   template <typename R, typename Fn>
   StatusOr<R> ReadPinned(const std::string& key, Fn&& read);

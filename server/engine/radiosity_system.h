@@ -66,7 +66,14 @@ struct AssemblyReport {
   std::string ToString() const;
 };
 
-// One distinct channel's system. Public so storage can persist and restore it.
+// The parts API: a RadiositySystem is, besides its patch count, scalar type
+// and AssemblyReport, one ChannelSystem per distinct channel. A codec (the
+// record codec, server/record/) persists a system by reading its parts
+// (float_systems() / double_systems()) and rebuilds it with FromParts, which
+// checks them; the engine promises nothing about their bytes beyond the
+// field comments below (the RFP layout is rfp_cholesky.h's).
+//
+// One distinct channel's system.
 template <typename T>
 struct ChannelSystem {
   using Scalar = T;
@@ -93,7 +100,8 @@ class RadiositySystem {
                                          const SolverOptions& options = {},
                                          const JobHooks& hooks = {});
 
-  // Reassembles a system from its parts, as storage reads them back. Checks
+  // Reassembles a system from its parts (see ChannelSystem), as a codec reads
+  // them back. Checks
   // that the parts are mutually consistent (factor count and channel map,
   // active/passive lists partitioning [0, num_patches), vector and matrix
   // sizes, factors factored); DATA_LOSS naming the first inconsistency if
@@ -122,8 +130,8 @@ class RadiositySystem {
 
   // Resident bytes of factor k's Cholesky factor (the RFP array).
   std::size_t factor_bytes(int k) const;
-  // The channel systems, for storage: exactly one alternative is non-empty,
-  // matching scalar().
+  // The parts (see ChannelSystem): the one matching scalar() is non-null and
+  // holds report().num_factors systems; the other is nullptr.
   const std::vector<ChannelSystem<float>>* float_systems() const;
   const std::vector<ChannelSystem<double>>* double_systems() const;
 

@@ -10,6 +10,6 @@ add_library(relight_service
 )
 target_include_directories(relight_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_service
-  PUBLIC relight_engine relight_storage relight_proto gRPC::grpc++ gRPC::grpc++_reflection
+  PUBLIC relight_engine relight_record relight_storage relight_proto gRPC::grpc++ gRPC::grpc++_reflection
          Boost::headers Threads::Threads
   PRIVATE relight_warnings)

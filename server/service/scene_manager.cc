@@ -1,8 +1,10 @@
 #include "server/service/scene_manager.h"
 
-#include <utility>
+// clang-format off
+#include <utility>  // before Boost.Asio (see scene_manager.h)
 
 #include <boost/asio/post.hpp>
+// clang-format on
 
 #include <algorithm>
 #include <cstdio>
@@ -68,15 +70,7 @@ Status SceneManager::Restore() {
   for (const storage::SceneInfo& info : infos) {
     if (info.has_factor) {
       std::lock_guard<std::mutex> lock(mu_);
-      Entry& e = entries_[info.key];
-      e.id = info.key;
-      e.name = info.name;
-      e.state = v1::READY;
-      e.progress = 1;
-      e.num_patches = static_cast<uint32_t>(info.num_patches);
-      e.created_unix_ms = info.created_unix_ms;
-      e.factor_bytes = static_cast<uint64_t>(info.factor_bytes);
-      e.factor_stored = true;
+      FillReadyFromStoreLocked(entries_[info.key], info);
       ++ready;
     } else {
       Status s = RequeueFromStore(info.key);
@@ -88,7 +82,8 @@ Status SceneManager::Restore() {
       }
     }
   }
-  RELIGHT_LOG("restored %d ready scene(s) from the cache, re-queued %d unfinished", ready, requeued);
+  RELIGHT_LOG("restored %d ready scene(s) from the cache, re-queued %d unfinished", ready,
+              requeued);
   return OkStatus();
 }
 
@@ -111,38 +106,30 @@ StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
   if (info.ok() && info->has_factor) {
     std::lock_guard<std::mutex> lock(mu_);
     Entry& e = entries_[id];
-    e.id = id;
-    e.name = scene.name;
-    e.state = v1::READY;
-    e.progress = 1;
-    e.num_patches = static_cast<uint32_t>(info->num_patches);
+    FillReadyFromStoreLocked(e, *info);
+    e.name = scene.name;  // this upload's name, which the store learns on the next PutScene
     e.num_surfaces = static_cast<uint32_t>(scene.scene.surfaces.size());
-    e.created_unix_ms = info->created_unix_ms;
-    e.factor_bytes = static_cast<uint64_t>(info->factor_bytes);
-    e.factor_stored = true;
     ++stats_.cache_hits;
-    RELIGHT_LOG("scene %s (%s): upload is a cache hit (stored factor)", id.c_str(), scene.name.c_str());
+    RELIGHT_LOG("scene %s (%s): upload is a cache hit (stored factor)", id.c_str(),
+                scene.name.c_str());
     return SubmitResult{id, v1::READY, true, e.num_patches};
   }
   if (!info.ok() && info.status().code() != StatusCode::kNotFound) return info.status();
 
-  RELIGHT_ASSIGN_OR_RETURN(engine::Mesh mesh,
-                           engine::MeshScene(scene.scene, scene.mesh_options, options_.limits.scene));
+  RELIGHT_ASSIGN_OR_RETURN(
+      engine::Mesh mesh, engine::MeshScene(scene.scene, scene.mesh_options, options_.limits.scene));
   if (!info.ok()) {  // acknowledged uploads are durable before the reply
-    storage::SceneRecord record;
-    record.key = id;
-    record.name = scene.name;
-    record.scene_blob = scene.stored.SerializeAsString();
-    record.patch_blob = MeshToStored(mesh).SerializeAsString();
-    if (Status s = store_->PutScene(record); !s.ok()) {  // e.g. disk full: refused, not registered
-      RELIGHT_LOG("scene %s (%s): upload refused, cannot store it: %s", id.c_str(), scene.name.c_str(),
-                  s.ToString().c_str());
+    if (Status s = record::PutScene(*store_, id, scene, mesh);
+        !s.ok()) {  // e.g. disk full: refused, not registered
+      RELIGHT_LOG("scene %s (%s): upload refused, cannot store it: %s", id.c_str(),
+                  scene.name.c_str(), s.ToString().c_str());
       return s.WithContext("cannot store the uploaded scene");
     }
   }
   std::lock_guard<std::mutex> lock(mu_);
   if (auto it = entries_.find(id); it != entries_.end()) {  // a concurrent upload won
-    return SubmitResult{id, it->second.state, it->second.state == v1::READY, it->second.num_patches};
+    return SubmitResult{id, it->second.state, it->second.state == v1::READY,
+                        it->second.num_patches};
   }
   Entry& e = entries_[id];
   e.id = id;
@@ -185,37 +172,39 @@ void SceneManager::RunJob(Job job) {
     --stats_.queued_jobs;
     ++stats_.running_jobs;
   }
-  std::shared_ptr<ServedScene> served;
+  std::shared_ptr<const ServedScene> served;
   bool counted = false;
   Status status = job.cancel->cancelled() ? CancelledError("cancelled before it started")
                                           : RunPipeline(job, &served);
   if (status.ok()) {
-    std::vector<storage::EmitterResponse> responses;
+    std::vector<record::EmitterResponse> responses;
     for (std::size_t g = 0; g < served->group_names.size(); ++g) {
       responses.push_back({served->group_names[g], served->group_responses[g]});
     }
-    Status stored = store_->PutFactor(job.id, *served->system, responses);
+    Status stored = record::PutFactor(*store_, job.id, *served->system, responses);
     if (!stored.ok()) {
       // Still servable from memory; a restart will recompute it.
       RELIGHT_LOG("scene %s: factor not cached: %s", job.id.c_str(), stored.ToString().c_str());
     }
-    std::size_t bytes = 0;
-    for (int k = 0; k < served->system->report().num_factors; ++k) bytes += served->system->factor_bytes(k);
+    const uint64_t bytes = record::ResidentFactorBytes(*served->system);
     // Counters change in the same critical section as the state, so whoever
     // sees READY also sees the factorization counted.
-    counted = Update(job.id, [&](Entry& e) {
-      e.state = v1::READY;
-      e.progress = 1;
-      e.served = served;
-      e.factor_stored = stored.ok();
-      e.factor_bytes = bytes;
-      e.groups = served->group_names;
-      e.last_used = ++lru_tick_;
-      e.timings.set_total_s(Seconds(Clock::now() - e.enqueued));
-      --stats_.running_jobs;
-      ++stats_.factorizations;
-      EvictLocked(job.id);
-    }, true);
+    counted = Update(
+        job.id,
+        [&](Entry& e) {
+          e.state = v1::READY;
+          e.progress = 1;
+          e.served = served;
+          e.factor_stored = stored.ok();
+          e.factor_bytes = bytes;
+          e.groups = served->group_names;
+          e.last_used = ++lru_tick_;
+          e.timings.set_total_s(Seconds(Clock::now() - e.enqueued));
+          --stats_.running_jobs;
+          ++stats_.factorizations;
+          EvictLocked(job.id);
+        },
+        true);
     const engine::AssemblyReport& r = served->system->report();
     const StatusOr<v1::SceneStatus> now = Get(job.id);
     const v1::StageTimings t = now.ok() ? now->timings() : v1::StageTimings();
@@ -223,13 +212,16 @@ void SceneManager::RunJob(Job job) {
                 job.id.c_str(), served->num_patches(), t.form_factors_s(), t.factoring_s(),
                 r.ToString().c_str());
   } else {
-    counted = Update(job.id, [&](Entry& e) {
-      e.state = v1::FAILED;
-      e.failure = status.ToString();
-      e.cancel.reset();
-      --stats_.running_jobs;
-      if (status.code() != StatusCode::kCancelled) ++stats_.factorizations_failed;
-    }, true);
+    counted = Update(
+        job.id,
+        [&](Entry& e) {
+          e.state = v1::FAILED;
+          e.failure = status.ToString();
+          e.cancel.reset();
+          --stats_.running_jobs;
+          if (status.code() != StatusCode::kCancelled) ++stats_.factorizations_failed;
+        },
+        true);
     RELIGHT_LOG("scene %s: FAILED: %s", job.id.c_str(), status.ToString().c_str());
   }
   if (!counted) {  // the scene was deleted meanwhile
@@ -238,26 +230,30 @@ void SceneManager::RunJob(Job job) {
   }
 }
 
-Status SceneManager::RunPipeline(Job& job, std::shared_ptr<ServedScene>* out) {
+Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* out) {
   const std::string& id = job.id;
   auto stage = [&](v1::SceneState state) {
-    Update(id, [&](Entry& e) {
-      const Clock::time_point now = Clock::now();
-      if (e.state == v1::QUEUED) {
-        e.timings.set_queued_s(Seconds(now - e.enqueued));
-        e.job_started = now;
-      } else if (e.state == v1::FORM_FACTORS) {
-        e.timings.set_form_factors_s(Seconds(now - e.stage_started));
-      }
-      e.state = state;
-      e.stage_started = now;
-    }, true);
+    Update(
+        id,
+        [&](Entry& e) {
+          const Clock::time_point now = Clock::now();
+          if (e.state == v1::QUEUED) {
+            e.timings.set_queued_s(Seconds(now - e.enqueued));
+            e.job_started = now;
+          } else if (e.state == v1::FORM_FACTORS) {
+            e.timings.set_form_factors_s(Seconds(now - e.stage_started));
+          }
+          e.state = state;
+          e.stage_started = now;
+        },
+        true);
   };
   auto progress_hooks = [&](double begin, double share) {
     engine::JobHooks hooks;
     hooks.cancel = job.cancel.get();
     hooks.progress = [this, &id, begin, share](double f) {
-      Update(id, [&](Entry& e) { e.progress = std::max(e.progress, begin + share * f); }, false);
+      Update(
+          id, [&](Entry& e) { e.progress = std::max(e.progress, begin + share * f); }, false);
     };
     return hooks;
   };
@@ -275,7 +271,8 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<ServedScene>* out) {
   for (int i = 0; i < n; ++i) {
     const engine::Patch& p = job.mesh.patches[static_cast<std::size_t>(i)];
     area[static_cast<std::size_t>(i)] = p.area_m2;
-    rho[static_cast<std::size_t>(i)] = job.scene.scene.surfaces[static_cast<std::size_t>(p.surface)].reflectance;
+    rho[static_cast<std::size_t>(i)] =
+        job.scene.scene.surfaces[static_cast<std::size_t>(p.surface)].reflectance;
   }
   const auto t0 = Clock::now();
   RELIGHT_ASSIGN_OR_RETURN(
@@ -284,25 +281,13 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<ServedScene>* out) {
                                      progress_hooks(kFormFactorShare, 1 - kFormFactorShare)));
   coupling = engine::SymmetricCoupling();  // release G before the responses
 
-  auto served = std::make_shared<ServedScene>();
-  served->id = id;
-  served->name = job.scene.name;
-  served->system = std::make_shared<const engine::RadiositySystem>(std::move(system));
-  served->mesh = std::move(job.mesh);
-  served->surfaces = job.scene.scene.surfaces;
-  DeriveEmitters(served.get());
-  const int groups = static_cast<int>(served->group_names.size());
-  if (groups > 0) {  // one multi-RHS solve for every group's response
-    const std::vector<float> e = GroupEmissions(*served);
-    std::vector<float> b(e.size());
-    RELIGHT_RETURN_IF_ERROR(served->system->SolveBatch(groups, e, b));
-    const std::size_t stride = 3 * static_cast<std::size_t>(n);
-    for (int g = 0; g < groups; ++g) {
-      served->group_responses.emplace_back(b.begin() + static_cast<std::ptrdiff_t>(g * stride),
-                                           b.begin() + static_cast<std::ptrdiff_t>((g + 1) * stride));
-    }
-  }
-  Update(id, [&](Entry& e) { e.timings.set_factoring_s(Seconds(Clock::now() - t0)); }, false);
+  RELIGHT_ASSIGN_OR_RETURN(
+      std::shared_ptr<const ServedScene> served,
+      BuildServedScene(id, job.scene.name, job.scene.scene.surfaces, std::move(job.mesh),
+                       std::make_shared<const engine::RadiositySystem>(std::move(system)),
+                       /*stored_responses=*/std::nullopt));
+  Update(
+      id, [&](Entry& e) { e.timings.set_factoring_s(Seconds(Clock::now() - t0)); }, false);
   *out = std::move(served);
   return OkStatus();
 }
@@ -374,25 +359,17 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::Acquire(const std::st
 }
 
 StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const std::string& id) {
-  StatusOr<storage::StoredScene> stored = store_->GetScene(id);
+  StatusOr<record::StoredSceneRecord> stored = record::GetScene(*store_, id, options_.limits);
   if (!stored.ok()) {
     const StatusCode code = stored.status().code();
     if (code != StatusCode::kNotFound && code != StatusCode::kDataLoss) return stored.status();
-    // Gone or corrupt (the store dropped it): only a new upload can help.
+    // Gone or unusable (the store dropped it): only a new upload can help.
     std::lock_guard<std::mutex> lock(mu_);
     entries_.erase(id);
     return NotFoundError("scene " + id + " is no longer usable (" + stored.status().ToString() +
                          "); upload it again");
   }
-  internal::StoredScene scene_pb;
-  internal::StoredMesh mesh_pb;
-  if (!scene_pb.ParseFromString(stored->scene_blob) || !mesh_pb.ParseFromString(stored->patch_blob)) {
-    (void)store_->Delete(id);
-    std::lock_guard<std::mutex> lock(mu_);
-    entries_.erase(id);
-    return NotFoundError("stored scene " + id + " does not parse; upload it again");
-  }
-  StatusOr<storage::StoredFactor> factor = store_->GetFactor(id);
+  StatusOr<record::StoredFactor> factor = record::GetFactor(*store_, id);
   if (!factor.ok()) {
     if (factor.status().code() == StatusCode::kResourceExhausted) return factor.status();
     RELIGHT_LOG("scene %s: stored factor unusable (%s): recomputing", id.c_str(),
@@ -402,33 +379,12 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
                                    factor.status().ToString() + ") and is being recomputed" +
                                    (requeued.ok() ? "" : " failed: " + requeued.ToString()));
   }
-  auto served = std::make_shared<ServedScene>();
-  served->id = id;
-  served->name = scene_pb.name();
-  for (const v1::Surface& s : scene_pb.surfaces()) {
-    served->surfaces.push_back({s.name(), {s.reflectance().r(), s.reflectance().g(), s.reflectance().b()},
-                                {s.emission().r(), s.emission().g(), s.emission().b()}, s.emitter_group()});
-  }
-  RELIGHT_ASSIGN_OR_RETURN(served->mesh, MeshFromStored(mesh_pb, static_cast<int>(served->surfaces.size())));
-  if (served->mesh.num_patches() != factor->system.num_patches()) {
-    return DataLossError("scene " + id + ": mesh has " + std::to_string(served->mesh.num_patches()) +
-                         " patches, factor " + std::to_string(factor->system.num_patches()));
-  }
-  served->system = std::make_shared<const engine::RadiositySystem>(std::move(factor->system));
-  DeriveEmitters(served.get());
-  served->group_responses.resize(served->group_names.size());
-  for (storage::EmitterResponse& r : factor->responses) {
-    auto it = std::lower_bound(served->group_names.begin(), served->group_names.end(), r.name);
-    if (it != served->group_names.end() && *it == r.name) {
-      served->group_responses[static_cast<std::size_t>(it - served->group_names.begin())] = std::move(r.radiosity);
-    }
-  }
-  for (std::size_t g = 0; g < served->group_names.size(); ++g) {
-    if (served->group_responses[g].size() != served->own_emission.size()) {
-      return DataLossError("scene " + id + ": stored response of group " + served->group_names[g] +
-                           " is missing or of the wrong size");
-    }
-  }
+  RELIGHT_ASSIGN_OR_RETURN(
+      std::shared_ptr<const ServedScene> served,
+      BuildServedScene(id, stored->scene.name, std::move(stored->scene.scene.surfaces),
+                       std::move(stored->mesh),
+                       std::make_shared<const engine::RadiositySystem>(std::move(factor->system)),
+                       std::move(factor->responses)));
   std::lock_guard<std::mutex> lock(mu_);
   auto it = entries_.find(id);
   if (it == entries_.end()) return NotFoundError("scene " + id + " was deleted");
@@ -442,25 +398,29 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
 }
 
 Status SceneManager::RequeueFromStore(const std::string& id) {
-  RELIGHT_ASSIGN_OR_RETURN(storage::StoredScene stored, store_->GetScene(id));
-  internal::StoredScene scene_pb;
-  internal::StoredMesh mesh_pb;
-  if (!scene_pb.ParseFromString(stored.scene_blob) || !mesh_pb.ParseFromString(stored.patch_blob)) {
-    return DataLossError("stored scene " + id + " does not parse");
-  }
-  RELIGHT_ASSIGN_OR_RETURN(UploadedScene scene, SceneFromStored(scene_pb, options_.limits));
-  RELIGHT_ASSIGN_OR_RETURN(engine::Mesh mesh,
-                           MeshFromStored(mesh_pb, static_cast<int>(scene.scene.surfaces.size())));
+  RELIGHT_ASSIGN_OR_RETURN(record::StoredSceneRecord stored,
+                           record::GetScene(*store_, id, options_.limits));
   std::lock_guard<std::mutex> lock(mu_);
   Entry& e = entries_[id];
   e.id = id;
-  e.name = scene.name;
+  e.name = stored.scene.name;
   e.served.reset();
   e.factor_stored = false;
-  e.num_patches = static_cast<uint32_t>(mesh.num_patches());
-  e.num_surfaces = static_cast<uint32_t>(scene.scene.surfaces.size());
+  e.num_patches = static_cast<uint32_t>(stored.mesh.num_patches());
+  e.num_surfaces = static_cast<uint32_t>(stored.scene.scene.surfaces.size());
   if (e.created_unix_ms == 0) e.created_unix_ms = stored.info.created_unix_ms;
-  return EnqueueLocked(e, Job{id, std::move(scene), std::move(mesh), nullptr});
+  return EnqueueLocked(e, Job{id, std::move(stored.scene), std::move(stored.mesh), nullptr});
+}
+
+void SceneManager::FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& info) {
+  e.id = info.key;
+  e.name = info.name;
+  e.state = v1::READY;
+  e.progress = 1;
+  e.num_patches = static_cast<uint32_t>(info.num_patches);
+  e.created_unix_ms = info.created_unix_ms;
+  e.factor_bytes = static_cast<uint64_t>(info.factor_bytes);
+  e.factor_stored = true;
 }
 
 void SceneManager::EvictLocked(const std::string& keep) {

@@ -18,15 +18,21 @@
 // On Create, every stored scene is registered: READY (loaded on first use) if
 // its factor is stored, else re-queued from its stored source.
 //
+// The manager schedules (jobs, states, watchers, memory eviction); records
+// are written and read through the record codec (server/record/), and a
+// served scene is made from a record's parts by BuildServedScene only.
+//
 // Thread safety: every method may be called from any thread. Submit, Acquire
 // of a non-resident scene, and Delete do store I/O: call them from the
 // service's own executors, not from gRPC reactions. Watchers are called
 // without the manager's lock held, from the thread that made the change.
 #pragma once
 
+// clang-format off
 #include <utility>  // before Boost.Asio: Boost 1.74 + g++ 12 in C++20 need it
 
 #include <boost/asio/thread_pool.hpp>
+// clang-format on
 
 #include <atomic>
 #include <chrono>
@@ -42,6 +48,7 @@
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
 #include "server/engine/factor_hooks.h"
+#include "server/record/record_codec.h"
 #include "server/service/served_scene.h"
 #include "server/service/upload_assembler.h"
 #include "storage/scene_store.h"
@@ -50,8 +57,8 @@ namespace relight::service {
 
 struct SceneManagerOptions {
   UploadLimits limits;
-  int factor_workers = 1;           // concurrent factorizations (each uses all BLAS threads)
-  int max_queued_jobs = 16;         // QUEUED + running; more is RESOURCE_EXHAUSTED
+  int factor_workers = 1;    // concurrent factorizations (each uses all BLAS threads)
+  int max_queued_jobs = 16;  // QUEUED + running; more is RESOURCE_EXHAUSTED
   uint64_t memory_budget_bytes = uint64_t{8} << 30;  // resident factors and responses
 };
 
@@ -141,10 +148,13 @@ class SceneManager {
   // REQUIRES: mu_ held. Queues the job; RESOURCE_EXHAUSTED when full.
   Status EnqueueLocked(Entry& e, Job job);
   void RunJob(Job job);
-  Status RunPipeline(Job& job, std::shared_ptr<ServedScene>* served);
+  Status RunPipeline(Job& job, std::shared_ptr<const ServedScene>* served);
   StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id);
   // Re-queues a READY-on-disk scene whose stored factor is unusable.
   Status RequeueFromStore(const std::string& id);
+  // REQUIRES: mu_ held. Makes `e` the READY, not resident entry of the
+  // stored record `info` (which has a factor): loaded on first use.
+  static void FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& info);
   // Runs `change` on the entry under the lock and notifies watchers outside
   // it. Returns false (and runs nothing) if the scene was deleted.
   bool Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify);
@@ -157,12 +167,12 @@ class SceneManager {
   boost::asio::thread_pool pool_;
 
   mutable std::mutex mu_;
-  std::map<std::string, Entry> entries_;  // guarded by mu_
-  Stats stats_;                           // guarded by mu_ (resident fields derived)
-  uint64_t next_token_ = 1;               // guarded by mu_
+  std::map<std::string, Entry> entries_;         // guarded by mu_
+  Stats stats_;                                  // guarded by mu_ (resident fields derived)
+  uint64_t next_token_ = 1;                      // guarded by mu_
   std::map<uint64_t, std::string> token_scene_;  // guarded by mu_
-  uint64_t lru_tick_ = 0;                 // guarded by mu_
-  bool shut_down_ = false;                // guarded by mu_
+  uint64_t lru_tick_ = 0;                        // guarded by mu_
+  bool shut_down_ = false;                       // guarded by mu_
 };
 
 }  // namespace relight::service

@@ -9,7 +9,6 @@
 namespace relight::service {
 namespace {
 
-constexpr uint32_t kStoredMeshVersion = 1;
 constexpr const char* kChannel[3] = {"r", "g", "b"};
 
 bool ValidScale(float v) { return v >= 0.0f && std::isfinite(v); }
@@ -28,10 +27,7 @@ Status CheckRgb(const v1::Rgb& c, const std::string& what) {
 }  // namespace
 
 std::size_t ServedScene::resident_bytes() const {
-  std::size_t bytes = 0;
-  if (system) {
-    for (int k = 0; k < system->report().num_factors; ++k) bytes += system->factor_bytes(k);
-  }
+  std::size_t bytes = system ? static_cast<std::size_t>(record::ResidentFactorBytes(*system)) : 0;
   for (const auto& r : group_responses) bytes += r.size() * sizeof(float);
   bytes += mesh.patches.size() * sizeof(engine::Patch) + own_emission.size() * sizeof(float);
   return bytes;
@@ -59,6 +55,52 @@ void DeriveEmitters(ServedScene* s) {
     const engine::Rgb& e = s->surfaces[static_cast<std::size_t>(s->mesh.patches[static_cast<std::size_t>(p)].surface)].emission_w_m2;
     std::copy(e.begin(), e.end(), s->own_emission.begin() + 3 * p);
   }
+}
+
+StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
+    std::string id, std::string name, std::vector<engine::Surface> surfaces, engine::Mesh mesh,
+    std::shared_ptr<const engine::RadiositySystem> system,
+    std::optional<std::vector<record::EmitterResponse>> stored_responses) {
+  if (mesh.num_patches() != system->num_patches()) {
+    return DataLossError("scene " + id + ": mesh has " + std::to_string(mesh.num_patches()) +
+                         " patches, factor " + std::to_string(system->num_patches()));
+  }
+  auto served = std::make_shared<ServedScene>();
+  served->id = std::move(id);
+  served->name = std::move(name);
+  served->system = std::move(system);
+  served->mesh = std::move(mesh);
+  served->surfaces = std::move(surfaces);
+  DeriveEmitters(served.get());
+  const int groups = static_cast<int>(served->group_names.size());
+  if (!stored_responses) {
+    if (groups > 0) {  // one multi-RHS solve for every group's response
+      const std::vector<float> e = GroupEmissions(*served);
+      std::vector<float> b(e.size());
+      RELIGHT_RETURN_IF_ERROR(served->system->SolveBatch(groups, e, b));
+      const std::size_t stride = served->own_emission.size();
+      for (int g = 0; g < groups; ++g) {
+        const auto first = b.begin() + static_cast<std::ptrdiff_t>(g * stride);
+        served->group_responses.emplace_back(first, first + static_cast<std::ptrdiff_t>(stride));
+      }
+    }
+    return std::shared_ptr<const ServedScene>(std::move(served));
+  }
+  served->group_responses.resize(served->group_names.size());
+  for (record::EmitterResponse& r : *stored_responses) {
+    auto it = std::lower_bound(served->group_names.begin(), served->group_names.end(), r.name);
+    if (it != served->group_names.end() && *it == r.name) {
+      served->group_responses[static_cast<std::size_t>(it - served->group_names.begin())] =
+          std::move(r.radiosity);
+    }
+  }
+  for (std::size_t g = 0; g < served->group_names.size(); ++g) {
+    if (served->group_responses[g].size() != served->own_emission.size()) {
+      return DataLossError("scene " + served->id + ": stored response of group " +
+                           served->group_names[g] + " is missing or of the wrong size");
+    }
+  }
+  return std::shared_ptr<const ServedScene>(std::move(served));
 }
 
 std::vector<float> GroupEmissions(const ServedScene& s) {
@@ -237,70 +279,6 @@ Status FillResponse(const ServedScene& s, const v1::RelightRequest& req,
     resp->mutable_vertex_radiosity()->Add(v.begin(), v.end());
   }
   return OkStatus();
-}
-
-internal::StoredMesh MeshToStored(const engine::Mesh& mesh) {
-  internal::StoredMesh m;
-  m.set_format_version(kStoredMeshVersion);
-  for (const engine::Patch& p : mesh.patches) {
-    m.add_surface(p.surface);
-    m.add_face(p.face);
-    m.add_area_m2(p.area_m2);
-    for (double v : {p.centroid_m.x, p.centroid_m.y, p.centroid_m.z}) m.add_centroid_m(v);
-    for (double v : {p.normal.x, p.normal.y, p.normal.z}) m.add_normal(v);
-    for (const engine::Vec3& c : p.corners_m) {
-      for (double v : {c.x, c.y, c.z}) m.add_corners_m(v);
-    }
-    m.add_num_corners(p.num_corners);
-    for (int32_t v : p.vertex) m.add_vertex(v);
-  }
-  for (const engine::Vec3& v : mesh.vertices_m) {
-    for (double x : {v.x, v.y, v.z}) m.add_vertices_m(x);
-  }
-  for (int32_t s : mesh.vertex_surface) m.add_vertex_surface(s);
-  return m;
-}
-
-StatusOr<engine::Mesh> MeshFromStored(const internal::StoredMesh& m, int num_surfaces) {
-  if (m.format_version() != kStoredMeshVersion) {
-    return DataLossError("stored mesh format version " + std::to_string(m.format_version()));
-  }
-  const int n = m.surface_size();
-  const int nv = m.vertex_surface_size();
-  if (m.face_size() != n || m.area_m2_size() != n || m.centroid_m_size() != 3 * n ||
-      m.normal_size() != 3 * n || m.corners_m_size() != 12 * n || m.num_corners_size() != n ||
-      m.vertex_size() != 4 * n || m.vertices_m_size() != 3 * nv) {
-    return DataLossError("stored mesh arrays disagree on the patch count " + std::to_string(n));
-  }
-  engine::Mesh mesh;
-  mesh.patches.resize(static_cast<std::size_t>(n));
-  for (int i = 0; i < n; ++i) {
-    engine::Patch& p = mesh.patches[static_cast<std::size_t>(i)];
-    p.surface = m.surface(i);
-    p.face = m.face(i);
-    p.area_m2 = m.area_m2(i);
-    p.centroid_m = {m.centroid_m(3 * i), m.centroid_m(3 * i + 1), m.centroid_m(3 * i + 2)};
-    p.normal = {m.normal(3 * i), m.normal(3 * i + 1), m.normal(3 * i + 2)};
-    for (int c = 0; c < 4; ++c) {
-      p.corners_m[static_cast<std::size_t>(c)] = {m.corners_m(12 * i + 3 * c), m.corners_m(12 * i + 3 * c + 1),
-                                                  m.corners_m(12 * i + 3 * c + 2)};
-      p.vertex[static_cast<std::size_t>(c)] = m.vertex(4 * i + c);
-      if (p.vertex[static_cast<std::size_t>(c)] < 0 || p.vertex[static_cast<std::size_t>(c)] >= nv) {
-        return DataLossError("stored mesh patch " + std::to_string(i) + " has vertex index out of range");
-      }
-    }
-    p.num_corners = m.num_corners(i);
-    if (p.surface < 0 || p.surface >= num_surfaces) {
-      return DataLossError("stored mesh patch " + std::to_string(i) + " has surface " +
-                           std::to_string(p.surface) + " of " + std::to_string(num_surfaces));
-    }
-  }
-  mesh.vertices_m.resize(static_cast<std::size_t>(nv));
-  for (int v = 0; v < nv; ++v) {
-    mesh.vertices_m[static_cast<std::size_t>(v)] = {m.vertices_m(3 * v), m.vertices_m(3 * v + 1), m.vertices_m(3 * v + 2)};
-  }
-  mesh.vertex_surface.assign(m.vertex_surface().begin(), m.vertex_surface().end());
-  return mesh;
 }
 
 v1::PatchChunk MakePatchChunk(const ServedScene& s, int first, int count) {

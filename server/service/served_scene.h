@@ -14,16 +14,17 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
-#include "relight/internal/stored.pb.h"
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
 #include "server/engine/mesher.h"
 #include "server/engine/radiosity_system.h"
 #include "server/engine/scene.h"
+#include "server/record/record_codec.h"
 
 namespace relight::service {
 
@@ -39,13 +40,27 @@ struct ServedScene {
   std::vector<float> own_emission;            // n x 3: each patch's surface emission
 
   int num_patches() const { return mesh.num_patches(); }
-  // Resident bytes (factors + responses + mesh), for the memory budget.
+  // Resident bytes (factors as record::ResidentFactorBytes counts them,
+  // responses, mesh), for the memory budget.
   std::size_t resident_bytes() const;
 };
 
 // Fills the derived fields (groups, surface_group, own_emission) from
 // surfaces and mesh. REQUIRES: mesh patches' surface ids index `surfaces`.
 void DeriveEmitters(ServedScene* scene);
+
+// The one way a ServedScene is made from a record's parts, after the
+// pipeline factored it or after it was read back from the store: derives the
+// emitter groups (DeriveEmitters), then takes each group's response from
+// `stored_responses` by name, or, without them (nullopt), computes them all
+// in one multi-right-hand-side solve. Errors: DATA_LOSS if mesh and system
+// disagree on the patch count or a group's stored response is missing or of
+// the wrong size; the solve's errors.
+// REQUIRES: mesh patches' surface ids index `surfaces`; system non-null.
+StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
+    std::string id, std::string name, std::vector<engine::Surface> surfaces, engine::Mesh mesh,
+    std::shared_ptr<const engine::RadiositySystem> system,
+    std::optional<std::vector<record::EmitterResponse>> stored_responses);
 
 // The group's own emission (n x 3) for every group, stacked group-major:
 // the right-hand sides of the group-response solve.
@@ -72,10 +87,6 @@ std::vector<float> CombineGroupResponses(const ServedScene& scene, const Emissio
 // values.
 Status FillResponse(const ServedScene& scene, const v1::RelightRequest& request,
                     std::span<const float> radiosity, v1::RelightResponse* response);
-
-// The mesh in its stored form and back (DATA_LOSS if inconsistent).
-internal::StoredMesh MeshToStored(const engine::Mesh& mesh);
-StatusOr<engine::Mesh> MeshFromStored(const internal::StoredMesh& stored, int num_surfaces);
 
 // Patches [first, first + count) as a PatchChunk; the first chunk (first ==
 // 0) also carries the vertex map and surface names.

@@ -20,37 +20,16 @@
 #include "relight/internal/stored.pb.h"
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
-#include "server/engine/form_factors.h"
-#include "server/engine/mesher.h"
-#include "server/engine/radiosity_system.h"
-#include "server/engine/scene.h"
+#include "server/record/conversions.h"
 
 namespace relight::service {
 
-struct UploadLimits {
-  engine::SceneLimits scene;
-  uint64_t max_upload_bytes = 256ull << 20;
-};
-
-// A scene ready for the pipeline: the engine's view and the stored form.
-struct UploadedScene {
-  std::string name;
-  engine::Scene scene;
-  engine::MeshOptions mesh_options;
-  engine::FormFactorOptions form_factor_options;
-  engine::SolverOptions solver_options;
-  internal::StoredScene stored;  // what goes to the cache, canonical
-};
-
-// Builds the engine options from the wire options (defaults for 0 / unset).
-// INVALID_ARGUMENT naming the field for out-of-range values.
-Status ConvertOptions(const v1::MeshingOptions& meshing, const v1::QualityOptions& quality,
-                      UploadedScene* out);
-
-// Rebuilds an UploadedScene from its stored form (restart, refactor).
-// REQUIRES nothing of the bytes: a damaged record is INVALID_ARGUMENT/DATA_LOSS.
-StatusOr<UploadedScene> SceneFromStored(const internal::StoredScene& stored,
-                                        const UploadLimits& limits);
+// The scene types and conversions live with the record codec (one place for
+// every v1 <-> engine conversion); these names keep the service's spelling.
+using record::ConvertOptions;
+using record::SceneFromStored;
+using record::UploadedScene;
+using record::UploadLimits;
 
 class UploadAssembler {
  public:

@@ -17,12 +17,24 @@
 
 #include "server/engine/huge_buffer.h"
 #include "server/engine/radiosity_system.h"
+#include "server/record/record_codec.h"
 #include "storage/sqlite_scene_store.h"
 
 namespace relight::bench {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// A scene half of two opaque streams, as the record codec lays one out.
+struct SceneBlobs {
+  std::string key, name, scene, patches;
+};
+Status PutScene(storage::SceneStore& store, const SceneBlobs& r) {
+  const storage::StreamRef streams[] = {
+      storage::StreamOf("scene", storage::StreamKind::kScene, r.scene),
+      storage::StreamOf("patches", storage::StreamKind::kPatches, r.patches)};
+  return store.PutScene(r.key, r.name, streams);
+}
 
 double Since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
@@ -154,7 +166,7 @@ void RunLargeCache(const std::string& dir, const engine::RadiositySystem& sys,
     auto store = storage::SqliteSceneStore::Open(db, {});
     Check(store.status(), "open large cache");
     for (int i = 0; i < o.small_scenes; ++i) {
-      Check((*store)->PutScene({std::string("s").append(std::to_string(i)), "small scene",
+      Check(PutScene(**store, {std::string("s").append(std::to_string(i)), "small scene",
                                 std::string(2000, 'x'), std::string(4000, 'y')}),
             "put small scene");
     }
@@ -164,9 +176,9 @@ void RunLargeCache(const std::string& dir, const engine::RadiositySystem& sys,
       if (st.st_size >= target) break;
       const std::string key = std::string("f").append(std::to_string(i));
       Check(
-          (*store)->PutScene({key, "factor copy", std::string(1000, 's'), std::string(1000, 'p')}),
+          PutScene(**store, {key, "factor copy", std::string(1000, 's'), std::string(1000, 'p')}),
           "put scene");
-      Check((*store)->PutFactor(key, sys, {}), "put factor");
+      Check(record::PutFactor(**store, key, sys, {}), "put factor");
     }
   }
   const double fill_s = Since(t0);
@@ -227,10 +239,10 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
     for (int r = 0; r < kWriteRounds; ++r) {
       disk_write.push_back(WriteMbps(probe + std::to_string(r), factor.data().data(), bytes));
       const std::string key = r == 0 ? "bench" : std::string("bench-").append(std::to_string(r));
-      Check((*store)->PutScene({key, "bench", std::string(1000, 's'), std::string(1000, 'p')}),
+      Check(PutScene(**store, {key, "bench", std::string(1000, 's'), std::string(1000, 'p')}),
             "put scene");
       const auto t0 = Clock::now();
-      Check((*store)->PutFactor(key, sys, {}), "put factor");
+      Check(record::PutFactor(**store, key, sys, {}), "put factor");
       const double put_s = Since(t0);
       put_mbps_runs.push_back(double(bytes) / put_s / 1e6);
       rows_runs.push_back(std::chrono::duration<double>(timer.at - t0).count());
@@ -238,7 +250,7 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
     }
     for (int i = 0; i < o.small_scenes; ++i) {
       // append(), not "s" + ...: GCC 12 at -O3 warns (-Wrestrict) on that.
-      Check((*store)->PutScene({std::string("s").append(std::to_string(i)), "small scene",
+      Check(PutScene(**store, {std::string("s").append(std::to_string(i)), "small scene",
                                 std::string(2000, 'x'), std::string(4000, 'y')}),
             "put small scene");
     }
@@ -269,7 +281,7 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
     auto store = storage::SqliteSceneStore::Open(db, ro);
     Check(store.status(), "reopen");
     const auto t0 = Clock::now();
-    auto got = (*store)->GetFactor("bench");
+    auto got = record::GetFactor(**store, "bench");
     const double s = Since(t0);
     Check(got.status(), "get factor");
     if (check && std::memcmp(got->system.float_systems()->at(0).factor.data().data(),
@@ -296,9 +308,9 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
   {
     auto store = storage::SqliteSceneStore::Open(db, {});
     Check(store.status(), "reopen");
-    Check((*store)->GetFactor("bench").status(), "get factor (warm-up)");
+    Check(record::GetFactor(**store, "bench").status(), "get factor (warm-up)");
     const auto t0 = Clock::now();
-    Check((*store)->GetFactor("bench").status(), "get factor (warm)");
+    Check(record::GetFactor(**store, "bench").status(), "get factor (warm)");
     get_warm_s = Since(t0);
   }
   // Same-run comparison, alternating, medians of 3: the default and one

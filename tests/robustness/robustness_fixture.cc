@@ -156,7 +156,7 @@ std::string BadInputTest::StoreDigest() {
   }
   const char* queries[] = {
       "SELECT key, name, created_unix_ms, scene_bytes, patch_bytes, factor_bytes, response_bytes,"
-      " has_factor, num_patches, scalar FROM scenes ORDER BY key",
+      " has_factor, num_patches, factor_kind, factor_format FROM scenes ORDER BY key",
       "SELECT scene_key, role, size_bytes, num_chunks, xxh3 FROM streams ORDER BY scene_key, role",
       "SELECT count(*), total(xxh3) FROM chunks",
       "SELECT count(*) FROM quarantine",

@@ -2,7 +2,7 @@ pkg_check_modules(XXHASH_TEST REQUIRED IMPORTED_TARGET libxxhash)
 
 add_library(relight_storage_testing storage_test_util.cc)
 target_link_libraries(relight_storage_testing
-  PUBLIC relight_storage relight_testing
+  PUBLIC relight_storage relight_record relight_testing
   PRIVATE PkgConfig::XXHASH_TEST relight_warnings)
 
 # The crash helper: writes a factor and SIGKILLs itself at an injection point.

@@ -21,7 +21,10 @@ extern char** environ;
 namespace relight::storage {
 namespace {
 
+using record::GetFactor;
+using record::PutFactor;
 using testing::FabricatedSystem;
+using testing::PutRecord;
 using testing::SystemFingerprint;
 using testing::TempDir;
 
@@ -109,11 +112,11 @@ TEST(StorageCrash, KillDuringFactorWriteLosesNothingAcknowledged) {
       auto store = SqliteSceneStore::Open(db, {});
       ASSERT_TRUE(store.ok()) << store.status().ToString();
       for (const auto& [k, s] : acked) {
-        auto got = (*store)->GetFactor(k);
+        auto got = GetFactor(**store, k);
         ASSERT_TRUE(got.ok()) << k << ": " << got.status().ToString();
         EXPECT_EQ(SystemFingerprint(got->system), Expected(s)) << k;
       }
-      auto got = (*store)->GetFactor(key);      // interrupted: absent or whole
+      auto got = GetFactor(**store, key);      // interrupted: absent or whole
       if (points[i].mode == "checkpoint-io") {  // it was acknowledged: present
         ASSERT_TRUE(got.ok()) << got.status().ToString();
         EXPECT_EQ(SystemFingerprint(got->system), Expected(seed));
@@ -166,8 +169,8 @@ TEST(StorageCrash, TwoProcessesSharingTheFileDoNotCorruptIt) {
   const engine::RadiositySystem mine = FabricatedSystem<float>(kPatches, 8, 1, 8);
   for (int i = 0; i < 3; ++i) {
     const std::string key = "parent" + std::to_string(i);
-    ASSERT_TRUE((*store)->PutScene(testing::MakeRecord(key, 1000, 1000, 8)).ok());
-    const Status st = (*store)->PutFactor(key, mine, {});
+    ASSERT_TRUE(PutRecord(**store, testing::MakeRecord(key, 1000, 1000, 8)).ok());
+    const Status st = PutFactor(**store, key, mine, {});
     ASSERT_TRUE(st.ok()) << st.ToString();
   }
   int status = 0;
@@ -175,11 +178,11 @@ TEST(StorageCrash, TwoProcessesSharingTheFileDoNotCorruptIt) {
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
   EXPECT_EQ(IntegrityCheck(db), "ok");
-  auto child = (*store)->GetFactor("child");
+  auto child = GetFactor(**store, "child");
   ASSERT_TRUE(child.ok()) << child.status().ToString();
   EXPECT_EQ(SystemFingerprint(child->system), Expected(7));
   for (int i = 0; i < 3; ++i) {
-    auto got = (*store)->GetFactor("parent" + std::to_string(i));
+    auto got = GetFactor(**store, "parent" + std::to_string(i));
     ASSERT_TRUE(got.ok());
     EXPECT_EQ(SystemFingerprint(got->system), SystemFingerprint(mine));
   }

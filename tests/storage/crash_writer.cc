@@ -215,7 +215,8 @@ int main(int argc, char** argv) {
   }
   if (g_mode == Mode::kOpen) return 0;
   relight::Status st =
-      (*store)->PutScene(relight::storage::testing::MakeRecord(key, 1000, 1000, seed));
+      relight::storage::testing::PutRecord(**store, relight::storage::testing::MakeRecord(
+                                                        key, 1000, 1000, seed));
   if (!st.ok()) {
     std::fprintf(stderr, "crash_writer: %s\n", st.ToString().c_str());
     return 1;
@@ -223,7 +224,7 @@ int main(int argc, char** argv) {
   const relight::engine::RadiositySystem sys =
       relight::storage::testing::FabricatedSystem<float>(n, 8, 1, seed);
   hooks.writing_factor = true;
-  st = (*store)->PutFactor(key, sys, {});
+  st = relight::record::PutFactor(**store, key, sys, {});
   g_in_commit = false;
   if (std::getenv("CRASH_WRITER_VERBOSE") != nullptr) {
     std::fprintf(stderr, "crash_writer: %ld writes/syncs, %ld syncs, %ld chunks after commit\n",

@@ -15,7 +15,7 @@
 #include <thread>
 
 #include "storage/chunked_stream.h"
-#include "storage/factor_format.h"
+#include "server/record/legacy_factor_format.h"
 #include "tests/storage/storage_test_util.h"
 
 namespace relight::storage {
@@ -23,7 +23,13 @@ namespace {
 
 using engine::RadiositySystem;
 using engine::Scalar;
+using record::EmitterResponse;
+using record::GetFactor;
+using record::PutFactor;
 using testing::FabricatedSystem;
+using testing::GetRecord;
+using testing::PutRecord;
+using testing::SceneRecord;
 using testing::MakeRecord;
 using testing::RealSystem;
 using testing::SameSystem;
@@ -107,6 +113,16 @@ void SetMetaVersion(std::string* record, uint32_t version) {
   std::memcpy(record->data() + record->size() - 8, &trailer, 8);
 }
 
+// Sets the factor manifest of `key` to what its stream rows now say, as a
+// binary that wrote them would have.
+void SetFactorManifest(RawDb& raw, const std::string& key) {
+  auto streams = internal::ListStreams(raw.get(), key, /*factor_half=*/true);
+  ASSERT_TRUE(streams.ok()) << streams.status().ToString();
+  raw.Exec("UPDATE scenes SET factor_manifest = " +
+           std::to_string(std::bit_cast<int64_t>(internal::ManifestChecksum(*streams))) +
+           " WHERE key = '" + key + "'");
+}
+
 void ExpectSame(const RadiositySystem& a, const RadiositySystem& b) {
   std::string why;
   EXPECT_TRUE(SameSystem(a, b, &why)) << "differs in " << why;
@@ -129,11 +145,11 @@ TEST(SqliteSceneStore, RoundTripRealFloatSystemSolvesIdentically) {
   const std::vector<EmitterResponse> resp = Responses(300, 2);
   {
     auto store = OpenOrDie(dir.File("cache.db"));
-    ASSERT_TRUE(store->PutScene(MakeRecord("abc123", 5000, 7000, 1)).ok());
-    ASSERT_TRUE(store->PutFactor("abc123", sys, resp).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("abc123", 5000, 7000, 1)).ok());
+    ASSERT_TRUE(PutFactor(*store, "abc123", sys, resp).ok());
   }
   auto store = OpenOrDie(dir.File("cache.db"));
-  auto got = store->GetFactor("abc123");
+  auto got = GetFactor(*store, "abc123");
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   ExpectSame(sys, got->system);
   ASSERT_EQ(got->responses.size(), 2u);
@@ -151,15 +167,15 @@ TEST(SqliteSceneStore, RoundTripRealDoubleSystem) {
   TempDir dir;
   const RadiositySystem sys = RealSystem(200, Scalar::kDouble, 12);
   auto store = OpenOrDie(dir.File("cache.db"));
-  ASSERT_TRUE(store->PutScene(MakeRecord("d0", 10, 10, 2)).ok());
-  ASSERT_TRUE(store->PutFactor("d0", sys, {}).ok());
-  auto got = store->GetFactor("d0");
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("d0", 10, 10, 2)).ok());
+  ASSERT_TRUE(PutFactor(*store, "d0", sys, {}).ok());
+  auto got = GetFactor(*store, "d0");
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   ExpectSame(sys, got->system);
   EXPECT_TRUE(got->responses.empty());
   auto info = store->Stat("d0");
   ASSERT_TRUE(info.ok());
-  EXPECT_EQ(info->scalar, Scalar::kDouble);
+  EXPECT_EQ(record::ScalarOf(*info), Scalar::kDouble);
   EXPECT_EQ(info->num_patches, 200);
 }
 
@@ -170,8 +186,8 @@ TEST(SqliteSceneStore, RoundTripFactorOfManyChunksOver64MiB) {
   ASSERT_GT(sys.factor_bytes(0), std::size_t{64} << 20);
   {
     auto store = OpenOrDie(dir.File("cache.db"));
-    ASSERT_TRUE(store->PutScene(MakeRecord("big", 100, 100, 3)).ok());
-    ASSERT_TRUE(store->PutFactor("big", sys, {}).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("big", 100, 100, 3)).ok());
+    ASSERT_TRUE(PutFactor(*store, "big", sys, {}).ok());
   }
   {
     RawDb raw(dir.File("cache.db"));
@@ -183,7 +199,7 @@ TEST(SqliteSceneStore, RoundTripFactorOfManyChunksOver64MiB) {
     Options o;
     o.read_threads = threads;
     auto store = OpenOrDie(dir.File("cache.db"), o);
-    auto got = store->GetFactor("big");
+    auto got = GetFactor(*store, "big");
     ASSERT_TRUE(got.ok()) << got.status().ToString();
     ExpectSame(sys, got->system);
   }
@@ -193,9 +209,9 @@ TEST(SqliteSceneStore, RoundTripSeveralFactorsAndChannelMap) {
   TempDir dir;
   const RadiositySystem sys = FabricatedSystem<double>(500, 30, 3, 4);
   auto store = OpenOrDie(dir.File("cache.db"), Opt(0, 64 << 10));
-  ASSERT_TRUE(store->PutScene(MakeRecord("three", 1, 1, 4)).ok());
-  ASSERT_TRUE(store->PutFactor("three", sys, {}).ok());
-  auto got = store->GetFactor("three");
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("three", 1, 1, 4)).ok());
+  ASSERT_TRUE(PutFactor(*store, "three", sys, {}).ok());
+  auto got = GetFactor(*store, "three");
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   ExpectSame(sys, got->system);
   EXPECT_EQ(got->system.report().num_factors, 3);
@@ -205,37 +221,38 @@ TEST(SqliteSceneStore, SceneIsStoredBeforeItsFactor) {
   TempDir dir;
   auto store = OpenOrDie(dir.File("cache.db"));
   const SceneRecord rec = MakeRecord("queued", 3 << 20, 1 << 20, 5);  // several chunks each
-  ASSERT_TRUE(store->PutScene(rec).ok());
-  auto scene = store->GetScene("queued");
+  ASSERT_TRUE(PutRecord(*store, rec).ok());
+  auto scene = GetRecord(*store, "queued");
   ASSERT_TRUE(scene.ok()) << scene.status().ToString();
   EXPECT_EQ(scene->scene_blob, rec.scene_blob);
   EXPECT_EQ(scene->patch_blob, rec.patch_blob);
   EXPECT_EQ(scene->info.name, rec.name);
   EXPECT_FALSE(scene->info.has_factor);
-  EXPECT_EQ(store->GetFactor("queued").status().code(), StatusCode::kNotFound);
-  ASSERT_TRUE(store->PutFactor("queued", FabricatedSystem<float>(100, 0, 1, 5), {}).ok());
-  EXPECT_TRUE(store->GetFactor("queued").ok());
+  EXPECT_EQ(GetFactor(*store, "queued").status().code(), StatusCode::kNotFound);
+  ASSERT_TRUE(PutFactor(*store, "queued", FabricatedSystem<float>(100, 0, 1, 5), {}).ok());
+  EXPECT_TRUE(GetFactor(*store, "queued").ok());
   EXPECT_TRUE(store->Stat("queued")->has_factor);
 }
 
 TEST(SqliteSceneStore, PutFactorWithoutSceneIsNotFound) {
   TempDir dir;
   auto store = OpenOrDie(dir.File("cache.db"));
-  EXPECT_EQ(store->PutFactor("nope", FabricatedSystem<float>(10, 0, 1, 1), {}).code(),
+  EXPECT_EQ(PutFactor(*store, "nope", FabricatedSystem<float>(10, 0, 1, 1), {}).code(),
             StatusCode::kNotFound);
-  EXPECT_EQ(store->GetScene("nope").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(GetRecord(*store, "nope").status().code(), StatusCode::kNotFound);
   EXPECT_EQ(store->Delete("nope").code(), StatusCode::kNotFound);
 }
 
 TEST(SqliteSceneStore, RejectsMalformedKeysAndResponses) {
   TempDir dir;
   auto store = OpenOrDie(dir.File("cache.db"));
-  EXPECT_EQ(store->PutScene(MakeRecord("", 1, 1, 1)).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->PutScene(MakeRecord("a b", 1, 1, 1)).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->GetScene("x'; DROP TABLE scenes").status().code(), StatusCode::kInvalidArgument);
-  ASSERT_TRUE(store->PutScene(MakeRecord("k", 1, 1, 1)).ok());
+  EXPECT_EQ(PutRecord(*store, MakeRecord("", 1, 1, 1)).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(PutRecord(*store, MakeRecord("a b", 1, 1, 1)).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(GetRecord(*store, "x'; DROP TABLE scenes").status().code(),
+            StatusCode::kInvalidArgument);
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 1, 1, 1)).ok());
   std::vector<EmitterResponse> bad = {{"short", std::vector<float>(5)}};
-  EXPECT_EQ(store->PutFactor("k", FabricatedSystem<float>(10, 0, 1, 1), bad).code(),
+  EXPECT_EQ(PutFactor(*store, "k", FabricatedSystem<float>(10, 0, 1, 1), bad).code(),
             StatusCode::kInvalidArgument);
 }
 
@@ -244,9 +261,9 @@ TEST(SqliteSceneStore, CloseAndReopenKeepsEverything) {
   const RadiositySystem a = FabricatedSystem<float>(400, 10, 2, 6);
   {
     auto store = OpenOrDie(dir.File("cache.db"));
-    ASSERT_TRUE(store->PutScene(MakeRecord("aa", 100, 200, 6)).ok());
-    ASSERT_TRUE(store->PutScene(MakeRecord("bb", 300, 400, 7)).ok());
-    ASSERT_TRUE(store->PutFactor("aa", a, Responses(400, 1)).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("aa", 100, 200, 6)).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("bb", 300, 400, 7)).ok());
+    ASSERT_TRUE(PutFactor(*store, "aa", a, Responses(400, 1)).ok());
   }
   auto store = OpenOrDie(dir.File("cache.db"));
   auto list = store->List();
@@ -257,12 +274,13 @@ TEST(SqliteSceneStore, CloseAndReopenKeepsEverything) {
   EXPECT_EQ((*list)[0].scene_bytes, 100);
   EXPECT_EQ((*list)[0].patch_bytes, 200);
   EXPECT_GT((*list)[0].factor_bytes, int64_t(a.factor_bytes(0) + a.factor_bytes(1)));
-  EXPECT_EQ((*list)[0].response_bytes, int64_t(4 + 4 + 9 + 8 + 400 * 3 * 4));
+  // The response floats; their names are in the factor metadata (record codec).
+  EXPECT_EQ((*list)[0].response_bytes, int64_t(400 * 3 * 4));
   EXPECT_EQ((*list)[1].key, "bb");
   EXPECT_FALSE((*list)[1].has_factor);
   EXPECT_GT((*list)[1].created_unix_ms, 0);
-  EXPECT_EQ(store->GetScene("bb")->scene_blob, MakeRecord("bb", 300, 400, 7).scene_blob);
-  auto f = store->GetFactor("aa");
+  EXPECT_EQ(GetRecord(*store, "bb")->scene_blob, MakeRecord("bb", 300, 400, 7).scene_blob);
+  auto f = GetFactor(*store, "aa");
   ASSERT_TRUE(f.ok());
   ExpectSame(a, f->system);
   int64_t sum = 0;
@@ -333,7 +351,7 @@ TEST(SqliteSceneStore, MigratesSchemaVersion1) {
   }
   auto store = OpenOrDie(dir.File("cache.db"));
   for (const SceneRecord* r : {&r1, &r2}) {
-    auto got = store->GetScene(r->key);
+    auto got = GetRecord(*store, r->key);
     ASSERT_TRUE(got.ok()) << got.status().ToString();
     EXPECT_EQ(got->scene_blob, r->scene_blob);
     EXPECT_EQ(got->patch_blob, r->patch_blob);
@@ -348,10 +366,27 @@ TEST(SqliteSceneStore, MigratesSchemaVersion1) {
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
 }
 
+// Rewrites a current file the way schema version 3 stored it: the same
+// streams, without stream kinds, manifests or factor summaries.
+// REQUIRES: its factors were written by record::PutLegacyFactorForTesting
+// (the layout of schema 3).
+void DowngradeToSchema3(const std::string& path) {
+  RawDb raw(path);
+  raw.Exec(
+      "ALTER TABLE scenes DROP COLUMN factor_format; "
+      "ALTER TABLE scenes DROP COLUMN scene_manifest; "
+      "ALTER TABLE scenes DROP COLUMN factor_manifest; "
+      "ALTER TABLE scenes RENAME COLUMN factor_kind TO scalar; "
+      "ALTER TABLE streams DROP COLUMN kind; "
+      "PRAGMA user_version = 3;");
+}
+
 // Rewrites a current file the way schema version 2 stored it: each stream's
 // checksum is the XXH3-64 of its whole blob, and factor metadata records are
 // of format 1 (the same layout, holding those checksums).
+// REQUIRES: as DowngradeToSchema3.
 void DowngradeToSchema2(const std::string& path) {
+  DowngradeToSchema3(path);
   RawDb raw(path);
   std::map<int64_t, uint64_t> whole;
   {
@@ -393,7 +428,7 @@ void DowngradeToSchema2(const std::string& path) {
               SQLITE_OK);
     while (sqlite3_step(s) == SQLITE_ROW) {  // one chunk each: small records
       const std::string key = reinterpret_cast<const char*>(sqlite3_column_text(s, 2));
-      auto meta = internal::DecodeFactorMeta(
+      auto meta = record::legacy::DecodeFactorMeta(
           std::string_view(static_cast<const char*>(sqlite3_column_blob(s, 3)),
                            static_cast<std::size_t>(sqlite3_column_bytes(s, 3))));
       ASSERT_TRUE(meta.ok()) << meta.status().ToString();
@@ -402,10 +437,10 @@ void DowngradeToSchema2(const std::string& path) {
                        role + "'");
       };
       for (std::size_t k = 0; k < meta->factors.size(); ++k) {
-        meta->factors[k].rfp_xxh3 = whole[id(internal::RfpRole(int(k)))];
-        meta->factors[k].coupling_xxh3 = whole[id(internal::CouplingRole(int(k)))];
+        meta->factors[k].rfp_xxh3 = whole[id(record::legacy::RfpRole(int(k)))];
+        meta->factors[k].coupling_xxh3 = whole[id(record::legacy::CouplingRole(int(k)))];
       }
-      std::string record = internal::EncodeFactorMeta(*meta);
+      std::string record = record::legacy::EncodeFactorMeta(*meta);
       SetMetaVersion(&record, 1);
       metas.push_back({sqlite3_column_int64(s, 0), sqlite3_column_int64(s, 1), std::move(record)});
     }
@@ -422,10 +457,10 @@ void DowngradeToSchema2(const std::string& path) {
   raw.Exec("PRAGMA user_version = 2");
 }
 
-// Schema 2 -> 3 rewrites the stream checksums and the factor metadata and
-// keeps every factor: they read back bit-identical, with their responses.
-// A metadata record that cannot be converted (here: damaged) is left for the
-// read to find, which drops that factor only.
+// Schema 2 -> 3 -> 4 rewrites the stream checksums and keeps every factor:
+// they read back bit-identical, with their responses (the codec reads the
+// format-1 metadata records). A damaged metadata record is left for the read
+// to find, which drops that factor only.
 TEST(SqliteSceneStore, MigratesSchemaVersion2KeepingItsFactors) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
@@ -434,10 +469,12 @@ TEST(SqliteSceneStore, MigratesSchemaVersion2KeepingItsFactors) {
   const SceneRecord scene = MakeRecord("keep", 3 << 16, 5000, 31);
   {
     auto store = OpenOrDie(db, Opt(0, 64 << 10));
-    ASSERT_TRUE(store->PutScene(scene).ok());
-    ASSERT_TRUE(store->PutFactor("keep", sys, resp).ok());
-    ASSERT_TRUE(store->PutScene(MakeRecord("damaged", 10, 10, 32)).ok());
-    ASSERT_TRUE(store->PutFactor("damaged", FabricatedSystem<double>(50, 0, 1, 32), {}).ok());
+    ASSERT_TRUE(PutRecord(*store, scene).ok());
+    ASSERT_TRUE(record::PutLegacyFactorForTesting(*store, "keep", sys, resp).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("damaged", 10, 10, 32)).ok());
+    ASSERT_TRUE(record::PutLegacyFactorForTesting(*store, "damaged",
+                                                  FabricatedSystem<double>(50, 0, 1, 32), {})
+                    .ok());
   }
   DowngradeToSchema2(db);
   {
@@ -449,21 +486,136 @@ TEST(SqliteSceneStore, MigratesSchemaVersion2KeepingItsFactors) {
   }
   {
     auto store = OpenOrDie(db);
-    auto got = store->GetFactor("keep");
+    auto got = GetFactor(*store, "keep");
     ASSERT_TRUE(got.ok()) << got.status().ToString();
     ExpectSame(sys, got->system);
     ASSERT_EQ(got->responses.size(), 2u);
     EXPECT_EQ(got->responses[1].radiosity, resp[1].radiosity);
-    auto s = store->GetScene("keep");
+    auto s = GetRecord(*store, "keep");
     ASSERT_TRUE(s.ok()) << s.status().ToString();
     EXPECT_EQ(s->scene_blob, scene.scene_blob);
-    EXPECT_EQ(store->GetFactor("damaged").status().code(), StatusCode::kDataLoss);
-    EXPECT_TRUE(store->GetScene("damaged").ok());
+    EXPECT_EQ(GetFactor(*store, "damaged").status().code(), StatusCode::kDataLoss);
+    EXPECT_TRUE(GetRecord(*store, "damaged").ok());
     EXPECT_FALSE(store->Stat("damaged")->has_factor);
   }
   RawDb raw(db);
   EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+}
+
+// Schema 3 -> 4 is generic: stream kinds and manifests are made from the
+// stream rows and factor halves are marked with the legacy format, which
+// the codec reads. Every factor reads back bit-identical, with its
+// responses; a factor written afterwards is in the current format.
+TEST(SqliteSceneStore, MigratesSchemaVersion3KeepingItsFactorsBitIdentical) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const RadiositySystem three = FabricatedSystem<float>(900, 30, 3, 41);
+  const RadiositySystem real = RealSystem(150, Scalar::kDouble, 42);
+  const std::vector<EmitterResponse> resp = Responses(900, 3);
+  const SceneRecord scene = MakeRecord("three", 3 << 16, 5000, 41);
+  {
+    auto store = OpenOrDie(db, Opt(0, 64 << 10));
+    ASSERT_TRUE(PutRecord(*store, scene).ok());
+    ASSERT_TRUE(record::PutLegacyFactorForTesting(*store, "three", three, resp).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("real", 10, 10, 42)).ok());
+    ASSERT_TRUE(record::PutLegacyFactorForTesting(*store, "real", real, {}).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("queued", 10, 10, 43)).ok());
+  }
+  DowngradeToSchema3(db);
+  EXPECT_EQ(RawDb(db).Int("PRAGMA user_version"), 3);
+  {
+    auto store = OpenOrDie(db);
+    auto info = store->Stat("three");
+    ASSERT_TRUE(info.ok()) << info.status().ToString();
+    EXPECT_EQ(info->factor_format, SqliteSceneStore::kLegacyFactorFormat);
+    EXPECT_EQ(info->num_patches, 900);
+    auto got = GetFactor(*store, "three");
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    ExpectSame(three, got->system);
+    ASSERT_EQ(got->responses.size(), 3u);
+    for (std::size_t g = 0; g < 3; ++g) {
+      EXPECT_EQ(got->responses[g].name, resp[g].name);
+      EXPECT_EQ(got->responses[g].radiosity, resp[g].radiosity);
+    }
+    auto r = GetFactor(*store, "real");
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ExpectSame(real, r->system);
+    EXPECT_EQ(record::ScalarOf(*store->Stat("real")), Scalar::kDouble);
+    auto s = GetRecord(*store, "three");
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    EXPECT_EQ(s->scene_blob, scene.scene_blob);
+    EXPECT_EQ(s->patch_blob, scene.patch_blob);
+    EXPECT_FALSE(store->Stat("queued")->has_factor);
+    EXPECT_TRUE(GetRecord(*store, "queued").ok());
+    // Refactored now: the current format replaces the legacy one.
+    ASSERT_TRUE(PutFactor(*store, "real", real, {}).ok());
+    EXPECT_EQ(store->Stat("real")->factor_format, record::kFactorFormat);
+    r = GetFactor(*store, "real");
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ExpectSame(real, r->system);
+    EXPECT_TRUE(store->QuarantineLog()->empty());
+  }
+  RawDb raw(db);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
+  EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+}
+
+// Two streams of the same size swapped (each with its own intact checksums)
+// and a stream dropped: the manifest notices both, the factor is dropped.
+TEST(SqliteSceneStore, SwappedOrDroppedFactorStreamIsDataLoss) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db);
+  const RadiositySystem sys = FabricatedSystem<float>(300, 20, 2, 51);
+  for (const char* key : {"swapped", "dropped"}) {
+    ASSERT_TRUE(PutRecord(*store, MakeRecord(key, 10, 10, 51)).ok());
+    ASSERT_TRUE(PutFactor(*store, key, sys, Responses(300, 1)).ok());
+  }
+  {
+    RawDb raw(db);
+    // Three steps: (scene_key, role) is unique after every row of an UPDATE.
+    const std::string where = " WHERE scene_key = 'swapped' AND role = ";
+    raw.Exec("UPDATE streams SET role = 'tmp'" + where + "'factor/0/rfp'");
+    raw.Exec("UPDATE streams SET role = 'factor/0/rfp'" + where + "'factor/1/rfp'");
+    raw.Exec("UPDATE streams SET role = 'factor/1/rfp'" + where + "'tmp'");
+    raw.Exec(
+        "DELETE FROM chunks WHERE stream_id = (SELECT id FROM streams WHERE scene_key = "
+        "'dropped' AND role = 'responses'); DELETE FROM streams WHERE scene_key = 'dropped' "
+        "AND role = 'responses'");
+  }
+  for (const char* key : {"swapped", "dropped"}) {
+    auto got = GetFactor(*store, key);
+    EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << key << ": " << got.status().ToString();
+    EXPECT_FALSE(store->Stat(key)->has_factor) << key;
+    EXPECT_TRUE(GetRecord(*store, key).ok()) << key;
+  }
+  auto log = store->QuarantineLog();
+  ASSERT_TRUE(log.ok());
+  ASSERT_EQ(log->size(), 2u);
+  EXPECT_NE((*log)[0].reason.find("manifest"), std::string::npos) << (*log)[0].reason;
+}
+
+// Streams that storage reads back intact but that are no consistent factor
+// (here: metadata that does not parse) are dropped by the codec through
+// DropFactor, with the reason in the quarantine log: never served, recomputed.
+TEST(SqliteSceneStore, IntactButInconsistentFactorIsDroppedWithItsReason) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"));
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("bad", 10, 10, 61)).ok());
+  std::string meta("RLFACTOR", 8);
+  const uint32_t version = record::kFactorFormat;
+  meta.append(reinterpret_cast<const char*>(&version), 4).append("\xff\xff\xff garbage");
+  const StreamRef streams[] = {StreamOf("factor/meta", StreamKind::kFactor, meta)};
+  ASSERT_TRUE(store->PutFactor("bad", {record::kFactorFormat, 10, 1}, streams).ok());
+  auto got = GetFactor(*store, "bad");
+  EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
+  EXPECT_FALSE(store->Stat("bad")->has_factor);
+  EXPECT_TRUE(GetRecord(*store, "bad").ok());
+  auto log = store->QuarantineLog();
+  ASSERT_TRUE(log.ok());
+  ASSERT_EQ(log->size(), 1u);
+  EXPECT_NE((*log)[0].reason.find("metadata"), std::string::npos) << (*log)[0].reason;
 }
 
 std::string ReadFile(const std::string& path) {
@@ -482,8 +634,8 @@ TEST(SqliteSceneStore, FlippedByteInAFactorChunkIsDataLossAndDropsTheFactor) {
   const RadiositySystem sys = FabricatedSystem<float>(1500, 0, 1, 10);  // 4.5 MB, 5 chunks
   {
     auto store = OpenOrDie(db);
-    ASSERT_TRUE(store->PutScene(MakeRecord("victim", 100, 100, 10)).ok());
-    ASSERT_TRUE(store->PutFactor("victim", sys, {}).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("victim", 100, 100, 10)).ok());
+    ASSERT_TRUE(PutFactor(*store, "victim", sys, {}).ok());
   }  // the last close checkpoints the WAL into the main file
   // Find bytes of chunk 2 of the RFP array in the file and flip one of them,
   // as a bad sector would; SQLite itself has no checksum to notice.
@@ -502,21 +654,21 @@ TEST(SqliteSceneStore, FlippedByteInAFactorChunkIsDataLossAndDropsTheFactor) {
     f.put(static_cast<char>(file[at + 10] ^ 0x01));
   }
   auto store = OpenOrDie(db);
-  auto got = store->GetFactor("victim");
+  auto got = GetFactor(*store, "victim");
   EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
   EXPECT_FALSE(got.ok());  // no data
   // Quarantined: the factor is gone (a miss, to be recomputed), the scene stays.
-  EXPECT_EQ(store->GetFactor("victim").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(GetFactor(*store, "victim").status().code(), StatusCode::kNotFound);
   EXPECT_FALSE(store->Stat("victim")->has_factor);
-  EXPECT_TRUE(store->GetScene("victim").ok());
+  EXPECT_TRUE(GetRecord(*store, "victim").ok());
   auto log = store->QuarantineLog();
   ASSERT_TRUE(log.ok());
   ASSERT_EQ(log->size(), 1u);
   EXPECT_EQ((*log)[0].key, "victim");
   EXPECT_NE((*log)[0].reason.find("checksum"), std::string::npos) << (*log)[0].reason;
   // A recomputed factor can be stored again.
-  EXPECT_TRUE(store->PutFactor("victim", sys, {}).ok());
-  EXPECT_TRUE(store->GetFactor("victim").ok());
+  EXPECT_TRUE(PutFactor(*store, "victim", sys, {}).ok());
+  EXPECT_TRUE(GetFactor(*store, "victim").ok());
 }
 
 // A factor written by a future binary (another format version, checksums
@@ -525,8 +677,8 @@ TEST(SqliteSceneStore, FactorOfAnotherFormatVersionIsACacheMiss) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   auto store = OpenOrDie(db);
-  ASSERT_TRUE(store->PutScene(MakeRecord("v", 10, 10, 15)).ok());
-  ASSERT_TRUE(store->PutFactor("v", FabricatedSystem<float>(300, 3, 1, 15), {}).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("v", 10, 10, 15)).ok());
+  ASSERT_TRUE(PutFactor(*store, "v", FabricatedSystem<float>(300, 3, 1, 15), {}).ok());
   {
     RawDb raw(db);
     sqlite3_stmt* s = nullptr;
@@ -548,26 +700,27 @@ TEST(SqliteSceneStore, FactorOfAnotherFormatVersionIsACacheMiss) {
         std::bit_cast<int64_t>(internal::StreamChecksum(std::span(&chunk_sum, 1)));
     raw.Exec("UPDATE streams SET xxh3 = " + std::to_string(stream_sum) +
              " WHERE role = 'factor/meta'");
+    SetFactorManifest(raw, "v");  // consistent throughout, as a future binary wrote it
   }
-  auto got = store->GetFactor("v");
+  auto got = GetFactor(*store, "v");
   EXPECT_EQ(got.status().code(), StatusCode::kNotFound) << got.status().ToString();
   EXPECT_NE(got.status().message().find("format"), std::string::npos) << got.status().ToString();
   EXPECT_FALSE(store->Stat("v")->has_factor);
-  EXPECT_TRUE(store->GetScene("v").ok());
+  EXPECT_TRUE(GetRecord(*store, "v").ok());
 }
 
 TEST(SqliteSceneStore, DamagedSceneBlobIsDataLossAndDropsTheRecord) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   auto store = OpenOrDie(db);
-  ASSERT_TRUE(store->PutScene(MakeRecord("s1", 3000, 10, 11)).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("s1", 3000, 10, 11)).ok());
   {
     RawDb raw(db);  // overwrite one byte in place, leaving the checksum as it was
     raw.Exec(
         "UPDATE chunks SET data = substr(data, 1, 99) || x'00' || substr(data, 101) "
         "WHERE stream_id = (SELECT id FROM streams WHERE role = 'scene')");
   }
-  auto got = store->GetScene("s1");
+  auto got = GetRecord(*store, "s1");
   EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
   EXPECT_EQ(store->Stat("s1").status().code(), StatusCode::kNotFound);
   EXPECT_EQ(*store->TotalBytes(), 0);
@@ -577,16 +730,16 @@ TEST(SqliteSceneStore, TruncatedChunkIsDataLoss) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   auto store = OpenOrDie(db, Opt(0, 4096));
-  ASSERT_TRUE(store->PutScene(MakeRecord("t", 10, 10, 12)).ok());
-  ASSERT_TRUE(store->PutFactor("t", FabricatedSystem<float>(200, 5, 1, 12), {}).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("t", 10, 10, 12)).ok());
+  ASSERT_TRUE(PutFactor(*store, "t", FabricatedSystem<float>(200, 5, 1, 12), {}).ok());
   {
     RawDb raw(db);
     raw.Exec(
         "DELETE FROM chunks WHERE seq = 3 AND stream_id = "
         "(SELECT id FROM streams WHERE role = 'factor/0/rfp')");
   }
-  EXPECT_EQ(store->GetFactor("t").status().code(), StatusCode::kDataLoss);
-  EXPECT_EQ(store->GetFactor("t").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(GetFactor(*store, "t").status().code(), StatusCode::kDataLoss);
+  EXPECT_EQ(GetFactor(*store, "t").status().code(), StatusCode::kNotFound);
 }
 
 TEST(SqliteSceneStore, DiskFullIsResourceExhaustedAndKeepsOlderData) {
@@ -595,22 +748,22 @@ TEST(SqliteSceneStore, DiskFullIsResourceExhaustedAndKeepsOlderData) {
   const RadiositySystem a = FabricatedSystem<float>(2100, 0, 1, 13);  // 8.8 MB
   const RadiositySystem b = FabricatedSystem<float>(2500, 0, 1, 14);  // 12.5 MB
   auto store = OpenOrDie(db, Opt(0, 1 << 20, 20 << 20));
-  ASSERT_TRUE(store->PutScene(MakeRecord("a", 1000, 1000, 13)).ok());
-  ASSERT_TRUE(store->PutFactor("a", a, {}).ok());
-  ASSERT_TRUE(store->PutScene(MakeRecord("b", 1000, 1000, 14)).ok());
-  const Status full = store->PutFactor("b", b, {});
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("a", 1000, 1000, 13)).ok());
+  ASSERT_TRUE(PutFactor(*store, "a", a, {}).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("b", 1000, 1000, 14)).ok());
+  const Status full = PutFactor(*store, "b", b, {});
   EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
   // Older data intact, the failed factor absent, the file consistent.
-  auto got = store->GetFactor("a");
+  auto got = GetFactor(*store, "a");
   ASSERT_TRUE(got.ok()) << got.status().ToString();
   ExpectSame(a, got->system);
   EXPECT_FALSE(store->Stat("b")->has_factor);
   EXPECT_EQ(RawDb(db).Text("PRAGMA integrity_check"), "ok");
   // Once space is freed, the same write succeeds.
   ASSERT_TRUE(store->Delete("a").ok());
-  const Status retry = store->PutFactor("b", b, {});
+  const Status retry = PutFactor(*store, "b", b, {});
   ASSERT_TRUE(retry.ok()) << retry.ToString();
-  got = store->GetFactor("b");
+  got = GetFactor(*store, "b");
   ASSERT_TRUE(got.ok());
   ExpectSame(b, got->system);
 }
@@ -619,12 +772,12 @@ TEST(SqliteSceneStore, EvictsLeastRecentlyUsedUnderTheBudget) {
   TempDir dir;
   auto store = OpenOrDie(dir.File("cache.db"), Opt(350'000));
   for (const char* k : {"a", "b", "c"}) {
-    ASSERT_TRUE(store->PutScene(MakeRecord(k, 50'000, 50'000, 1)).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord(k, 50'000, 50'000, 1)).ok());
   }
-  ASSERT_TRUE(store->GetScene("a").ok());  // a is now the most recently used
-  ASSERT_TRUE(store->PutScene(MakeRecord("d", 50'000, 50'000, 1)).ok());
+  ASSERT_TRUE(GetRecord(*store, "a").ok());  // a is now the most recently used
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("d", 50'000, 50'000, 1)).ok());
   EXPECT_EQ(store->Stat("b").status().code(), StatusCode::kNotFound);  // evicted first
-  ASSERT_TRUE(store->PutScene(MakeRecord("e", 50'000, 50'000, 1)).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("e", 50'000, 50'000, 1)).ok());
   EXPECT_EQ(store->Stat("c").status().code(), StatusCode::kNotFound);
   std::vector<std::string> keys;
   const auto list = store->List();
@@ -633,12 +786,12 @@ TEST(SqliteSceneStore, EvictsLeastRecentlyUsedUnderTheBudget) {
   EXPECT_EQ(keys, (std::vector<std::string>{"e", "d", "a"}));
   EXPECT_LE(*store->TotalBytes(), 350'000);
   // A factor that pushes past the budget evicts too, never its own scene.
-  ASSERT_TRUE(store->PutFactor("a", FabricatedSystem<float>(250, 0, 1, 1), {}).ok());  // ~126 KB
+  ASSERT_TRUE(PutFactor(*store, "a", FabricatedSystem<float>(250, 0, 1, 1), {}).ok());  // ~126 KB
   EXPECT_TRUE(store->Stat("a").ok());
   EXPECT_LE(*store->TotalBytes(), 350'000);
   EXPECT_EQ(store->List()->size(), 2u);
   // A record larger than the whole budget is refused.
-  EXPECT_EQ(store->PutScene(MakeRecord("huge", 400'000, 1, 1)).code(),
+  EXPECT_EQ(PutRecord(*store, MakeRecord("huge", 400'000, 1, 1)).code(),
             StatusCode::kResourceExhausted);
 }
 
@@ -646,11 +799,13 @@ TEST(SqliteSceneStore, LastUsedOrderSurvivesReopen) {
   TempDir dir;
   {
     auto store = OpenOrDie(dir.File("cache.db"));
-    for (const char* k : {"a", "b", "c"}) ASSERT_TRUE(store->PutScene(MakeRecord(k, 1, 1, 1)).ok());
-    ASSERT_TRUE(store->GetScene("a").ok());  // recorded in memory, written on close
+    for (const char* k : {"a", "b", "c"}) {
+      ASSERT_TRUE(PutRecord(*store, MakeRecord(k, 1, 1, 1)).ok());
+    }
+    ASSERT_TRUE(GetRecord(*store, "a").ok());  // recorded in memory, written on close
   }
   auto store = OpenOrDie(dir.File("cache.db"), Opt(6));
-  ASSERT_TRUE(store->PutScene(MakeRecord("d", 1, 1, 1)).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("d", 1, 1, 1)).ok());
   EXPECT_EQ(store->Stat("b").status().code(), StatusCode::kNotFound);
   EXPECT_TRUE(store->Stat("a").ok());
 }
@@ -674,11 +829,11 @@ TEST(SqliteSceneStore, RecordBeingReadIsNotEvicted) {
   hooks.role = "scene";
   auto store = OpenOrDie(dir.File("cache.db"), Opt(300'000, 16 << 10, 0, &hooks));
   for (const char* k : {"a", "b", "c"}) {
-    ASSERT_TRUE(store->PutScene(MakeRecord(k, 50'000, 50'000, 1)).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord(k, 50'000, 50'000, 1)).ok());
   }
   Status put;
-  hooks.on_read = [&] { put = store->PutScene(MakeRecord("d", 50'000, 50'000, 1)); };
-  auto a = store->GetScene("a");  // a is the LRU record, but pinned while it is read
+  hooks.on_read = [&] { put = PutRecord(*store, MakeRecord("d", 50'000, 50'000, 1)); };
+  auto a = GetRecord(*store, "a");  // a is the LRU record, but pinned while it is read
   ASSERT_TRUE(a.ok()) << a.status().ToString();
   EXPECT_EQ(a->scene_blob, MakeRecord("a", 50'000, 50'000, 1).scene_blob);
   ASSERT_TRUE(put.ok()) << put.ToString();
@@ -696,13 +851,13 @@ TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
   const RadiositySystem v1 = FabricatedSystem<float>(800, 20, 1, 21);
   const RadiositySystem v2 = FabricatedSystem<float>(800, 20, 1, 22);
   const uint64_t f1 = SystemFingerprint(v1), f2 = SystemFingerprint(v2);
-  ASSERT_TRUE(store->PutScene(MakeRecord("k", 10, 10, 1)).ok());
-  ASSERT_TRUE(store->PutFactor("k", v1, {}).ok());
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 10, 10, 1)).ok());
+  ASSERT_TRUE(PutFactor(*store, "k", v1, {}).ok());
 
   // Deterministic: in the middle of writing v2, a read sees all of v1.
   uint64_t mid = 0;
   hooks.on_write = [&] {
-    auto got = store->GetFactor("k");
+    auto got = GetFactor(*store, "k");
     ASSERT_TRUE(got.ok()) << got.status().ToString();
     mid = SystemFingerprint(got->system);
   };
@@ -713,7 +868,7 @@ TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
   for (int t = 0; t < 3; ++t) {
     readers.emplace_back([&] {
       while (!stop.load()) {
-        auto got = store->GetFactor("k");
+        auto got = GetFactor(*store, "k");
         if (!got.ok()) {
           ++bad;
           continue;
@@ -724,15 +879,15 @@ TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
       }
     });
   }
-  ASSERT_TRUE(store->PutFactor("k", v2, {}).ok());
-  ASSERT_TRUE(store->PutFactor("k", v1, {}).ok());
-  ASSERT_TRUE(store->PutFactor("k", v2, {}).ok());
+  ASSERT_TRUE(PutFactor(*store, "k", v2, {}).ok());
+  ASSERT_TRUE(PutFactor(*store, "k", v1, {}).ok());
+  ASSERT_TRUE(PutFactor(*store, "k", v2, {}).ok());
   while (reads.load() < 6) std::this_thread::yield();
   stop = true;
   for (auto& t : readers) t.join();
   EXPECT_EQ(mid, f1);
   EXPECT_EQ(bad.load(), 0);
-  EXPECT_EQ(SystemFingerprint(store->GetFactor("k")->system), f2);
+  EXPECT_EQ(SystemFingerprint(GetFactor(*store, "k")->system), f2);
 }
 
 }  // namespace

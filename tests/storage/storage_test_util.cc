@@ -80,6 +80,22 @@ SceneRecord MakeRecord(const std::string& key, std::size_t scene_bytes, std::siz
   return r;
 }
 
+Status PutRecord(SceneStore& store, const SceneRecord& r) {
+  const StreamRef streams[] = {StreamOf("scene", StreamKind::kScene, r.scene_blob),
+                               StreamOf("patches", StreamKind::kPatches, r.patch_blob)};
+  return store.PutScene(r.key, r.name, streams);
+}
+
+StatusOr<StoredRecord> GetRecord(SceneStore& store, std::string_view key) {
+  RELIGHT_ASSIGN_OR_RETURN(StoredScene s, store.GetScene(key));
+  auto scene = s.streams.find("scene");
+  auto patches = s.streams.find("patches");
+  if (scene == s.streams.end() || patches == s.streams.end()) {
+    return DataLossError("record lacks a stream");
+  }
+  return StoredRecord{std::move(s.info), std::move(scene->second), std::move(patches->second)};
+}
+
 namespace {
 
 // memcmp of two ranges of `bytes` bytes; empty ranges (maybe null) are equal.

@@ -1,11 +1,11 @@
-#include "storage/factor_format.h"
+#include "server/record/legacy_factor_format.h"
 
 #include <xxhash.h>
 
 #include <bit>
 #include <cstring>
 
-namespace relight::storage::internal {
+namespace relight::record::legacy {
 namespace {
 
 // The format is little-endian, which every platform relight targets is; a
@@ -146,4 +146,53 @@ StatusOr<FactorMeta> DecodeFactorMeta(std::string_view bytes, uint32_t version) 
   return m;
 }
 
-}  // namespace relight::storage::internal
+std::string EncodeResponses(const std::vector<Response>& responses) {
+  std::string out;
+  auto put = [&out](const void* p, std::size_t n) {
+    if (n > 0) out.append(static_cast<const char*>(p), n);  // p may be null when n == 0
+  };
+  const auto count = static_cast<uint32_t>(responses.size());
+  put(&count, 4);
+  for (const Response& r : responses) {
+    const auto len = static_cast<uint32_t>(r.name.size());
+    const uint64_t floats = r.radiosity.size();
+    put(&len, 4);
+    put(r.name.data(), len);
+    put(&floats, 8);
+    put(r.radiosity.data(), floats * sizeof(float));
+  }
+  return out;
+}
+
+StatusOr<std::vector<Response>> DecodeResponses(std::string_view in, int num_patches) {
+  std::size_t pos = 0;
+  auto get = [&](void* p, std::size_t n) {
+    if (in.size() - pos < n) return false;
+    if (n > 0) std::memcpy(p, in.data() + pos, n);
+    pos += n;
+    return true;
+  };
+  auto bad = [] { return DataLossError("emitter responses: malformed record"); };
+  uint32_t count = 0;
+  if (!get(&count, 4)) return bad();
+  std::vector<Response> out;
+  for (uint32_t k = 0; k < count; ++k) {
+    uint32_t len = 0;
+    uint64_t floats = 0;
+    Response r;
+    if (!get(&len, 4) || in.size() - pos < len) return bad();
+    r.name.assign(in.data() + pos, len);
+    pos += len;
+    if (!get(&floats, 8) || floats != static_cast<uint64_t>(num_patches) * 3 ||
+        (in.size() - pos) / sizeof(float) < floats) {
+      return bad();
+    }
+    r.radiosity.resize(floats);
+    (void)get(r.radiosity.data(), floats * sizeof(float));
+    out.push_back(std::move(r));
+  }
+  if (pos != in.size()) return bad();
+  return out;
+}
+
+}  // namespace relight::record::legacy

@@ -1,0 +1,112 @@
+// The record codec: the one serialization of a stored scene record, used by
+// the pipeline (which writes records) and by the restart and load paths
+// (which read them). It turns a scene (the uploaded scene and its options),
+// its mesh, its factored system and its emitter-group responses into the
+// streams of a storage::SceneStore record, and back (docs/storage.md,
+// "Stream roles" and "Factor formats").
+//
+// Structured data is protobuf (relight/internal/stored.proto): the scene,
+// the mesh, the factor metadata with the responses index. The large payloads
+// (RFP factor arrays, passive coupling, response floats) are raw
+// little-endian streams that the metadata describes; they are written from
+// the system's own memory and read straight into the HugeBuffers of the
+// rebuilt system (no second full copy), on several threads where storage
+// can.
+//
+// Reading verifies what storage cannot: that the streams are a consistent
+// system of a format this binary reads. A factor half that storage read
+// intact but that fails these checks is dropped from the store (with the
+// reason in its quarantine log), so it is recomputed and never served.
+//
+// Thread safety: free functions without shared state; safe to call from
+// many threads at once (the store is thread-safe).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/common/status.h"
+#include "server/engine/mesher.h"
+#include "server/engine/radiosity_system.h"
+#include "server/record/conversions.h"
+#include "storage/scene_store.h"
+
+namespace relight::record {
+
+// FactorSummary::format_version values. kFactorFormatLegacy: the layout
+// storage wrote itself before schema 4 (binary metadata of format 1 or 2,
+// binary responses list), read only. kFactorFormat: protobuf metadata, raw
+// response floats; what this binary writes. Any other value reads as a
+// cache miss.
+inline constexpr uint32_t kFactorFormatLegacy = 2;
+inline constexpr uint32_t kFactorFormat = 3;
+
+// One named emitter group's precomputed response: n x 3 floats, patch-major
+// (B_0r B_0g B_0b B_1r ...), n = the system's num_patches.
+struct EmitterResponse {
+  std::string name;
+  std::vector<float> radiosity;
+};
+
+// A factor half as read back.
+struct StoredFactor {
+  engine::RadiositySystem system;  // solvable; rebuilt through FromParts
+  std::vector<EmitterResponse> responses;
+};
+
+// A scene half as read back: the stored row and the scene and mesh.
+struct StoredSceneRecord {
+  storage::SceneInfo info;
+  UploadedScene scene;
+  engine::Mesh mesh;
+};
+
+// Writes the scene half of `key`: the scene as uploaded (scene.stored) and
+// the mesh made from it. Errors: those of SceneStore::PutScene.
+Status PutScene(storage::SceneStore& store, std::string_view key, const UploadedScene& scene,
+                const engine::Mesh& mesh);
+
+// Reads the scene half of `key` and rebuilds scene and mesh (the scene is
+// validated against `limits`). Errors:
+//   NOT_FOUND if absent;
+//   DATA_LOSS if storage found damage (it dropped the record) or the
+//     streams do not parse or validate (the record is then dropped here);
+//   the store's other errors.
+StatusOr<StoredSceneRecord> GetScene(storage::SceneStore& store, std::string_view key,
+                                     const UploadLimits& limits);
+
+// Writes the factor half of `key`: the system's parts and the responses,
+// in kFactorFormat. Errors: INVALID_ARGUMENT if a response does not have
+// system.num_patches() * 3 values; those of SceneStore::PutFactor.
+Status PutFactor(storage::SceneStore& store, std::string_view key,
+                 const engine::RadiositySystem& system, std::span<const EmitterResponse> responses);
+
+// Reads the factor half of `key` and rebuilds the system. Errors (nothing
+// is returned):
+//   NOT_FOUND if the scene or its factor is absent, or the factor is of a
+//     format this binary does not read (a cache miss: it is dropped so it
+//     will be recomputed);
+//   DATA_LOSS if storage found damage or the parts are inconsistent: the
+//     factor half is dropped (the scene half stays, so the scene can be
+//     refactored without a new upload);
+//   RESOURCE_EXHAUSTED when the destination buffers cannot be allocated.
+StatusOr<StoredFactor> GetFactor(storage::SceneStore& store, std::string_view key);
+
+// The scalar type of a stored factor, from its row (kFloat without one).
+engine::Scalar ScalarOf(const storage::SceneInfo& info);
+
+// Resident bytes of a system's factors: what the service counts against its
+// memory budget and reports as a freshly factored scene's factor_bytes.
+uint64_t ResidentFactorBytes(const engine::RadiositySystem& system);
+
+// Writes the factor half as the storage of schemas 2 and 3 laid it out
+// (kFactorFormatLegacy, metadata format 2 with zero checksum fields), for
+// tests that build the files older binaries left behind.
+Status PutLegacyFactorForTesting(storage::SceneStore& store, std::string_view key,
+                                 const engine::RadiositySystem& system,
+                                 std::span<const EmitterResponse> responses);
+
+}  // namespace relight::record
