@@ -1,0 +1,1 @@
+relight_test(record_codec_test record_codec_test.cc LIBS relight_record relight_storage_testing)
