@@ -1,5 +1,6 @@
 add_subdirectory(common)
 add_subdirectory(grpc_status)
 add_subdirectory(engine)
+add_subdirectory(record)
 add_subdirectory(service)
 add_subdirectory(relightd)
