@@ -117,13 +117,13 @@ internal::StoredMesh MeshToStored(const engine::Mesh& mesh) {
     m.add_area_m2(p.area_m2);
     for (double v : {p.centroid_m.x, p.centroid_m.y, p.centroid_m.z}) m.add_centroid_m(v);
     for (double v : {p.normal.x, p.normal.y, p.normal.z}) m.add_normal(v);
-    for (const engine::Vec3& c : p.corners_m) {
+    for (const Vec3& c : p.corners_m) {
       for (double v : {c.x, c.y, c.z}) m.add_corners_m(v);
     }
     m.add_num_corners(p.num_corners);
     for (int32_t v : p.vertex) m.add_vertex(v);
   }
-  for (const engine::Vec3& v : mesh.vertices_m) {
+  for (const Vec3& v : mesh.vertices_m) {
     for (double x : {v.x, v.y, v.z}) m.add_vertices_m(x);
   }
   for (int32_t s : mesh.vertex_surface) m.add_vertex_surface(s);

@@ -15,7 +15,6 @@ std::size_t ServedScene::resident_bytes() const {
   return bytes;
 }
 
-
 void DeriveEmitters(ServedScene* s) {
   std::map<std::string, int> groups;
   for (const engine::Surface& surf : s->surfaces) {
@@ -97,8 +96,6 @@ std::vector<float> GroupEmissions(const ServedScene& s) {
     }
   }
   return out;
-}
-
 }
 
 v1::PatchChunk MakePatchChunk(const ServedScene& s, int first, int count) {
