@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 
 #include "server/common/log.h"
 #include "server/engine/content_hash.h"
@@ -34,6 +35,21 @@ std::string SceneKey(const UploadedScene& s) {
   std::string id = engine::ContentHash(s.scene, s.mesh_options, s.form_factor_options);
   if (s.solver_options.scalar == engine::Scalar::kDouble) id += "-f64";
   return id;
+}
+
+// A READY scene with a stored factor is served as it was factored, even if
+// the server's size limits were lowered since: loading it must not turn it
+// into an error (only a recompute, RequeueFromStore, is held to today's
+// limits). So the load path lifts the count limits; the geometric checks
+// stay, they are what the factor was built on.
+UploadLimits ServingLimits(UploadLimits limits) {
+  constexpr int64_t kUnbounded = std::numeric_limits<int64_t>::max();
+  limits.scene.max_vertices = kUnbounded;
+  limits.scene.max_faces = kUnbounded;
+  limits.scene.max_surfaces = kUnbounded;
+  limits.scene.max_patches = kUnbounded;
+  limits.max_upload_bytes = std::numeric_limits<uint64_t>::max();
+  return limits;
 }
 
 }  // namespace
@@ -359,7 +375,8 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::Acquire(const std::st
 }
 
 StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const std::string& id) {
-  StatusOr<record::StoredSceneRecord> stored = record::GetScene(*store_, id, options_.limits);
+  StatusOr<record::StoredSceneRecord> stored =
+      record::GetScene(*store_, id, ServingLimits(options_.limits));
   if (!stored.ok()) {
     const StatusCode code = stored.status().code();
     if (code != StatusCode::kNotFound && code != StatusCode::kDataLoss) return stored.status();

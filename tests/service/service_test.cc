@@ -184,6 +184,24 @@ TEST_P(ServiceTest, RestartServesTheSceneWithoutUpload) {
   EXPECT_EQ(stats->factorizations(), 0u);
 }
 
+// Regression: once the load path went through the record codec, it held a
+// stored READY scene to the server's current size limits, so lowering
+// --max-patches turned a servable scene into INVALID_ARGUMENT. A stored
+// factor is served as it was made.
+TEST_P(ServiceTest, StoredSceneIsServedAfterTheLimitsAreLowered) {
+  const std::string id = UploadReady();
+  const DirectSolver direct(BoxScene(), BoxUploadOptions());
+  v1::RelightRequest r = DenseRequest(id, 9, direct.num_patches(), 2);
+  auto first = fx_.client().Solve(r);
+  ASSERT_TRUE(first.ok());
+  fx_.options().scenes.limits.scene.max_patches = direct.num_patches() - 1;
+  fx_.options().scenes.limits.scene.max_faces = 1;
+  fx_.Restart();
+  auto second = fx_.client().Solve(r);
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  EXPECT_EQ(client::Radiosity(*first), client::Radiosity(*second));
+}
+
 TEST_P(ServiceTest, BadRequestsGetTheirOwnErrorAndTheStreamStaysOpen) {
   const std::string id = UploadReady();
   const DirectSolver direct(BoxScene(), BoxUploadOptions());
