@@ -33,6 +33,12 @@ target_compile_options(relight_warnings INTERFACE -Wall -Wextra -Wpedantic -Wsha
                        -Wimplicit-fallthrough)
 # Not -Wnull-dereference: GCC 12 reports false positives inside Boost.Asio's
 # inlined headers.
+# -Wthread-safety: clang checks the GUARDED_BY/REQUIRES annotations of
+# server/common/thread_annotations.h (GCC has no such analysis; the macros are
+# no-ops there). CI's sanitizer build uses clang, so it runs the analysis.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  target_compile_options(relight_warnings INTERFACE -Wthread-safety)
+endif()
 if(RELIGHT_WERROR)
   target_compile_options(relight_warnings INTERFACE -Werror)
 endif()

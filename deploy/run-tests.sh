@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Installs dependencies, builds with warnings as errors, runs the whole test
-# suite; then does the same in an AddressSanitizer + UBSan build.
+# Installs dependencies, builds with g++ and warnings as errors, runs the whole
+# test suite; then does the same in a clang AddressSanitizer + UBSan build,
+# whose warnings include -Wthread-safety (the lock annotations are checked
+# there: GCC has no such analysis).
 # Exit status is non-zero if any build or test fails. CI runs this (.ci/run).
 # RELIGHT_SKIP_SANITIZE=1 skips the sanitizer pass (for a quick local loop).
 set -euo pipefail
@@ -12,10 +14,11 @@ start=$(date +%s)
 (cd build-ci && ctest --output-on-failure -j "$(nproc)" --timeout 600)
 
 if [[ "${RELIGHT_SKIP_SANITIZE:-0}" != "1" ]]; then
-  ./deploy/build.sh build-asan -DRELIGHT_WERROR=ON -DRELIGHT_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug
+  ./deploy/build.sh build-clang -DCMAKE_CXX_COMPILER=clang++ -DRELIGHT_WERROR=ON \
+    -DRELIGHT_SANITIZE=ON -DCMAKE_BUILD_TYPE=Debug
   # detect_leaks: OpenBLAS keeps its thread pool's buffers until exit.
   export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1
   export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-  (cd build-asan && ctest --output-on-failure -j "$(nproc)" --timeout 900)
+  (cd build-clang && ctest --output-on-failure -j "$(nproc)" --timeout 900)
 fi
 echo "run-tests: all green in $(( $(date +%s) - start )) s"

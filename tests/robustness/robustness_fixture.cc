@@ -154,9 +154,11 @@ std::string BadInputTest::StoreDigest() {
     sqlite3_close(db);
     return out;
   }
+  // The first query spans two literals on purpose; the parentheses tell clang
+  // (-Wstring-concatenation) that no comma is missing.
   const char* queries[] = {
-      "SELECT key, name, created_unix_ms, scene_bytes, patch_bytes, factor_bytes, response_bytes,"
-      " has_factor, num_patches, scalar FROM scenes ORDER BY key",
+      ("SELECT key, name, created_unix_ms, scene_bytes, patch_bytes, factor_bytes, response_bytes,"
+       " has_factor, num_patches, scalar FROM scenes ORDER BY key"),
       "SELECT scene_key, role, size_bytes, num_chunks, xxh3 FROM streams ORDER BY scene_key, role",
       "SELECT count(*), total(xxh3) FROM chunks",
       "SELECT count(*) FROM quarantine",
