@@ -5,7 +5,8 @@
 
 #include <map>
 #include <memory>
-#include <mutex>
+
+#include "server/common/mutex.h"
 
 namespace relight::storage::internal {
 namespace {
@@ -92,9 +93,10 @@ int Open(sqlite3_vfs* vfs, sqlite3_filename name, sqlite3_file* f, int flags, in
 }  // namespace
 
 StatusOr<std::string> ShimVfs(const std::string& base_name) {
-  static std::mutex mu;
-  static std::map<std::string, std::unique_ptr<Shim>> shims;  // never freed: SQLite keeps them
-  std::lock_guard<std::mutex> l(mu);
+  static Mutex mu;
+  // Never freed: SQLite keeps them.
+  static std::map<std::string, std::unique_ptr<Shim>> shims GUARDED_BY(mu);
+  MutexLock l(&mu);
   auto it = shims.find(base_name);
   if (it != shims.end()) return it->second->name;
   sqlite3_vfs* base = sqlite3_vfs_find(base_name.empty() ? nullptr : base_name.c_str());

@@ -7,7 +7,7 @@ namespace relight::engine {
 
 void EmbreeDevice::OnError(void* user, RTCError code, const char* message) {
   auto* state = static_cast<ErrorState*>(user);
-  std::lock_guard<std::mutex> lock(state->mu);
+  MutexLock lock(&state->mu);
   if (state->code != RTC_ERROR_NONE) return;  // keep the first: later ones are usually fallout
   state->code = code;
   state->message = message != nullptr ? message : "";
@@ -50,7 +50,7 @@ EmbreeDevice::~EmbreeDevice() {
 
 Status EmbreeDevice::TakeError() const {
   if (errors_ == nullptr) return InternalError("embree: moved-from device");
-  std::lock_guard<std::mutex> lock(errors_->mu);
+  MutexLock lock(&errors_->mu);
   const RTCError code = std::exchange(errors_->code, RTC_ERROR_NONE);
   if (code == RTC_ERROR_NONE) return OkStatus();
   const std::string msg = "embree error " + std::to_string(static_cast<int>(code)) + ": " +

@@ -15,9 +15,9 @@
 #include <embree3/rtcore.h>
 
 #include <memory>
-#include <mutex>
 #include <string>
 
+#include "server/common/mutex.h"
 #include "server/common/status.h"
 #include "server/engine/scene.h"
 
@@ -45,9 +45,9 @@ class EmbreeDevice {
 
  private:
   struct ErrorState {
-    std::mutex mu;
-    RTCError code = RTC_ERROR_NONE;  // guarded by mu
-    std::string message;             // guarded by mu
+    Mutex mu;
+    RTCError code GUARDED_BY(mu) = RTC_ERROR_NONE;
+    std::string message GUARDED_BY(mu);
   };
   static void OnError(void* user, RTCError code, const char* message);
   EmbreeDevice(RTCDevice device, std::unique_ptr<ErrorState> errors);

@@ -1,9 +1,9 @@
 #include "server/engine/parallel.h"
 
-#include <condition_variable>
 #include <deque>
 #include <memory>
-#include <mutex>
+
+#include "server/common/mutex.h"
 
 namespace relight::engine {
 namespace {
@@ -14,10 +14,10 @@ struct Batch {
   const std::function<void(int)>* task;
   int count;
   std::atomic<int> next{0};
-  std::mutex mu;
-  std::condition_variable cv;
-  int finished = 0;  // tasks finished, under mu
-  int holders = 0;   // helpers working on this batch, under mu
+  Mutex mu;
+  CondVar cv;
+  int finished GUARDED_BY(mu) = 0;  // tasks finished
+  int holders GUARDED_BY(mu) = 0;   // helpers working on this batch
 
   // Claims and runs tasks until none is left; returns how many it ran.
   int Drain() {
@@ -39,31 +39,31 @@ class HelperPool {
     return *pool;
   }
 
-  void Run(int count, const std::function<void(int)>& task) {
+  void Run(int count, const std::function<void(int)>& task) EXCLUDES(mu_) {
     Batch batch;
     batch.task = &task;
     batch.count = count;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       for (int h = 0; h < std::min(count - 1, helpers_); ++h) queue_.push_back(&batch);
     }
-    cv_.notify_all();
+    cv_.NotifyAll();
     const int ran = batch.Drain();
     {
-      std::unique_lock<std::mutex> lock(batch.mu);
+      MutexLock lock(&batch.mu);
       batch.finished += ran;
-      batch.cv.wait(lock, [&] { return batch.finished == count; });
+      while (batch.finished != count) batch.cv.Wait(&batch.mu);
     }
     {
       // Entries no helper took must not outlive the batch. (Lock order is
       // mu_ before a batch's mu, as in Loop.)
-      std::lock_guard<std::mutex> qlock(mu_);
+      MutexLock qlock(&mu_);
       queue_.erase(std::remove(queue_.begin(), queue_.end(), &batch), queue_.end());
     }
     // A helper that took an entry registered itself under mu_, so it is
     // counted now; wait until it has let go.
-    std::unique_lock<std::mutex> lock(batch.mu);
-    batch.cv.wait(lock, [&] { return batch.holders == 0; });
+    MutexLock lock(&batch.mu);
+    while (batch.holders != 0) batch.cv.Wait(&batch.mu);
   }
 
  private:
@@ -71,29 +71,29 @@ class HelperPool {
     for (int h = 0; h < helpers_; ++h) std::thread([this] { Loop(); }).detach();
   }
 
-  void Loop() {
+  void Loop() EXCLUDES(mu_) {
     for (;;) {
       Batch* b = nullptr;
       {
-        std::unique_lock<std::mutex> lock(mu_);
-        cv_.wait(lock, [&] { return !queue_.empty(); });
+        MutexLock lock(&mu_);
+        while (queue_.empty()) cv_.Wait(&mu_);
         b = queue_.front();
         queue_.pop_front();
-        std::lock_guard<std::mutex> block(b->mu);  // registered before mu_ is released
+        MutexLock block(&b->mu);  // registered before mu_ is released
         ++b->holders;
       }
       const int ran = b->Drain();
-      std::lock_guard<std::mutex> block(b->mu);
+      MutexLock block(&b->mu);
       b->finished += ran;
       --b->holders;
-      b->cv.notify_all();
+      b->cv.NotifyAll();
     }
   }
 
   const int helpers_;
-  std::mutex mu_;
-  std::condition_variable cv_;
-  std::deque<Batch*> queue_;
+  Mutex mu_;  // acquired before any batch's mu
+  CondVar cv_;
+  std::deque<Batch*> queue_ GUARDED_BY(mu_);
 };
 
 }  // namespace

@@ -4,8 +4,9 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <mutex>
 #include <vector>
+
+#include "server/common/mutex.h"
 
 namespace relight::service {
 
@@ -13,8 +14,8 @@ class LatencyRecorder {
  public:
   explicit LatencyRecorder(std::size_t capacity = 8192) : ring_(capacity) {}
 
-  void Record(double ms) {
-    std::lock_guard<std::mutex> lock(mu_);
+  void Record(double ms) EXCLUDES(mu_) {
+    MutexLock lock(&mu_);
     ring_[next_ % ring_.size()] = ms;
     ++next_;
   }
@@ -23,11 +24,11 @@ class LatencyRecorder {
     uint64_t count = 0;
     double p50_ms = 0, p99_ms = 0, max_ms = 0;
   };
-  Summary Summarize() const {
+  Summary Summarize() const EXCLUDES(mu_) {
     std::vector<double> v;
     Summary s;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       s.count = next_;
       const std::size_t n = std::min<std::size_t>(next_, ring_.size());
       v.assign(ring_.begin(), ring_.begin() + static_cast<std::ptrdiff_t>(n));
@@ -42,9 +43,9 @@ class LatencyRecorder {
   }
 
  private:
-  mutable std::mutex mu_;
-  std::vector<double> ring_;  // guarded by mu_
-  uint64_t next_ = 0;         // guarded by mu_
+  mutable Mutex mu_;
+  std::vector<double> ring_ GUARDED_BY(mu_);
+  uint64_t next_ GUARDED_BY(mu_) = 0;
 };
 
 }  // namespace relight::service

@@ -15,6 +15,7 @@
 #include <memory>
 #include <string>
 
+#include "server/common/mutex.h"
 #include "server/common/status.h"
 #include "server/service/relight_service.h"
 #include "server/service/scene_manager.h"
@@ -55,7 +56,7 @@ class RelightServer {
   void Wait();
   // Graceful: stop accepting, give RPCs `grace` to finish, cancel the rest,
   // stop solves and jobs, close the store. Idempotent.
-  void Shutdown(std::chrono::milliseconds grace = std::chrono::milliseconds(5000));
+  void Shutdown(std::chrono::milliseconds grace = std::chrono::milliseconds(5000)) EXCLUDES(mu_);
 
   SceneManager* manager() { return manager_.get(); }
 
@@ -69,8 +70,8 @@ class RelightServer {
   std::unique_ptr<RelightService> service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
-  std::mutex mu_;
-  bool shut_down_ = false;  // guarded by mu_
+  Mutex mu_;
+  bool shut_down_ GUARDED_BY(mu_) = false;
 };
 
 // True for 127.0.0.0/8, localhost, [::1] and unix: addresses.

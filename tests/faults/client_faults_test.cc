@@ -15,9 +15,9 @@
 #include <algorithm>
 #include <atomic>
 #include <cstdio>
-#include <mutex>
 #include <thread>
 
+#include "server/common/mutex.h"
 #include "tests/faults/fault_test_util.h"
 #include "tests/faults/relightd_process.h"
 #include "tests/service/service_fixture.h"
@@ -68,10 +68,10 @@ class CuttableProxy {
 
   // Resets every connection through the proxy (both sides) and waits for
   // their pumps to end.
-  void CutAll() {
+  void CutAll() EXCLUDES(mu_) {
     std::vector<Conn> conns;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       conns.swap(conns_);
     }
     for (Conn& c : conns) {
@@ -92,7 +92,7 @@ class CuttableProxy {
     std::unique_ptr<std::thread> pump;
   };
 
-  void AcceptLoop() {
+  void AcceptLoop() EXCLUDES(mu_) {
     while (!stopping_) {
       const int c = accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
       if (c < 0) return;
@@ -106,7 +106,7 @@ class CuttableProxy {
         close(s);
         continue;
       }
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       conns_.push_back({c, s, std::make_unique<std::thread>([c, s] { Pump(c, s); })});
     }
   }
@@ -134,8 +134,8 @@ class CuttableProxy {
   int port_ = 0;
   std::atomic<bool> stopping_{false};
   std::thread acceptor_;
-  std::mutex mu_;
-  std::vector<Conn> conns_;  // guarded by mu_
+  Mutex mu_;
+  std::vector<Conn> conns_ GUARDED_BY(mu_);
 };
 
 class ClientFaultsTest : public ::testing::Test {
