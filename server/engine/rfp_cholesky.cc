@@ -12,6 +12,15 @@
 namespace relight::engine {
 namespace {
 
+// base + offset, for the RFP blocks' starts. An order-0 matrix has an empty
+// buffer whose data() is null, and offsetting null is undefined behaviour
+// (clang's UBSan rejects it) even though the kernels never touch an order-0
+// matrix's storage; so null stays null.
+template <typename T>
+T* BlockStart(T* base, std::size_t offset) {
+  return base == nullptr ? base : base + offset;
+}
+
 // Below this order a block is handed to LAPACK ?potrf whole. 512^3/3 flops is
 // about 1 ms here, which bounds how long a cancel waits, while leaving blocks
 // big enough for ?potrf's own parallel kernel.
@@ -250,7 +259,8 @@ Status RfpCholesky<T>::Factorize(const JobHooks& hooks, int* failed_row) {
   if (factored_) return FailedPreconditionError("matrix is already factored");
   Factorizer<T> f(hooks, PotrfFlops(n_));
   Status status =
-      f.FactorRfp(data_.data() + t1_, data_.data() + s_, data_.data() + t2_, n1_, n2_, ld_);
+      f.FactorRfp(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
+                  BlockStart(data_.data(), t2_), n1_, n2_, ld_);
   if (failed_row != nullptr) *failed_row = f.failed_row();
   RELIGHT_RETURN_IF_ERROR(status);
   // ?potrf stops at a non-positive pivot but lets NaN through; a factor with a
@@ -301,7 +311,8 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb, int threads) const {
       const int parts = std::min({threads > 0 ? threads : HardwareThreads(), (nrhs + 1) / 2});
       RunOnAllCores(parts, [&](int p) {
         const int c0 = nrhs * p / parts, c1 = nrhs * (p + 1) / parts;
-        SolveRfp<MultiRhsKernels>(data_.data() + t1_, data_.data() + s_, data_.data() + t2_, n1_, n2_, ld_,
+        SolveRfp<MultiRhsKernels>(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
+                                  BlockStart(data_.data(), t2_), n1_, n2_, ld_,
                                   b + static_cast<std::size_t>(c0) * ldb, c1 - c0, ldb);
       });
       return;
@@ -336,7 +347,8 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb, int threads) const {
 
 template <typename T>
 void RfpCholesky<T>::SolvePieces(T* b, int nrhs, int ldb) const {
-  SolveRfp<BlasKernels>(data_.data() + t1_, data_.data() + s_, data_.data() + t2_, n1_, n2_, ld_, b, nrhs, ldb);
+  SolveRfp<BlasKernels>(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
+                        BlockStart(data_.data(), t2_), n1_, n2_, ld_, b, nrhs, ldb);
 }
 
 template class RfpCholesky<float>;
