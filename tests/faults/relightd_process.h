@@ -80,12 +80,20 @@ StatusOr<v1::SceneStatus> WatchUntil(client::Client& client, const std::string& 
                                      const std::function<bool(const v1::SceneStatus&)>& done,
                                      std::chrono::seconds timeout = std::chrono::seconds(120));
 
-// True when built with AddressSanitizer (memory and time bounds are looser).
-constexpr bool kUnderSanitizer =
+// True when built with AddressSanitizer or ThreadSanitizer (memory and time
+// bounds are looser). GCC defines __SANITIZE_ADDRESS__/__SANITIZE_THREAD__;
+// clang 14 (CI's sanitizer build) defines neither and answers __has_feature.
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-    true;
+#define RELIGHT_UNDER_SANITIZER 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define RELIGHT_UNDER_SANITIZER 1
+#endif
+#endif
+#ifdef RELIGHT_UNDER_SANITIZER
+constexpr bool kUnderSanitizer = true;
 #else
-    false;
+constexpr bool kUnderSanitizer = false;
 #endif
 
 }  // namespace relight::faults
