@@ -218,7 +218,7 @@ SqliteSceneStore::SqliteSceneStore(std::string path, Options options)
 SqliteSceneStore::~SqliteSceneStore() {
   (void)Flush();
   {
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     idle_readers_.clear();
   }
   writer_.reset();
@@ -248,21 +248,24 @@ StatusOr<std::unique_ptr<SqliteSceneStore>> SqliteSceneStore::Open(const std::st
       return UnavailableError("cannot lock " + lock_path + ": " + std::strerror(err));
     }
   }
+  // Nothing else can reach the store yet; the locks are taken so the
+  // analysis sees the members accessed as they always are.
+  MutexLock w(&store->write_mu_);
   RELIGHT_ASSIGN_OR_RETURN(store->writer_, Conn::Open(path, options, /*writer=*/true));
   RELIGHT_RETURN_IF_ERROR(internal::CreateOrMigrate(store->writer_->db(), options.chunk_bytes));
   RELIGHT_ASSIGN_OR_RETURN(
       const int64_t max_seq,
       QueryInt(store->writer_->db(), "SELECT coalesce(max(lru_seq), 0) FROM scenes"));
+  MutexLock l(&store->mu_);
   store->next_seq_ = max_seq + 1;
   return store;
 }
 
 StatusOr<SqliteSceneStore::Conn*> SqliteSceneStore::AcquireReader(bool wait) {
   {
-    std::unique_lock<std::mutex> l(mu_);
-    auto free = [&] { return !idle_readers_.empty() || open_readers_ < options_.max_readers; };
-    if (!wait && !free()) return nullptr;
-    reader_free_.wait(l, free);
+    MutexLock l(&mu_);
+    if (!wait && !ReaderFreeLocked()) return nullptr;
+    while (!ReaderFreeLocked()) reader_free_.Wait(&mu_);
     if (!idle_readers_.empty()) {
       Conn* c = idle_readers_.back().release();
       idle_readers_.pop_back();
@@ -272,40 +275,44 @@ StatusOr<SqliteSceneStore::Conn*> SqliteSceneStore::AcquireReader(bool wait) {
   }
   StatusOr<std::unique_ptr<Conn>> c = Conn::Open(path_, options_, /*writer=*/false);
   if (!c.ok()) {
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     --open_readers_;
-    reader_free_.notify_one();
+    reader_free_.NotifyOne();
     return c.status();
   }
   return c->release();
 }
 
+bool SqliteSceneStore::ReaderFreeLocked() const {
+  return !idle_readers_.empty() || open_readers_ < options_.max_readers;
+}
+
 void SqliteSceneStore::ReleaseReader(Conn* conn) {
-  std::lock_guard<std::mutex> l(mu_);
+  MutexLock l(&mu_);
   idle_readers_.emplace_back(conn);
-  reader_free_.notify_one();
+  reader_free_.NotifyOne();
 }
 
 void SqliteSceneStore::Pin(const std::string& key) {
-  std::lock_guard<std::mutex> l(mu_);
+  MutexLock l(&mu_);
   ++pins_[key];
 }
 
 void SqliteSceneStore::Unpin(const std::string& key) {
-  std::lock_guard<std::mutex> l(mu_);
+  MutexLock l(&mu_);
   auto it = pins_.find(key);
   if (it != pins_.end() && --it->second == 0) pins_.erase(it);
 }
 
 void SqliteSceneStore::RecordTouch(const std::string& key) {
-  std::lock_guard<std::mutex> l(mu_);
+  MutexLock l(&mu_);
   pending_touches_[key] = Touch{NowUnixMs(), next_seq_++};
 }
 
 Status SqliteSceneStore::ApplyTouchesLocked() {
   std::map<std::string, Touch, std::less<>> touches;
   {
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     touches.swap(pending_touches_);
   }
   if (touches.empty()) return OkStatus();
@@ -321,7 +328,7 @@ Status SqliteSceneStore::ApplyTouchesLocked() {
     }
   }
   if (!st.ok()) {  // keep them for the next write; newer touches win
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     for (auto& [k, t] : touches) pending_touches_.emplace(k, t);
   }
   return st;
@@ -370,7 +377,7 @@ Status SqliteSceneStore::EvictForLocked(const std::string& keep, int64_t keep_by
   for (const auto& [key, bytes] : others) {
     if (total <= options_.budget_bytes) break;
     {
-      std::lock_guard<std::mutex> l(mu_);
+      MutexLock l(&mu_);
       if (pins_.count(key) != 0) continue;  // being read: not evicted under its reader
     }
     RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/false));
@@ -434,15 +441,16 @@ Status SqliteSceneStore::PutScene(std::string_view key_view, std::string_view na
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
   RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, /*factor_half=*/false));
   const std::string key(key_view);
-  std::lock_guard<std::mutex> w(write_mu_);
+  MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
   int64_t seq;
   {
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     seq = next_seq_++;
   }
   const int64_t now = NowUnixMs();
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
     {
       RELIGHT_ASSIGN_OR_RETURN(
@@ -482,15 +490,16 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
   const int64_t factor_bytes = BytesOfKind(streams, StreamKind::kFactor);
   const int64_t response_bytes = BytesOfKind(streams, StreamKind::kResponses);
 
-  std::lock_guard<std::mutex> w(write_mu_);
+  MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
   int64_t seq;
   {
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     seq = next_seq_++;
   }
   const int64_t now = NowUnixMs();
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
     int64_t scene_part = 0;
     {
@@ -529,9 +538,10 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
 }
 
 Status SqliteSceneStore::Quarantine(const std::string& key, bool factor_only, const Status& why) {
-  std::lock_guard<std::mutex> w(write_mu_);
+  MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
   return InWriteTxn(db, nullptr, key, [&]() -> Status {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     {
       RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, "SELECT 1 FROM scenes WHERE key = ?"));
       s.Bind(1, key);
@@ -694,7 +704,7 @@ StatusOr<SceneInfo> SqliteSceneStore::Stat(std::string_view key) {
   RELIGHT_ASSIGN_OR_RETURN(const std::optional<Row> row, ReadRow(conn->db(), key));
   if (!row) return NotFoundError("scene " + std::string(key) + " is not stored");
   std::optional<SceneInfo> info = row->info;
-  std::lock_guard<std::mutex> l(mu_);
+  MutexLock l(&mu_);
   auto it = pending_touches_.find(key);
   if (it != pending_touches_.end()) info->last_used_unix_ms = it->second.unix_ms;
   return *info;
@@ -714,7 +724,7 @@ StatusOr<std::vector<SceneInfo>> SqliteSceneStore::List() {
     }
   }
   {
-    std::lock_guard<std::mutex> l(mu_);
+    MutexLock l(&mu_);
     for (auto& [seq, info] : rows) {
       auto it = pending_touches_.find(info.key);
       if (it != pending_touches_.end()) {
@@ -734,9 +744,10 @@ StatusOr<std::vector<SceneInfo>> SqliteSceneStore::List() {
 Status SqliteSceneStore::Delete(std::string_view key_view) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
   const std::string key(key_view);
-  std::lock_guard<std::mutex> w(write_mu_);
+  MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
     RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/false));
     if (sqlite3_changes(db) == 0) return NotFoundError("scene " + key + " is not stored");
@@ -753,10 +764,13 @@ StatusOr<int64_t> SqliteSceneStore::TotalBytes() {
 }
 
 Status SqliteSceneStore::Flush() {
-  std::lock_guard<std::mutex> w(write_mu_);
+  MutexLock w(&write_mu_);
   if (writer_ == nullptr) return OkStatus();
   sqlite3* db = writer_->db();
-  RELIGHT_RETURN_IF_ERROR(InWriteTxn(db, nullptr, "", [&] { return ApplyTouchesLocked(); }));
+  RELIGHT_RETURN_IF_ERROR(InWriteTxn(db, nullptr, "", [&] {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
+    return ApplyTouchesLocked();
+  }));
   const int rc =
       sqlite3_wal_checkpoint_v2(db, nullptr, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
   if (rc != SQLITE_OK && rc != SQLITE_BUSY) return SqlStatus(db, rc, "checkpoint");

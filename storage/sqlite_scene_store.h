@@ -24,15 +24,14 @@
 // UNAVAILABLE.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "server/common/mutex.h"
 #include "server/common/status.h"
 #include "storage/scene_store.h"
 
@@ -152,22 +151,28 @@ class SqliteSceneStore final : public SceneStore {
   // A pooled read connection: an idle one, or a new one while fewer than
   // max_readers are open; else waits for one, or with wait = false returns
   // nullptr at once.
-  StatusOr<Conn*> AcquireReader(bool wait = true);
-  void ReleaseReader(Conn* conn);
-  void Pin(const std::string& key);
-  void Unpin(const std::string& key);
-  void RecordTouch(const std::string& key);
+  StatusOr<Conn*> AcquireReader(bool wait = true) EXCLUDES(mu_);
+  void ReleaseReader(Conn* conn) EXCLUDES(mu_);
+  void Pin(const std::string& key) EXCLUDES(mu_);
+  void Unpin(const std::string& key) EXCLUDES(mu_);
+  void RecordTouch(const std::string& key) EXCLUDES(mu_);
+  // A reader can be had now (an idle one, or room for a new one).
+  bool ReaderFreeLocked() const REQUIRES(mu_);
 
-  // Writer-side helpers; REQUIRES: write_mu_ held, inside a transaction.
-  Status ApplyTouchesLocked();
-  Status EvictForLocked(const std::string& keep, int64_t incoming_bytes);
-  Status DeleteLocked(const std::string& key, bool factor_only);
+  // Writer-side helpers, inside a transaction. Lock order: write_mu_, then
+  // mu_ (taken briefly inside them, never across an SQLite call).
+  Status ApplyTouchesLocked() REQUIRES(write_mu_) EXCLUDES(mu_);
+  Status EvictForLocked(const std::string& keep, int64_t incoming_bytes) REQUIRES(write_mu_)
+      EXCLUDES(mu_);
+  Status DeleteLocked(const std::string& key, bool factor_only) REQUIRES(write_mu_);
   // Drops a damaged record or factor after a failed read, logging why
   // (takes write_mu_). NOT_FOUND if the record is absent.
-  Status Quarantine(const std::string& key, bool factor_only, const Status& why);
+  Status Quarantine(const std::string& key, bool factor_only, const Status& why)
+      EXCLUDES(write_mu_);
   // Writes the streams of one half and returns its manifest checksum.
-  // REQUIRES: write_mu_ held, inside a transaction.
-  StatusOr<uint64_t> WriteHalfLocked(const std::string& key, std::span<const StreamRef> streams);
+  // REQUIRES: inside a transaction.
+  StatusOr<uint64_t> WriteHalfLocked(const std::string& key, std::span<const StreamRef> streams)
+      REQUIRES(write_mu_);
   // The shared frame of GetScene and GetFactor: pins `key` (eviction skips
   // it), opens a read transaction on a pooled connection, checks the scene
   // row exists (NOT_FOUND otherwise), runs read(conn, row), unpins, and
@@ -181,16 +186,16 @@ class SqliteSceneStore final : public SceneStore {
   const int read_threads_;
   int lock_fd_ = -1;
 
-  std::mutex write_mu_;  // serializes writes; guards writer_
-  std::unique_ptr<Conn> writer_;
+  Mutex write_mu_ ACQUIRED_BEFORE(mu_);  // serializes writes
+  std::unique_ptr<Conn> writer_ GUARDED_BY(write_mu_);
 
-  std::mutex mu_;  // guards the members below; never held across SQLite calls
-  std::condition_variable reader_free_;
-  std::vector<std::unique_ptr<Conn>> idle_readers_;
-  int open_readers_ = 0;
-  std::map<std::string, int, std::less<>> pins_;
-  std::map<std::string, Touch, std::less<>> pending_touches_;
-  int64_t next_seq_ = 1;
+  Mutex mu_;  // never held across SQLite calls
+  CondVar reader_free_;
+  std::vector<std::unique_ptr<Conn>> idle_readers_ GUARDED_BY(mu_);
+  int open_readers_ GUARDED_BY(mu_) = 0;
+  std::map<std::string, int, std::less<>> pins_ GUARDED_BY(mu_);
+  std::map<std::string, Touch, std::less<>> pending_touches_ GUARDED_BY(mu_);
+  int64_t next_seq_ GUARDED_BY(mu_) = 1;
 };
 
 }  // namespace relight::storage

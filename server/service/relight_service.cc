@@ -7,9 +7,9 @@
 #include <deque>
 #include <fstream>
 #include <map>
-#include <mutex>
 
 #include "server/common/log.h"
+#include "server/common/mutex.h"
 #include "server/grpc_status/grpc_status.h"
 
 namespace relight::service {
@@ -224,27 +224,32 @@ class RelightService::WatchReactor : public grpc::ServerWriteReactor<v1::SceneSt
  public:
   WatchReactor(RelightService* svc, grpc::CallbackServerContext* ctx, const std::string& id)
       : svc_(svc), link_(std::make_shared<Link>()) {
-    link_->reactor = this;
+    {
+      MutexLock lock(&link_->mu);  // no other thread has the link yet
+      link_->reactor = this;
+    }
     if (Status s = svc->Authorize(ctx); !s.ok()) {
       Finish(ToGrpcStatus(s));
       return;
     }
     std::shared_ptr<Link> link = link_;
     StatusOr<uint64_t> token = svc->manager_->Subscribe(id, [link](const v1::SceneStatus& st) {
-      std::lock_guard<std::mutex> lock(link->mu);
+      MutexLock lock(&link->mu);
       if (link->reactor != nullptr) link->reactor->Push(st);
     });
     if (!token.ok()) {
       Finish(ToGrpcStatus(token.status()));
       return;
     }
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     token_ = *token;
   }
 
-  // REQUIRES: link_->mu held (so the reactor is alive).
-  void Push(const v1::SceneStatus& st) {
-    std::lock_guard<std::mutex> lock(mu_);
+  // REQUIRES: link_->mu held (so the reactor is alive). Not annotated: the
+  // caller holds it through its own pointer to the link, which the analysis
+  // cannot equate with link_.
+  void Push(const v1::SceneStatus& st) EXCLUDES(mu_) {
+    MutexLock lock(&mu_);
     if (finished_) return;
     next_ = st;
     have_next_ = true;
@@ -252,7 +257,7 @@ class RelightService::WatchReactor : public grpc::ServerWriteReactor<v1::SceneSt
   }
 
   void OnWriteDone(bool ok) override {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     writing_ = false;
     if (!ok) {
       FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
@@ -266,18 +271,18 @@ class RelightService::WatchReactor : public grpc::ServerWriteReactor<v1::SceneSt
   }
 
   void OnCancel() override {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "watch cancelled"));
   }
 
   void OnDone() override {
     {
-      std::lock_guard<std::mutex> lock(link_->mu);
+      MutexLock lock(&link_->mu);
       link_->reactor = nullptr;
     }
     uint64_t token = 0;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       token = token_;
     }
     if (token != 0) svc_->manager_->Unsubscribe(token);
@@ -286,18 +291,18 @@ class RelightService::WatchReactor : public grpc::ServerWriteReactor<v1::SceneSt
 
  private:
   struct Link {
-    std::mutex mu;
-    WatchReactor* reactor = nullptr;
+    Mutex mu;
+    WatchReactor* reactor GUARDED_BY(mu) = nullptr;
   };
 
-  void WriteLocked() {
+  void WriteLocked() REQUIRES(mu_) {
     if (writing_ || !have_next_ || finished_) return;
     current_ = next_;
     have_next_ = false;
     writing_ = true;
     StartWrite(&current_);
   }
-  void FinishLocked(const grpc::Status& s) {
+  void FinishLocked(const grpc::Status& s) REQUIRES(mu_) {
     if (finished_) return;
     finished_ = true;
     Finish(s);
@@ -305,11 +310,13 @@ class RelightService::WatchReactor : public grpc::ServerWriteReactor<v1::SceneSt
 
   RelightService* svc_;
   std::shared_ptr<Link> link_;
-  std::mutex mu_;
-  uint64_t token_ = 0;          // guarded by mu_
-  v1::SceneStatus current_;     // being written; guarded by mu_
-  v1::SceneStatus next_;        // latest not yet written; guarded by mu_
-  bool have_next_ = false, writing_ = false, finished_ = false;  // guarded by mu_
+  Mutex mu_;
+  uint64_t token_ GUARDED_BY(mu_) = 0;
+  v1::SceneStatus current_ GUARDED_BY(mu_);  // being written
+  v1::SceneStatus next_ GUARDED_BY(mu_);     // latest not yet written
+  bool have_next_ GUARDED_BY(mu_) = false;
+  bool writing_ GUARDED_BY(mu_) = false;
+  bool finished_ GUARDED_BY(mu_) = false;
 };
 
 grpc::ServerWriteReactor<v1::SceneStatus>* RelightService::WatchScene(
@@ -470,15 +477,15 @@ class RelightService::RelightReactor
  public:
   RelightReactor(RelightService* svc, grpc::CallbackServerContext* ctx) : svc_(svc), ctx_(ctx) {
     if (Status s = svc->Authorize(ctx); !s.ok()) {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       FinishLocked(ToGrpcStatus(s));
       return;
     }
     StartRead(&request_);
   }
 
-  void OnReadDone(bool ok) override {
-    std::unique_lock<std::mutex> lock(mu_);
+  void OnReadDone(bool ok) override EXCLUDES(mu_) {
+    UniqueMutexLock lock(&mu_);
     if (!ok) {
       reads_done_ = true;
       MaybeFinishLocked();
@@ -496,14 +503,14 @@ class RelightService::RelightReactor
     } else {
       read_paused_ = true;  // back-pressure: wait for writes
     }
-    lock.unlock();
+    lock.Unlock();
     // Nothing but this request touches the slot until Answered marks it ready.
     svc_->HandleRelight(&slot.request, &slot.response, SteadyDeadline(ctx_),
                         [this, seq](const Status&) { Answered(seq); });
   }
 
   void OnWriteDone(bool ok) override {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     writing_ = false;
     if (!ok) {
       FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
@@ -530,7 +537,7 @@ class RelightService::RelightReactor
   // The request's answer (an error included) is in its slot's response.
   void Answered(uint64_t seq) {
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       auto it = slots_.find(seq);
       if (it != slots_.end()) {
         it->second.ready = true;
@@ -540,8 +547,7 @@ class RelightService::RelightReactor
     Release();
   }
 
-  // REQUIRES: mu_ held.
-  void WriteLocked() {
+  void WriteLocked() REQUIRES(mu_) {
     if (writing_ || finished_ || slots_.empty()) return;
     Slot& first = slots_.begin()->second;
     if (!first.ready) return;
@@ -549,10 +555,10 @@ class RelightService::RelightReactor
     writing_ = true;
     StartWrite(&current_);
   }
-  void MaybeFinishLocked() {
+  void MaybeFinishLocked() REQUIRES(mu_) {
     if (reads_done_ && slots_.empty() && !writing_) FinishLocked(grpc::Status::OK);
   }
-  void FinishLocked(const grpc::Status& s) {
+  void FinishLocked(const grpc::Status& s) REQUIRES(mu_) {
     if (finished_) return;
     finished_ = true;
     Finish(s);
@@ -563,7 +569,7 @@ class RelightService::RelightReactor
   void Release() {
     bool last = false;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       last = --refs_ == 0;
     }
     if (last) delete this;
@@ -571,13 +577,17 @@ class RelightService::RelightReactor
 
   RelightService* svc_;
   grpc::CallbackServerContext* ctx_;
-  std::mutex mu_;
-  v1::RelightRequest request_;          // read target; only touched between reads
-  std::map<uint64_t, Slot> slots_;      // guarded by mu_ (a slot's messages: see Slot)
-  uint64_t next_seq_ = 0;               // guarded by mu_
-  v1::RelightResponse current_;         // being written; guarded by mu_
-  int refs_ = 1;                        // guarded by mu_
-  bool writing_ = false, reads_done_ = false, read_paused_ = false, finished_ = false;  // guarded by mu_
+  Mutex mu_;
+  v1::RelightRequest request_;  // read target; only touched between reads
+  // The map is guarded; a slot's messages: see Slot.
+  std::map<uint64_t, Slot> slots_ GUARDED_BY(mu_);
+  uint64_t next_seq_ GUARDED_BY(mu_) = 0;
+  v1::RelightResponse current_ GUARDED_BY(mu_);  // being written
+  int refs_ GUARDED_BY(mu_) = 1;
+  bool writing_ GUARDED_BY(mu_) = false;
+  bool reads_done_ GUARDED_BY(mu_) = false;
+  bool read_paused_ GUARDED_BY(mu_) = false;
+  bool finished_ GUARDED_BY(mu_) = false;
 };
 
 grpc::ServerBidiReactor<v1::RelightRequest, v1::RelightResponse>* RelightService::Relight(

@@ -70,7 +70,7 @@ SceneManager::~SceneManager() { Shutdown(); }
 
 void SceneManager::Shutdown() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     if (shut_down_) return;
     shut_down_ = true;
     for (auto& [id, e] : entries_) {
@@ -85,7 +85,7 @@ Status SceneManager::Restore() {
   int ready = 0, requeued = 0;
   for (const storage::SceneInfo& info : infos) {
     if (info.has_factor) {
-      std::lock_guard<std::mutex> lock(mu_);
+      MutexLock lock(&mu_);
       FillReadyFromStoreLocked(entries_[info.key], info);
       ++ready;
     } else {
@@ -106,7 +106,7 @@ Status SceneManager::Restore() {
 StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
   const std::string id = SceneKey(scene);
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     ++stats_.uploads;
     auto it = entries_.find(id);
     if (it != entries_.end() && it->second.state != v1::FAILED) {
@@ -120,7 +120,7 @@ StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
   // A factor already in the store: READY now, loaded on first use.
   StatusOr<storage::SceneInfo> info = store_->Stat(id);
   if (info.ok() && info->has_factor) {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     Entry& e = entries_[id];
     FillReadyFromStoreLocked(e, *info);
     e.name = scene.name;  // this upload's name, which the store learns on the next PutScene
@@ -142,7 +142,7 @@ StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
       return s.WithContext("cannot store the uploaded scene");
     }
   }
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   if (auto it = entries_.find(id); it != entries_.end()) {  // a concurrent upload won
     return SubmitResult{id, it->second.state, it->second.state == v1::READY,
                         it->second.num_patches};
@@ -184,7 +184,7 @@ Status SceneManager::EnqueueLocked(Entry& e, Job job) {
 
 void SceneManager::RunJob(Job job) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     --stats_.queued_jobs;
     ++stats_.running_jobs;
   }
@@ -208,6 +208,7 @@ void SceneManager::RunJob(Job job) {
     counted = Update(
         job.id,
         [&](Entry& e) {
+          mu_.AssertHeld();  // Update runs this under mu_
           e.state = v1::READY;
           e.progress = 1;
           e.served = served;
@@ -231,6 +232,7 @@ void SceneManager::RunJob(Job job) {
     counted = Update(
         job.id,
         [&](Entry& e) {
+          mu_.AssertHeld();  // Update runs this under mu_
           e.state = v1::FAILED;
           e.failure = status.ToString();
           e.cancel.reset();
@@ -241,7 +243,7 @@ void SceneManager::RunJob(Job job) {
     RELIGHT_LOG("scene %s: FAILED: %s", job.id.c_str(), status.ToString().c_str());
   }
   if (!counted) {  // the scene was deleted meanwhile
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     --stats_.running_jobs;
   }
 }
@@ -309,14 +311,14 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
 }
 
 StatusOr<v1::SceneStatus> SceneManager::Get(const std::string& id) const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   auto it = entries_.find(id);
   if (it == entries_.end()) return NotFoundError("unknown scene " + id);
   return ToStatus(it->second);
 }
 
 std::vector<v1::SceneStatus> SceneManager::List() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   std::vector<v1::SceneStatus> out;
   for (const auto& [id, e] : entries_) out.push_back(ToStatus(e));
   return out;
@@ -326,7 +328,7 @@ StatusOr<bool> SceneManager::Delete(const std::string& id) {
   std::map<uint64_t, Watcher> watchers;
   bool existed = false;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     auto it = entries_.find(id);
     if (it != entries_.end()) {
       existed = true;
@@ -349,7 +351,7 @@ StatusOr<bool> SceneManager::Delete(const std::string& id) {
 }
 
 std::shared_ptr<const ServedScene> SceneManager::TryAcquireResident(const std::string& id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   auto it = entries_.find(id);
   if (it == entries_.end() || it->second.state != v1::READY || !it->second.served) return nullptr;
   it->second.last_used = ++lru_tick_;
@@ -358,7 +360,7 @@ std::shared_ptr<const ServedScene> SceneManager::TryAcquireResident(const std::s
 
 StatusOr<std::shared_ptr<const ServedScene>> SceneManager::Acquire(const std::string& id) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     auto it = entries_.find(id);
     if (it == entries_.end()) return NotFoundError("unknown scene " + id);
     Entry& e = it->second;
@@ -381,7 +383,7 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
     const StatusCode code = stored.status().code();
     if (code != StatusCode::kNotFound && code != StatusCode::kDataLoss) return stored.status();
     // Gone or unusable (the store dropped it): only a new upload can help.
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     entries_.erase(id);
     return NotFoundError("scene " + id + " is no longer usable (" + stored.status().ToString() +
                          "); upload it again");
@@ -402,7 +404,7 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
                        std::move(stored->mesh),
                        std::make_shared<const engine::RadiositySystem>(std::move(factor->system)),
                        std::move(factor->responses)));
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   auto it = entries_.find(id);
   if (it == entries_.end()) return NotFoundError("scene " + id + " was deleted");
   Entry& e = it->second;
@@ -417,7 +419,7 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
 Status SceneManager::RequeueFromStore(const std::string& id) {
   RELIGHT_ASSIGN_OR_RETURN(record::StoredSceneRecord stored,
                            record::GetScene(*store_, id, options_.limits));
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   Entry& e = entries_[id];
   e.id = id;
   e.name = stored.scene.name;
@@ -463,7 +465,7 @@ StatusOr<uint64_t> SceneManager::Subscribe(const std::string& id, Watcher fn) {
   v1::SceneStatus now;
   uint64_t token = 0;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     auto it = entries_.find(id);
     if (it == entries_.end()) return NotFoundError("unknown scene " + id);
     token = next_token_++;
@@ -476,7 +478,7 @@ StatusOr<uint64_t> SceneManager::Subscribe(const std::string& id, Watcher fn) {
 }
 
 void SceneManager::Unsubscribe(uint64_t token) {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   auto it = token_scene_.find(token);
   if (it == token_scene_.end()) return;
   auto e = entries_.find(it->second);
@@ -489,7 +491,7 @@ bool SceneManager::Update(const std::string& id, const std::function<void(Entry&
   std::vector<Watcher> notify;
   v1::SceneStatus status;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     auto it = entries_.find(id);
     if (it == entries_.end()) return false;  // deleted meanwhile
     Entry& e = it->second;
@@ -531,7 +533,7 @@ v1::SceneStatus SceneManager::ToStatus(const Entry& e) {
 }
 
 SceneManager::Stats SceneManager::stats() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   Stats s = stats_;
   for (const auto& [id, e] : entries_) {
     if (e.served) {

@@ -3,7 +3,7 @@
 //
 // Lifecycle of a scene (ids are content hashes, so the same scene with the
 // same options is the same entry):
-//   Submit: meshes the validated scene (milliseconds), writes scene + mesh to
+//   Submit: meshes the validated scene (cheap next to a factorization), writes scene + mesh to
 //     the store durably, and queues its factorization; or finds it in memory
 //     or in the store (cache hit, READY at once).
 //   Job (on the manager's own Boost.Asio pool, factor_workers threads):
@@ -40,12 +40,12 @@
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "relight/v1/relight.pb.h"
+#include "server/common/mutex.h"
 #include "server/common/status.h"
 #include "server/engine/factor_hooks.h"
 #include "server/record/record_codec.h"
@@ -90,31 +90,31 @@ class SceneManager {
   // form factors or factorization). Errors: INVALID_ARGUMENT from meshing
   // (too many patches, bad options); RESOURCE_EXHAUSTED when the job queue
   // is full or the store is full; the store's errors.
-  StatusOr<SubmitResult> Submit(UploadedScene scene);
+  StatusOr<SubmitResult> Submit(UploadedScene scene) EXCLUDES(mu_);
 
   // NOT_FOUND for an unknown id.
-  StatusOr<v1::SceneStatus> Get(const std::string& id) const;
-  std::vector<v1::SceneStatus> List() const;
+  StatusOr<v1::SceneStatus> Get(const std::string& id) const EXCLUDES(mu_);
+  std::vector<v1::SceneStatus> List() const EXCLUDES(mu_);
   // Cancels and removes; returns whether the scene existed.
-  StatusOr<bool> Delete(const std::string& id);
+  StatusOr<bool> Delete(const std::string& id) EXCLUDES(mu_);
 
   // The scene if it is READY and resident (no I/O); nullptr otherwise.
-  std::shared_ptr<const ServedScene> TryAcquireResident(const std::string& id);
+  std::shared_ptr<const ServedScene> TryAcquireResident(const std::string& id) EXCLUDES(mu_);
   // The READY scene, loading it from the store if needed. NOT_FOUND (unknown
   // id), FAILED_PRECONDITION naming the state when it is not READY (or the
   // stored factor was bad and is being recomputed).
-  StatusOr<std::shared_ptr<const ServedScene>> Acquire(const std::string& id);
+  StatusOr<std::shared_ptr<const ServedScene>> Acquire(const std::string& id) EXCLUDES(mu_);
 
   // Calls `fn` with the current status and after every change (progress at
   // most every 100 ms). Returns a token for Unsubscribe; NOT_FOUND if unknown.
   using Watcher = std::function<void(const v1::SceneStatus&)>;
-  StatusOr<uint64_t> Subscribe(const std::string& id, Watcher fn);
-  void Unsubscribe(uint64_t token);
+  StatusOr<uint64_t> Subscribe(const std::string& id, Watcher fn) EXCLUDES(mu_);
+  void Unsubscribe(uint64_t token) EXCLUDES(mu_);
 
-  Stats stats() const;
+  Stats stats() const EXCLUDES(mu_);
 
   // Cancels running jobs, waits for the pool. Idempotent.
-  void Shutdown();
+  void Shutdown() EXCLUDES(mu_);
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -144,35 +144,39 @@ class SceneManager {
   };
 
   SceneManager(const SceneManagerOptions& options, storage::SceneStore* store);
-  Status Restore();
-  // REQUIRES: mu_ held. Queues the job; RESOURCE_EXHAUSTED when full.
-  Status EnqueueLocked(Entry& e, Job job);
-  void RunJob(Job job);
+  Status Restore() EXCLUDES(mu_);
+  // Queues the job; RESOURCE_EXHAUSTED when full.
+  Status EnqueueLocked(Entry& e, Job job) REQUIRES(mu_);
+  void RunJob(Job job) EXCLUDES(mu_);
   Status RunPipeline(Job& job, std::shared_ptr<const ServedScene>* served);
-  StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id);
+  StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id)
+      EXCLUDES(mu_);
   // Re-queues a READY-on-disk scene whose stored factor is unusable.
-  Status RequeueFromStore(const std::string& id);
-  // REQUIRES: mu_ held. Makes `e` the READY, not resident entry of the
-  // stored record `info` (which has a factor): loaded on first use.
+  Status RequeueFromStore(const std::string& id) EXCLUDES(mu_);
+  // Makes `e` (an entry of entries_, so the caller holds mu_) the READY, not
+  // resident entry of the stored record `info` (which has a factor): loaded
+  // on first use.
   static void FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& info);
   // Runs `change` on the entry under the lock and notifies watchers outside
-  // it. Returns false (and runs nothing) if the scene was deleted.
-  bool Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify);
+  // it. Returns false (and runs nothing) if the scene was deleted. `change`
+  // runs with mu_ held (it may call mu_.AssertHeld() to say so).
+  bool Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify)
+      EXCLUDES(mu_);
   static v1::SceneStatus ToStatus(const Entry& e);
-  // REQUIRES: mu_ held. Drops least-recently-used resident scenes (not `keep`).
-  void EvictLocked(const std::string& keep);
+  // Drops least-recently-used resident scenes (not `keep`).
+  void EvictLocked(const std::string& keep) REQUIRES(mu_);
 
   const SceneManagerOptions options_;
   storage::SceneStore* const store_;
   boost::asio::thread_pool pool_;
 
-  mutable std::mutex mu_;
-  std::map<std::string, Entry> entries_;         // guarded by mu_
-  Stats stats_;                                  // guarded by mu_ (resident fields derived)
-  uint64_t next_token_ = 1;                      // guarded by mu_
-  std::map<uint64_t, std::string> token_scene_;  // guarded by mu_
-  uint64_t lru_tick_ = 0;                        // guarded by mu_
-  bool shut_down_ = false;                       // guarded by mu_
+  mutable Mutex mu_;
+  std::map<std::string, Entry> entries_ GUARDED_BY(mu_);
+  Stats stats_ GUARDED_BY(mu_);  // the resident fields are derived in stats()
+  uint64_t next_token_ GUARDED_BY(mu_) = 1;
+  std::map<uint64_t, std::string> token_scene_ GUARDED_BY(mu_);
+  uint64_t lru_tick_ GUARDED_BY(mu_) = 0;
+  bool shut_down_ GUARDED_BY(mu_) = false;
 };
 
 }  // namespace relight::service

@@ -19,9 +19,9 @@ void SolveBatcher::Submit(std::shared_ptr<const engine::RadiositySystem> system,
   const std::size_t values = static_cast<std::size_t>(system->num_patches()) * engine::kNumChannels;
   CHECK_EQ(emission.size(), values);
   CHECK_EQ(radiosity.size(), values);
-  std::unique_lock<std::mutex> lock(mu_);
+  UniqueMutexLock lock(&mu_);
   if (stopping_) {
-    lock.unlock();
+    lock.Unlock();
     done(CancelledError("server is shutting down"), 0);
     return;
   }
@@ -29,8 +29,8 @@ void SolveBatcher::Submit(std::shared_ptr<const engine::RadiositySystem> system,
   if (!q.system) q.system = std::move(system);
   q.pending.push_back({emission, radiosity, Clock::now(), deadline, std::move(done)});
   ++stats_.pending;
-  lock.unlock();
-  cv_.notify_one();
+  lock.Unlock();
+  cv_.NotifyOne();
 }
 
 SolveBatcher::Queue* SolveBatcher::PickDue(Clock::time_point now, Clock::time_point* wake_at) {
@@ -50,7 +50,7 @@ SolveBatcher::Queue* SolveBatcher::PickDue(Clock::time_point now, Clock::time_po
 }
 
 void SolveBatcher::WorkerLoop() {
-  std::unique_lock<std::mutex> lock(mu_);
+  UniqueMutexLock lock(&mu_);
   for (;;) {
     if (stopping_) return;
     const Clock::time_point now = Clock::now();
@@ -58,9 +58,9 @@ void SolveBatcher::WorkerLoop() {
     Queue* q = PickDue(now, &wake_at);
     if (q == nullptr) {
       if (wake_at == Clock::time_point::max()) {
-        cv_.wait(lock);
+        cv_.Wait(&mu_);
       } else {
-        cv_.wait_until(lock, wake_at);
+        cv_.WaitUntil(&mu_, wake_at);
       }
       continue;
     }
@@ -81,7 +81,7 @@ void SolveBatcher::WorkerLoop() {
       stats_.requests += batch.size();
       stats_.max_batch = std::max<uint64_t>(stats_.max_batch, batch.size());
     }
-    lock.unlock();
+    lock.Unlock();
 
     for (Pending& p : expired) {
       p.done(Status(StatusCode::kDeadlineExceeded, "deadline passed before the solve started"), 0);
@@ -100,7 +100,7 @@ void SolveBatcher::WorkerLoop() {
       for (Pending& p : batch) p.done(status, size);
     }
 
-    lock.lock();
+    lock.Lock();
     auto it = queues_.find(key);
     if (it != queues_.end()) {
       it->second.running = false;
@@ -108,14 +108,14 @@ void SolveBatcher::WorkerLoop() {
       // Drop idle queues so a deleted scene's system is released.
       if (it->second.pending.empty()) queues_.erase(it);
     }
-    if (!queues_.empty()) cv_.notify_one();
+    if (!queues_.empty()) cv_.NotifyOne();
   }
 }
 
 void SolveBatcher::Shutdown() {
   std::vector<Pending> cancelled;
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    MutexLock lock(&mu_);
     if (stopping_ && workers_.empty()) return;
     stopping_ = true;
     for (auto& [key, q] : queues_) {
@@ -124,14 +124,14 @@ void SolveBatcher::Shutdown() {
     }
     stats_.pending = 0;
   }
-  cv_.notify_all();
+  cv_.NotifyAll();
   for (std::thread& t : workers_) t.join();
   workers_.clear();
   for (Pending& p : cancelled) p.done(CancelledError("server is shutting down"), 0);
 }
 
 SolveBatcher::Stats SolveBatcher::stats() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  MutexLock lock(&mu_);
   return stats_;
 }
 

@@ -2,17 +2,16 @@
 //
 // Requests for the same scene (the same RadiositySystem) that arrive within a
 // short window are coalesced into one multi-right-hand-side solve
-// (RadiositySystem::SolveBatch), which reads each channel's factor once for
-// the whole batch instead of once per request: at n = 8000 a batch of 64 costs
-// about 0.15x of 64 single solves per request. A batch is closed when it is
+// (RadiositySystem::SolveColumns), which reads each channel's factor once for
+// the whole batch instead of once per request (the measured cost per request
+// is docs/performance.md's "batch k / single" columns). A batch is closed when it is
 // full (max_batch) or when its oldest request has waited `window`; the window
 // is a latency ceiling, not a delay floor, for a full batch. After a batch of
 // a scene finishes with requests still queued, the next one for that scene
 // also stays open for `window` from that moment: the clients just answered
 // usually send their next request within it, so concurrent streams keep
-// meeting in one batch instead of splitting into two that alternate (8
-// streams at n = 8000: 2.6-2.9x one stream's throughput -> 3.7x,
-// docs/performance.md). A request queued behind a running batch therefore
+// meeting in one batch instead of splitting into two that alternate
+// (docs/performance.md, "Serving"). A request queued behind a running batch therefore
 // waits for that batch plus at most one window.
 //
 // Threading: Submit may be called from any thread (gRPC reactors). Solves run
@@ -24,17 +23,16 @@
 #pragma once
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <span>
 #include <thread>
 #include <vector>
 
+#include "server/common/mutex.h"
 #include "server/common/status.h"
 #include "server/engine/radiosity_system.h"
 
@@ -69,10 +67,10 @@ class SolveBatcher {
   // finite (validated by the caller: PlanRelight).
   void Submit(std::shared_ptr<const engine::RadiositySystem> system,
               std::span<const float> emission, std::span<float> radiosity,
-              Clock::time_point deadline, Done done);
+              Clock::time_point deadline, Done done) EXCLUDES(mu_);
 
   // Answers everything pending CANCELLED and stops the workers. Idempotent.
-  void Shutdown();
+  void Shutdown() EXCLUDES(mu_);
 
   struct Stats {
     uint64_t batches = 0;
@@ -81,7 +79,7 @@ class SolveBatcher {
     uint64_t deadline_dropped = 0;
     uint64_t pending = 0;
   };
-  Stats stats() const;
+  Stats stats() const EXCLUDES(mu_);
 
  private:
   struct Pending {
@@ -98,18 +96,20 @@ class SolveBatcher {
     Clock::time_point last_finished{};  // when its previous batch finished
   };
 
-  void WorkerLoop();
-  // REQUIRES: mu_ held. The queue to run now, or null; sets *wake_at to the
-  // next time a queue becomes due.
-  Queue* PickDue(Clock::time_point now, Clock::time_point* wake_at);
+  void WorkerLoop() EXCLUDES(mu_);
+  // The queue to run now, or null; sets *wake_at to the next time a queue
+  // becomes due.
+  Queue* PickDue(Clock::time_point now, Clock::time_point* wake_at) REQUIRES(mu_);
 
   const Options options_;
 
-  mutable std::mutex mu_;
-  std::condition_variable cv_;
-  bool stopping_ = false;                                  // guarded by mu_
-  std::map<const engine::RadiositySystem*, Queue> queues_;  // guarded by mu_
-  Stats stats_;                                            // guarded by mu_
+  mutable Mutex mu_;
+  CondVar cv_;
+  bool stopping_ GUARDED_BY(mu_) = false;
+  std::map<const engine::RadiositySystem*, Queue> queues_ GUARDED_BY(mu_);
+  Stats stats_ GUARDED_BY(mu_);
+  // Started by the constructor, joined and cleared by Shutdown (after
+  // stopping_ is set, outside mu_): never touched by two threads at once.
   std::vector<std::thread> workers_;
 };
 
