@@ -23,15 +23,18 @@ std::unique_ptr<Client> Client::Connect(const ConnectOptions& o) {
 }
 
 Client::Client(std::shared_ptr<grpc::Channel> channel, std::string token)
-    : channel_(std::move(channel)), stub_(v1::Relight::NewStub(channel_)), token_(std::move(token)) {}
+    : channel_(std::move(channel)),
+      stub_(v1::Relight::NewStub(channel_)),
+      token_(std::move(token)) {}
 
 void Client::Prepare(grpc::ClientContext* ctx) const {
   if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
 }
 
 template <typename Request, typename Response>
-StatusOr<Response> Client::Call(grpc::Status (v1::Relight::Stub::*method)(grpc::ClientContext*, const Request&,
-                                                                         Response*),
+StatusOr<Response> Client::Call(grpc::Status (v1::Relight::Stub::*method)(grpc::ClientContext*,
+                                                                          const Request&,
+                                                                          Response*),
                                 const Request& request, std::chrono::milliseconds timeout) {
   grpc::ClientContext ctx;
   Prepare(&ctx);
@@ -85,9 +88,9 @@ StatusOr<v1::UploadSceneResponse> Client::Upload(const SceneData& scene, const U
   return response;
 }
 
-StatusOr<v1::SceneStatus> Client::WaitReady(const std::string& id,
-                                            const std::function<void(const v1::SceneStatus&)>& progress,
-                                            std::chrono::seconds timeout) {
+StatusOr<v1::SceneStatus> Client::WaitReady(
+    const std::string& id, const std::function<void(const v1::SceneStatus&)>& progress,
+    std::chrono::seconds timeout) {
   grpc::ClientContext ctx;
   Prepare(&ctx);
   ctx.set_deadline(std::chrono::system_clock::now() + timeout);
@@ -104,7 +107,8 @@ StatusOr<v1::SceneStatus> Client::WaitReady(const std::string& id,
   grpc::Status s = reader->Finish();
   if (!s.ok()) return FromGrpcStatus(s);
   if (!seen) return InternalError("WatchScene ended without a status");
-  if (last.state() == v1::FAILED) return FailedPreconditionError("scene " + id + " FAILED: " + last.failure());
+  if (last.state() == v1::FAILED)
+    return FailedPreconditionError("scene " + id + " FAILED: " + last.failure());
   return last;
 }
 
@@ -115,7 +119,8 @@ StatusOr<v1::SceneStatus> Client::GetScene(const std::string& id) {
 }
 
 StatusOr<std::vector<v1::SceneStatus>> Client::ListScenes() {
-  RELIGHT_ASSIGN_OR_RETURN(v1::ListScenesResponse out, Call(&v1::Relight::Stub::ListScenes, v1::ListScenesRequest()));
+  RELIGHT_ASSIGN_OR_RETURN(v1::ListScenesResponse out,
+                           Call(&v1::Relight::Stub::ListScenes, v1::ListScenesRequest()));
   return std::vector<v1::SceneStatus>(out.scenes().begin(), out.scenes().end());
 }
 
@@ -159,12 +164,13 @@ StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks) {
     const v1::PatchChunk& c = chunks[k];
     const std::string where = "patch chunk " + std::to_string(k) + ": ";
     if (c.first_patch() != next || c.total_patches() != total) {
-      return DataLossError(where + "first_patch " + std::to_string(c.first_patch()) + ", expected " +
-                           std::to_string(next));
+      return DataLossError(where + "first_patch " + std::to_string(c.first_patch()) +
+                           ", expected " + std::to_string(next));
     }
     const int count = static_cast<int>(c.count());
     if (c.corners_size() != 12 * count || c.normals_size() != 3 * count ||
-        c.centroids_size() != 3 * count || c.areas_m2_size() != count || c.surface_ids_size() != count) {
+        c.centroids_size() != 3 * count || c.areas_m2_size() != count ||
+        c.surface_ids_size() != count) {
       return DataLossError(where + "arrays do not match its count " + std::to_string(count));
     }
     p.corners.insert(p.corners.end(), c.corners().begin(), c.corners().end());
@@ -175,10 +181,11 @@ StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks) {
     next += c.count();
   }
   if (next != total) {
-    return DataLossError("patch chunks carry " + std::to_string(next) + " of " + std::to_string(total) +
-                         " patches");
+    return DataLossError("patch chunks carry " + std::to_string(next) + " of " +
+                         std::to_string(total) + " patches");
   }
-  if (p.patch_vertices.size() != 4 * static_cast<std::size_t>(total) || p.vertex_positions.size() % 3 != 0) {
+  if (p.patch_vertices.size() != 4 * static_cast<std::size_t>(total) ||
+      p.vertex_positions.size() % 3 != 0) {
     return DataLossError("vertex map has " + std::to_string(p.patch_vertices.size()) +
                          " patch corners for " + std::to_string(total) + " patches");
   }
@@ -186,13 +193,15 @@ StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks) {
   for (std::size_t i = 0; i < p.patch_vertices.size(); ++i) {
     if (p.patch_vertices[i] >= nv) {
       return DataLossError("patch " + std::to_string(i / 4) + " corner " + std::to_string(i % 4) +
-                           " is vertex " + std::to_string(p.patch_vertices[i]) + " of " + std::to_string(nv));
+                           " is vertex " + std::to_string(p.patch_vertices[i]) + " of " +
+                           std::to_string(nv));
     }
   }
   for (std::size_t i = 0; i < p.surface_ids.size(); ++i) {
     if (p.surface_ids[i] >= p.surface_names.size()) {
       return DataLossError("patch " + std::to_string(i) + " has surface id " +
-                           std::to_string(p.surface_ids[i]) + " of " + std::to_string(p.surface_names.size()));
+                           std::to_string(p.surface_ids[i]) + " of " +
+                           std::to_string(p.surface_names.size()));
     }
   }
   return p;

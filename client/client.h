@@ -26,14 +26,14 @@ namespace relight::client {
 // A scene as the wire carries it: see relight.proto (SceneChunk) for layout.
 struct SceneData {
   std::vector<v1::Surface> surfaces;
-  std::vector<float> vertices;   // x y z per vertex, metres
-  std::vector<uint32_t> faces;   // surface, v0, v1, v2, v3 (0xFFFFFFFF: triangle)
+  std::vector<float> vertices;  // x y z per vertex, metres
+  std::vector<uint32_t> faces;  // surface, v0, v1, v2, v3 (0xFFFFFFFF: triangle)
   static constexpr uint32_t kTriangle = 0xFFFFFFFFu;
 };
 
 struct ConnectOptions {
   std::string address = "127.0.0.1:50051";
-  std::string token;            // sent as "authorization: Bearer <token>" if set
+  std::string token;  // sent as "authorization: Bearer <token>" if set
   bool tls = false;
   std::string root_cert_pem;    // TLS: trusted roots ("" = system roots)
   std::string tls_server_name;  // TLS: expected server name override ("" = host)
@@ -50,14 +50,14 @@ struct UploadOptions {
 // (see PatchChunk in relight.proto for the layout of each array).
 struct Patches {
   int num_patches = 0;
-  std::vector<float> corners;               // 12 per patch (4 x xyz; a triangle repeats its 3rd)
-  std::vector<float> normals;               // 3 per patch, unit length
-  std::vector<float> centroids;             // 3 per patch
-  std::vector<float> areas_m2;              // 1 per patch
-  std::vector<uint32_t> surface_ids;        // 1 per patch, index into surface_names
-  std::vector<std::string> surface_names;   // by surface id
-  std::vector<float> vertex_positions;      // xyz per vertex of the vertex map
-  std::vector<uint32_t> patch_vertices;     // 4 per patch (a triangle repeats its 3rd)
+  std::vector<float> corners;              // 12 per patch (4 x xyz; a triangle repeats its 3rd)
+  std::vector<float> normals;              // 3 per patch, unit length
+  std::vector<float> centroids;            // 3 per patch
+  std::vector<float> areas_m2;             // 1 per patch
+  std::vector<uint32_t> surface_ids;       // 1 per patch, index into surface_names
+  std::vector<std::string> surface_names;  // by surface id
+  std::vector<float> vertex_positions;     // xyz per vertex of the vertex map
+  std::vector<uint32_t> patch_vertices;    // 4 per patch (a triangle repeats its 3rd)
 
   int num_vertices() const { return static_cast<int>(vertex_positions.size() / 3); }
   bool is_triangle(int p) const {
@@ -84,9 +84,9 @@ class Client {
   StatusOr<v1::UploadSceneResponse> Upload(const SceneData& scene, const UploadOptions& options);
   // Watches until READY (returns its status) or FAILED (FAILED_PRECONDITION
   // with the failure); `progress` sees every status update.
-  StatusOr<v1::SceneStatus> WaitReady(const std::string& scene_id,
-                                      const std::function<void(const v1::SceneStatus&)>& progress = {},
-                                      std::chrono::seconds timeout = std::chrono::seconds(3600));
+  StatusOr<v1::SceneStatus> WaitReady(
+      const std::string& scene_id, const std::function<void(const v1::SceneStatus&)>& progress = {},
+      std::chrono::seconds timeout = std::chrono::seconds(3600));
   StatusOr<v1::SceneStatus> GetScene(const std::string& scene_id);
   StatusOr<std::vector<v1::SceneStatus>> ListScenes();
   StatusOr<bool> DeleteScene(const std::string& scene_id);
@@ -94,8 +94,9 @@ class Client {
   // GetPatches, then AssemblePatches.
   StatusOr<Patches> FetchPatches(const std::string& scene_id);
   // Unary relight; the server's error comes back as the Status.
-  StatusOr<v1::RelightResponse> Solve(const v1::RelightRequest& request,
-                                      std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
+  StatusOr<v1::RelightResponse> Solve(
+      const v1::RelightRequest& request,
+      std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
   StatusOr<v1::ServerStats> GetServerStats();
   std::unique_ptr<RelightStream> OpenRelightStream();
 
@@ -107,8 +108,8 @@ class Client {
   // One unary RPC: a prepared context (token, deadline if timeout > 0), the
   // call, the gRPC status as a relight Status.
   template <typename Request, typename Response>
-  StatusOr<Response> Call(grpc::Status (v1::Relight::Stub::*method)(grpc::ClientContext*, const Request&,
-                                                                   Response*),
+  StatusOr<Response> Call(grpc::Status (v1::Relight::Stub::*method)(grpc::ClientContext*,
+                                                                    const Request&, Response*),
                           const Request& request,
                           std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
 

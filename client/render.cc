@@ -5,9 +5,9 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <cmath>
 #include <limits>
 #include <numbers>
 #include <thread>
@@ -42,15 +42,16 @@ engine::Scene PatchScene(const Patches& p) {
   s.vertices_m.reserve(static_cast<std::size_t>(p.num_vertices()));
   for (int v = 0; v < p.num_vertices(); ++v) {
     const auto i = 3 * static_cast<std::size_t>(v);
-    s.vertices_m.push_back({p.vertex_positions[i], p.vertex_positions[i + 1], p.vertex_positions[i + 2]});
+    s.vertices_m.push_back(
+        {p.vertex_positions[i], p.vertex_positions[i + 1], p.vertex_positions[i + 2]});
   }
   s.faces.reserve(static_cast<std::size_t>(p.num_patches));
   for (int i = 0; i < p.num_patches; ++i) {
     engine::Face f;
     f.num_vertices = p.is_triangle(i) ? 3 : 4;
     for (int k = 0; k < 4; ++k) {
-      f.vertex[static_cast<std::size_t>(k)] =
-          static_cast<int32_t>(p.patch_vertices[4 * static_cast<std::size_t>(i) + static_cast<std::size_t>(k)]);
+      f.vertex[static_cast<std::size_t>(k)] = static_cast<int32_t>(
+          p.patch_vertices[4 * static_cast<std::size_t>(i) + static_cast<std::size_t>(k)]);
     }
     s.faces.push_back(f);
   }
@@ -90,7 +91,8 @@ Camera FramingCamera(const Patches& p, Vec3 from, Vec3 up) {
   if (p.vertex_positions.empty()) return c;
   const Vec3 centre = 0.5 * (lo + hi);
   const double radius = std::max(1e-6, 0.5 * Length(hi - lo));
-  const double distance = 1.1 * radius / std::tan(0.5 * c.vertical_fov_deg * std::numbers::pi / 180);
+  const double distance =
+      1.1 * radius / std::tan(0.5 * c.vertical_fov_deg * std::numbers::pi / 180);
   c.eye = centre + distance * Normalize(from);
   c.target = centre;
   return c;
@@ -100,7 +102,8 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
                              std::span<const float> vertex_rgb, const Camera& camera,
                              const RenderOptions& o) {
   if (o.width <= 0 || o.height <= 0 || o.width > 16384 || o.height > 16384) {
-    return InvalidArgumentError("image size " + std::to_string(o.width) + "x" + std::to_string(o.height) +
+    return InvalidArgumentError("image size " + std::to_string(o.width) + "x" +
+                                std::to_string(o.height) +
                                 " must be between 1 and 16384 on each side");
   }
   if (o.samples_per_axis < 1 || o.samples_per_axis > 16) {
@@ -109,8 +112,9 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
   }
   const auto n = static_cast<std::size_t>(p.num_patches);
   if (patch_rgb.size() != 3 * n) {
-    return InvalidArgumentError("radiosity has " + std::to_string(patch_rgb.size()) + " values for " +
-                                std::to_string(n) + " patches (expected 3 per patch)");
+    return InvalidArgumentError("radiosity has " + std::to_string(patch_rgb.size()) +
+                                " values for " + std::to_string(n) +
+                                " patches (expected 3 per patch)");
   }
   if (o.smooth && vertex_rgb.size() != 3 * static_cast<std::size_t>(p.num_vertices())) {
     return InvalidArgumentError("vertex radiosity has " + std::to_string(vertex_rgb.size()) +
@@ -124,7 +128,8 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
     return InvalidArgumentError("camera: eye, target and up must not be collinear");
   }
   if (!(camera.vertical_fov_deg > 0 && camera.vertical_fov_deg < 179)) {
-    return InvalidArgumentError("camera: vertical field of view " + std::to_string(camera.vertical_fov_deg) +
+    return InvalidArgumentError("camera: vertical field of view " +
+                                std::to_string(camera.vertical_fov_deg) +
                                 " must be in (0, 179) degrees");
   }
   const Vec3 up = Cross(right, forward);
@@ -132,7 +137,8 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
   const double aspect = double(o.width) / o.height;
 
   RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeDevice device, engine::EmbreeDevice::Create());
-  RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene scene, engine::EmbreeScene::Build(device, PatchScene(p)));
+  RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene scene,
+                           engine::EmbreeScene::Build(device, PatchScene(p)));
   const std::vector<TriangleRef> triangles = Triangles(p);
 
   LinearImage img;
@@ -205,13 +211,15 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
         }
         const std::size_t px = static_cast<std::size_t>(y) * static_cast<std::size_t>(o.width) +
                                static_cast<std::size_t>(x);
-        for (int c = 0; c < 3; ++c) img.rgb[3 * px + static_cast<std::size_t>(c)] = acc[c] / float(s * s);
+        for (int c = 0; c < 3; ++c)
+          img.rgb[3 * px + static_cast<std::size_t>(c)] = acc[c] / float(s * s);
         img.hit[px] = centre_hit ? 1 : 0;
       }
     }
   };
-  const int threads = std::clamp(o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()),
-                                 1, o.height);
+  const int threads =
+      std::clamp(o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()),
+                 1, o.height);
   std::vector<std::thread> pool;
   // Interleaved bands of 8 rows balance the cost of busy and empty regions.
   for (int t = 0; t < threads; ++t) {
@@ -265,8 +273,9 @@ std::vector<uint8_t> ToneMap(const LinearImage& img, float exposure) {
 Status WritePng(const std::string& path, int width, int height, std::span<const uint8_t> rgb) {
   if (width <= 0 || height <= 0 ||
       rgb.size() != 3 * static_cast<std::size_t>(width) * static_cast<std::size_t>(height)) {
-    return InvalidArgumentError("PNG " + path + ": " + std::to_string(rgb.size()) + " bytes for a " +
-                                std::to_string(width) + "x" + std::to_string(height) + " RGB image");
+    return InvalidArgumentError("PNG " + path + ": " + std::to_string(rgb.size()) +
+                                " bytes for a " + std::to_string(width) + "x" +
+                                std::to_string(height) + " RGB image");
   }
   const std::string tmp = path + ".tmp";
   FILE* file = std::fopen(tmp.c_str(), "wb");
@@ -280,7 +289,8 @@ Status WritePng(const std::string& path, int width, int height, std::span<const 
   image.width = static_cast<png_uint_32>(width);
   image.height = static_cast<png_uint_32>(height);
   image.format = PNG_FORMAT_RGB;
-  const bool written = png_image_write_to_stdio(&image, file, 0, rgb.data(), 3 * width, nullptr) != 0;
+  const bool written =
+      png_image_write_to_stdio(&image, file, 0, rgb.data(), 3 * width, nullptr) != 0;
   const std::string why = written ? "" : image.message;
   png_image_free(&image);
   const bool closed = std::fclose(file) == 0;

@@ -54,8 +54,8 @@ struct RenderOptions {
 
 struct LinearImage {
   int width = 0, height = 0;
-  std::vector<float> rgb;   // radiance, width * height * 3, row 0 at the top
-  std::vector<uint8_t> hit; // 1 where any of a pixel's samples sees a patch
+  std::vector<float> rgb;    // radiance, width * height * 3, row 0 at the top
+  std::vector<uint8_t> hit;  // 1 where any of a pixel's samples sees a patch
 };
 
 // Draws the patches with `patch_rgb` (3 per patch, W/m^2) or, when

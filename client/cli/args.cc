@@ -18,13 +18,14 @@ const std::vector<std::string>& Args::GetAll(const std::string& name) const {
   return it == values_.end() ? kNone : it->second;
 }
 
-StatusOr<double> Args::GetDouble(const std::string& name, double fallback, double min, double max) const {
+StatusOr<double> Args::GetDouble(const std::string& name, double fallback, double min,
+                                 double max) const {
   if (!Has(name)) return fallback;
   const std::string text = Get(name);
   const std::optional<double> v = ParseDouble(text);
   if (!v || *v < min || *v > max) {
-    return InvalidArgumentError("--" + name + "=" + text + ": expected a number in [" + std::to_string(min) +
-                                ", " + std::to_string(max) + "]");
+    return InvalidArgumentError("--" + name + "=" + text + ": expected a number in [" +
+                                std::to_string(min) + ", " + std::to_string(max) + "]");
   }
   return *v;
 }
@@ -44,7 +45,8 @@ std::optional<double> ParseDouble(const std::string& text) {
   char* end = nullptr;
   errno = 0;
   const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v)) return std::nullopt;
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v))
+    return std::nullopt;
   return v;
 }
 
@@ -52,7 +54,8 @@ std::optional<float> ParseFloat(const std::string& text) {
   char* end = nullptr;
   errno = 0;
   const float v = std::strtof(text.c_str(), &end);
-  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v)) return std::nullopt;
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v))
+    return std::nullopt;
   return v;
 }
 
@@ -105,19 +108,22 @@ StatusOr<Args> ParseArgs(const std::vector<std::string>& argv, const std::vector
         has_value = true;
       }
     } else if (a.size() == 2) {
-      auto it = std::find_if(specs.begin(), specs.end(), [&](const FlagSpec& s) { return s.alias == a[1]; });
+      auto it = std::find_if(specs.begin(), specs.end(),
+                             [&](const FlagSpec& s) { return s.alias == a[1]; });
       if (it == specs.end()) return InvalidArgumentError("unknown option " + a);
       name = it->name;
     } else {
       return InvalidArgumentError("unknown option " + a + " (long options start with --)");
     }
-    auto spec = std::find_if(specs.begin(), specs.end(), [&](const FlagSpec& s) { return s.name == name; });
+    auto spec =
+        std::find_if(specs.begin(), specs.end(), [&](const FlagSpec& s) { return s.name == name; });
     if (spec == specs.end()) return InvalidArgumentError("unknown option --" + name);
     if (spec->value_name.empty()) {
       if (has_value) return InvalidArgumentError("--" + name + " takes no value");
       value.assign(1, '1');  // (not = "1": GCC 12 -O3 -Wrestrict false positive)
     } else if (!has_value) {
-      if (i + 1 >= argv.size()) return InvalidArgumentError("--" + name + " needs a value (" + spec->value_name + ")");
+      if (i + 1 >= argv.size())
+        return InvalidArgumentError("--" + name + " needs a value (" + spec->value_name + ")");
       value = argv[++i];
     }
     auto& slot = args.values_[name];

@@ -17,7 +17,7 @@ struct FlagSpec {
   std::string name;        // without the leading "--"
   std::string value_name;  // "" for a boolean flag
   std::string help;
-  char alias = 0;          // one-letter alias ('o' for -o), 0 for none
+  char alias = 0;  // one-letter alias ('o' for -o), 0 for none
   bool repeated = false;
 };
 
@@ -28,13 +28,15 @@ class Args {
   std::string Get(const std::string& name, const std::string& fallback = "") const;
   const std::vector<std::string>& GetAll(const std::string& name) const;
   // INVALID_ARGUMENT naming the flag if the value is not a number (in range).
-  StatusOr<double> GetDouble(const std::string& name, double fallback, double min, double max) const;
+  StatusOr<double> GetDouble(const std::string& name, double fallback, double min,
+                             double max) const;
   StatusOr<int> GetInt(const std::string& name, int fallback, int min, int max) const;
 
   std::vector<std::string> positional;
 
  private:
-  friend StatusOr<Args> ParseArgs(const std::vector<std::string>& argv, const std::vector<FlagSpec>& specs);
+  friend StatusOr<Args> ParseArgs(const std::vector<std::string>& argv,
+                                  const std::vector<FlagSpec>& specs);
   std::map<std::string, std::vector<std::string>> values_;
 };
 

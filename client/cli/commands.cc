@@ -66,19 +66,24 @@ struct Failure {
   int exit_code;
 };
 
-Failure LocalFailure(Status s) {
-  return {std::move(s), kExitLocalFile};
-}
+Failure LocalFailure(Status s) { return {std::move(s), kExitLocalFile}; }
 
 Failure ServerFailure(Status s) {
   int code = kExitFailed;
   switch (s.code()) {
-    case StatusCode::kNotFound: code = kExitNotFound; break;
+    case StatusCode::kNotFound:
+      code = kExitNotFound;
+      break;
     case StatusCode::kUnavailable:
-    case StatusCode::kDeadlineExceeded: code = kExitUnreachable; break;
+    case StatusCode::kDeadlineExceeded:
+      code = kExitUnreachable;
+      break;
     case StatusCode::kUnauthenticated:
-    case StatusCode::kPermissionDenied: code = kExitAuth; break;
-    default: break;
+    case StatusCode::kPermissionDenied:
+      code = kExitAuth;
+      break;
+    default:
+      break;
   }
   return {std::move(s), code};
 }
@@ -143,9 +148,12 @@ int Report(const Context& ctx, const Failure& f) {
                    ctx.server.c_str());
       break;
     case kExitAuth:
-      std::fprintf(stderr, "relight: the server wants a valid token: --token-file FILE or RELIGHT_TOKEN_FILE\n");
+      std::fprintf(
+          stderr,
+          "relight: the server wants a valid token: --token-file FILE or RELIGHT_TOKEN_FILE\n");
       break;
-    default: break;
+    default:
+      break;
   }
   return f.exit_code;
 }
@@ -155,10 +163,11 @@ int Report(const Context& ctx, const Failure& f) {
 // The scene, which must be READY to relight.
 StatusOr<v1::SceneStatus> ReadyScene(client::Client& c, const std::string& id) {
   RELIGHT_ASSIGN_OR_RETURN(v1::SceneStatus st, c.GetScene(id));
-  if (st.state() == v1::FAILED) return FailedPreconditionError("scene " + id + " FAILED: " + st.failure());
+  if (st.state() == v1::FAILED)
+    return FailedPreconditionError("scene " + id + " FAILED: " + st.failure());
   if (st.state() != v1::READY) {
-    return FailedPreconditionError("scene " + id + " is " + StateText(st) + "; wait with `relight watch " +
-                                   id + "`");
+    return FailedPreconditionError("scene " + id + " is " + StateText(st) +
+                                   "; wait with `relight watch " + id + "`");
   }
   return st;
 }
@@ -193,15 +202,18 @@ struct EmissionChoice {
   std::string csv;
 };
 
-EmissionChoice EmissionFromFlags(const Args& args) { return {args.GetAll("group"), args.Get("emission")}; }
+EmissionChoice EmissionFromFlags(const Args& args) {
+  return {args.GetAll("group"), args.Get("emission")};
+}
 
 // One relight of a READY scene. A bad --group is a usage error, a bad
 // --emission file a local one, the rest the server's.
-std::optional<Failure> RelightOnce(Context& ctx, const std::string& id, const EmissionChoice& emission,
-                                   bool per_vertex, Relit* r) {
+std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
+                                   const EmissionChoice& emission, bool per_vertex, Relit* r) {
   if (!emission.groups.empty() && !emission.csv.empty()) {
-    return Failure{InvalidArgumentError("--group and --emission cannot be combined (use one or the other)"),
-                   kExitUsage};
+    return Failure{
+        InvalidArgumentError("--group and --emission cannot be combined (use one or the other)"),
+        kExitUsage};
   }
   StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
   if (!scene.ok()) return ServerFailure(scene.status());
@@ -213,20 +225,22 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id, const Em
   req.set_scene_id(id);
   req.set_encoding(v1::FLOAT_LE_BYTES);
   req.set_per_vertex(per_vertex);
-  if (Status s = SetEmission(emission.groups, emission.csv, r->patches.num_patches, &req); !s.ok()) {
+  if (Status s = SetEmission(emission.groups, emission.csv, r->patches.num_patches, &req);
+      !s.ok()) {
     return Failure{s, emission.csv.empty() ? kExitUsage : kExitLocalFile};
   }
   const auto t0 = Clock::now();
   StatusOr<v1::RelightResponse> resp = ctx.client->Solve(req, std::chrono::seconds(120));
   if (!resp.ok()) return ServerFailure(resp.status());
   std::fprintf(stderr, "relit %s (%d patches) in %.1f ms (server %.2f ms, %s)\n", id.c_str(),
-               r->patches.num_patches, MsSince(t0), resp->server_ms(), v1::SolvePath_Name(resp->path()).c_str());
+               r->patches.num_patches, MsSince(t0), resp->server_ms(),
+               v1::SolvePath_Name(resp->path()).c_str());
   r->radiosity = client::Radiosity(*resp);
   r->vertex_radiosity.assign(resp->vertex_radiosity().begin(), resp->vertex_radiosity().end());
   if (r->radiosity.size() != 3 * static_cast<std::size_t>(r->patches.num_patches)) {
     return ServerFailure(DataLossError("the server sent " + std::to_string(r->radiosity.size()) +
-                                       " radiosity values for " + std::to_string(r->patches.num_patches) +
-                                       " patches"));
+                                       " radiosity values for " +
+                                       std::to_string(r->patches.num_patches) + " patches"));
   }
   return std::nullopt;
 }
@@ -254,15 +268,19 @@ StatusOr<client::Camera> CameraFromFlags(const Args& args, const Relit& r) {
   if (args.Has("camera")) {
     const std::vector<std::string> parts = SplitCommas(args.Get("camera"));
     if (parts.size() != 6 && parts.size() != 7) {
-      return InvalidArgumentError("--camera " + args.Get("camera") + ": expected EX,EY,EZ,TX,TY,TZ[,FOV_DEG]");
+      return InvalidArgumentError("--camera " + args.Get("camera") +
+                                  ": expected EX,EY,EZ,TX,TY,TZ[,FOV_DEG]");
     }
     client::Camera c;
-    RELIGHT_ASSIGN_OR_RETURN(c.eye, ParseVec3(parts[0] + "," + parts[1] + "," + parts[2], "--camera eye"));
-    RELIGHT_ASSIGN_OR_RETURN(c.target, ParseVec3(parts[3] + "," + parts[4] + "," + parts[5], "--camera target"));
+    RELIGHT_ASSIGN_OR_RETURN(c.eye,
+                             ParseVec3(parts[0] + "," + parts[1] + "," + parts[2], "--camera eye"));
+    RELIGHT_ASSIGN_OR_RETURN(
+        c.target, ParseVec3(parts[3] + "," + parts[4] + "," + parts[5], "--camera target"));
     if (parts.size() == 7) {
       const std::optional<float> fov = ParseFloat(parts[6]);
       if (!fov || !(*fov > 0 && *fov < 179)) {
-        return InvalidArgumentError("--camera field of view " + parts[6] + ": expected degrees in (0, 179)");
+        return InvalidArgumentError("--camera field of view " + parts[6] +
+                                    ": expected degrees in (0, 179)");
       }
       c.vertical_fov_deg = *fov;
     }
@@ -288,15 +306,16 @@ StatusOr<client::RenderOptions> RenderOptionsFromFlags(const Args& args) {
 }
 
 // Renders and writes a PNG; returns the exposure used.
-StatusOr<float> RenderPng(const Relit& r, const client::Camera& camera, const client::RenderOptions& o,
-                          float exposure, const std::string& path) {
+StatusOr<float> RenderPng(const Relit& r, const client::Camera& camera,
+                          const client::RenderOptions& o, float exposure, const std::string& path) {
   const auto t0 = Clock::now();
   RELIGHT_ASSIGN_OR_RETURN(client::LinearImage img,
                            client::Render(r.patches, r.radiosity, r.vertex_radiosity, camera, o));
   if (exposure <= 0) exposure = client::AutoExposure(img);
-  RELIGHT_RETURN_IF_ERROR(client::WritePng(path, img.width, img.height, client::ToneMap(img, exposure)));
-  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.9g, %.0f ms)\n", path.c_str(), img.width, img.height,
-               static_cast<double>(exposure), MsSince(t0));
+  RELIGHT_RETURN_IF_ERROR(
+      client::WritePng(path, img.width, img.height, client::ToneMap(img, exposure)));
+  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.9g, %.0f ms)\n", path.c_str(), img.width,
+               img.height, static_cast<double>(exposure), MsSince(t0));
   return exposure;
 }
 
@@ -304,19 +323,26 @@ StatusOr<float> RenderPng(const Relit& r, const client::Camera& camera, const cl
 // local-file one, anything else (Embree out of memory, ...) a failure.
 Failure RenderFailure(const Status& s) {
   switch (s.code()) {
-    case StatusCode::kInvalidArgument: return {s, kExitUsage};
+    case StatusCode::kInvalidArgument:
+      return {s, kExitUsage};
     case StatusCode::kNotFound:
-    case StatusCode::kUnavailable: return LocalFailure(s);
-    default: return {s, kExitFailed};
+    case StatusCode::kUnavailable:
+      return LocalFailure(s);
+    default:
+      return {s, kExitFailed};
   }
 }
 
 std::string FormatBytes(uint64_t b) {
   char buf[32];
-  if (b >= (1ull << 30)) std::snprintf(buf, sizeof buf, "%.1f GiB", double(b) / double(1ull << 30));
-  else if (b >= (1ull << 20)) std::snprintf(buf, sizeof buf, "%.1f MiB", double(b) / double(1ull << 20));
-  else if (b >= 1024) std::snprintf(buf, sizeof buf, "%.1f KiB", double(b) / 1024);
-  else std::snprintf(buf, sizeof buf, "%llu B", static_cast<unsigned long long>(b));
+  if (b >= (1ull << 30))
+    std::snprintf(buf, sizeof buf, "%.1f GiB", double(b) / double(1ull << 30));
+  else if (b >= (1ull << 20))
+    std::snprintf(buf, sizeof buf, "%.1f MiB", double(b) / double(1ull << 20));
+  else if (b >= 1024)
+    std::snprintf(buf, sizeof buf, "%.1f KiB", double(b) / 1024);
+  else
+    std::snprintf(buf, sizeof buf, "%llu B", static_cast<unsigned long long>(b));
   return buf;
 }
 
@@ -352,9 +378,12 @@ int Upload(Context& ctx) {
   }
   if (ctx.args.Has("groups")) obj.groups_path = ctx.args.Get("groups");
   const std::string naming = ctx.args.Get("surfaces", "material");
-  if (naming == "group") obj.naming = client::SurfaceNaming::kGroup;
+  if (naming == "group")
+    obj.naming = client::SurfaceNaming::kGroup;
   else if (naming != "material") {
-    return Report(ctx, {InvalidArgumentError("--surfaces " + naming + ": expected material or group"), kExitUsage});
+    return Report(ctx,
+                  {InvalidArgumentError("--surfaces " + naming + ": expected material or group"),
+                   kExitUsage});
   }
   StatusOr<LoadedScene> loaded = LoadScene(path, obj);
   if (!loaded.ok()) return Report(ctx, LocalFailure(loaded.status()));
@@ -363,7 +392,8 @@ int Upload(Context& ctx) {
   client::UploadOptions o;
   o.name = ctx.args.Get("name", loaded->default_name);
   if (ctx.args.Has("max-edge") && ctx.args.Has("patches")) {
-    return Report(ctx, {InvalidArgumentError("--max-edge and --patches cannot be combined"), kExitUsage});
+    return Report(
+        ctx, {InvalidArgumentError("--max-edge and --patches cannot be combined"), kExitUsage});
   }
   if (ctx.args.Has("max-edge")) {
     StatusOr<double> m = ctx.args.GetDouble("max-edge", 0, 1e-6, 1e6);
@@ -383,13 +413,16 @@ int Upload(Context& ctx) {
     o.quality.set_visibility_grid(5);
     o.quality.set_near_points(6);
   } else if (quality != "normal") {
-    return Report(ctx, {InvalidArgumentError("--quality " + quality + ": expected draft, normal or high"), kExitUsage});
+    return Report(
+        ctx, {InvalidArgumentError("--quality " + quality + ": expected draft, normal or high"),
+              kExitUsage});
   }
   o.quality.set_double_precision(ctx.args.Has("double"));
 
   const client::SceneData& scene = loaded->scene;
-  std::fprintf(stderr, "uploading %s: %zu surfaces, %zu faces, %zu vertices to %s\n", o.name.c_str(),
-               scene.surfaces.size(), scene.faces.size() / 5, scene.vertices.size() / 3, ctx.server.c_str());
+  std::fprintf(stderr, "uploading %s: %zu surfaces, %zu faces, %zu vertices to %s\n",
+               o.name.c_str(), scene.surfaces.size(), scene.faces.size() / 5,
+               scene.vertices.size() / 3, ctx.server.c_str());
   StatusOr<v1::UploadSceneResponse> up = ctx.client->Upload(scene, o);
   if (!up.ok()) return Report(ctx, ServerFailure(up.status()));
   std::fprintf(stderr, "scene %s: %u patches, %s%s\n", up->scene_id().c_str(), up->num_patches(),
@@ -407,12 +440,13 @@ int Upload(Context& ctx) {
 int List(Context& ctx) {
   StatusOr<std::vector<v1::SceneStatus>> scenes = ctx.client->ListScenes();
   if (!scenes.ok()) return Report(ctx, ServerFailure(scenes.status()));
-  std::printf("%-40s  %-20s  %-16s  %8s  %10s  %-8s  %s\n", "SCENE", "NAME", "STATE", "PATCHES", "FACTOR",
-              "RESIDENT", "CREATED");
+  std::printf("%-40s  %-20s  %-16s  %8s  %10s  %-8s  %s\n", "SCENE", "NAME", "STATE", "PATCHES",
+              "FACTOR", "RESIDENT", "CREATED");
   for (const v1::SceneStatus& s : *scenes) {
-    std::printf("%-40s  %-20s  %-16s  %8u  %10s  %-8s  %s\n", s.scene_id().c_str(), s.name().substr(0, 20).c_str(),
-                StateText(s).substr(0, 16).c_str(), s.num_patches(), FormatBytes(s.factor_bytes()).c_str(),
-                s.resident() ? "yes" : "no", FormatTime(s.created_unix_ms()).c_str());
+    std::printf("%-40s  %-20s  %-16s  %8u  %10s  %-8s  %s\n", s.scene_id().c_str(),
+                s.name().substr(0, 20).c_str(), StateText(s).substr(0, 16).c_str(), s.num_patches(),
+                FormatBytes(s.factor_bytes()).c_str(), s.resident() ? "yes" : "no",
+                FormatTime(s.created_unix_ms()).c_str());
   }
   return kExitOk;
 }
@@ -428,8 +462,8 @@ int StatusCmd(Context& ctx) {
   if (s.state() != v1::READY && s.state() != v1::FAILED && s.eta_s() >= 0) {
     std::printf("eta:            %.0f s\n", s.eta_s());
   }
-  std::printf("patches:        %u\nsurfaces:       %u\nemitter groups: %s\n", s.num_patches(), s.num_surfaces(),
-              groups.empty() ? "(none)" : groups.c_str());
+  std::printf("patches:        %u\nsurfaces:       %u\nemitter groups: %s\n", s.num_patches(),
+              s.num_surfaces(), groups.empty() ? "(none)" : groups.c_str());
   std::printf("factor:         %s%s\n", FormatBytes(s.factor_bytes()).c_str(),
               s.resident() ? " (in memory)" : " (on disk, loaded on demand)");
   std::printf("timings:        form factors %.2f s, factoring %.2f s, total %.2f s\n",
@@ -454,14 +488,19 @@ int Delete(Context& ctx) {
 
 int Solve(Context& ctx) {
   const std::string out = ctx.args.Get("output");
-  if (out.empty()) return Report(ctx, {InvalidArgumentError("solve needs -o OUT (.csv, .json, .ply, or - for CSV on standard output)"), kExitUsage});
+  if (out.empty())
+    return Report(ctx,
+                  {InvalidArgumentError(
+                       "solve needs -o OUT (.csv, .json, .ply, or - for CSV on standard output)"),
+                   kExitUsage});
   StatusOr<ResultFormat> format = ResultFormatOf(out);
   if (!format.ok()) return Report(ctx, {format.status(), kExitUsage});
   StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
   if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
   const std::string& id = ctx.args.positional[0];
   Relit r;
-  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), *format == ResultFormat::kPly, &r)) {
+  if (auto f =
+          RelightOnce(ctx, id, EmissionFromFlags(ctx.args), *format == ResultFormat::kPly, &r)) {
     return Report(ctx, *f);
   }
   Results results;
@@ -478,7 +517,8 @@ int Solve(Context& ctx) {
 
 int RenderCmd(Context& ctx) {
   const std::string out = ctx.args.Get("output");
-  if (out.empty()) return Report(ctx, {InvalidArgumentError("render needs -o OUT.png"), kExitUsage});
+  if (out.empty())
+    return Report(ctx, {InvalidArgumentError("render needs -o OUT.png"), kExitUsage});
   StatusOr<client::RenderOptions> options = RenderOptionsFromFlags(ctx.args);
   if (!options.ok()) return Report(ctx, {options.status(), kExitUsage});
   StatusOr<double> exposure = ctx.args.GetDouble("exposure", 0, 0, 1e30);
@@ -490,7 +530,8 @@ int RenderCmd(Context& ctx) {
   }
   const std::string& id = ctx.args.positional[0];
   Relit r;
-  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth, &r)) return Report(ctx, *f);
+  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth, &r))
+    return Report(ctx, *f);
   StatusOr<client::Camera> camera = CameraFromFlags(ctx.args, r);
   if (!camera.ok()) return Report(ctx, {camera.status(), kExitUsage});
   StatusOr<float> used = RenderPng(r, *camera, *options, static_cast<float>(*exposure), out);
@@ -502,7 +543,9 @@ int Demo(Context& ctx) {
   const std::string dir = ctx.args.Get("out-dir", "relight-demo");
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
-  if (ec) return Report(ctx, LocalFailure(UnavailableError("cannot create " + dir + ": " + ec.message())));
+  if (ec)
+    return Report(ctx,
+                  LocalFailure(UnavailableError("cannot create " + dir + ": " + ec.message())));
   StatusOr<int> patches = ctx.args.GetInt("patches", 4000, 16, 20000);
   if (!patches.ok()) return Report(ctx, {patches.status(), kExitUsage});
   StatusOr<client::RenderOptions> options = RenderOptionsFromFlags(ctx.args);
@@ -513,7 +556,8 @@ int Demo(Context& ctx) {
   client::UploadOptions o;
   o.name = "Cornell box";
   o.meshing.set_target_patches(static_cast<uint32_t>(*patches));
-  std::fprintf(stderr, "relight demo: uploading the Cornell box (%d patches) to %s\n", *patches, ctx.server.c_str());
+  std::fprintf(stderr, "relight demo: uploading the Cornell box (%d patches) to %s\n", *patches,
+               ctx.server.c_str());
   StatusOr<v1::UploadSceneResponse> up = ctx.client->Upload(*scene, o);
   if (!up.ok()) return Report(ctx, ServerFailure(up.status()));
   const std::string id = up->scene_id();
@@ -546,8 +590,10 @@ int Demo(Context& ctx) {
     if (!used.ok()) return Report(ctx, RenderFailure(used.status()));
     exposure = *used;
   }
-  std::fprintf(stderr, "relight demo: images in %s/; relight the same scene yourself with\n"
-               "  relight render %s --group ceiling_light=0.5 -o half.png\n", dir.c_str(), id.c_str());
+  std::fprintf(stderr,
+               "relight demo: images in %s/; relight the same scene yourself with\n"
+               "  relight render %s --group ceiling_light=0.5 -o half.png\n",
+               dir.c_str(), id.c_str());
   std::printf("%s\n", id.c_str());
   return kExitOk;
 }
@@ -559,9 +605,11 @@ std::vector<FlagSpec> Concat(std::vector<FlagSpec> a, const std::vector<FlagSpec
 
 const std::vector<FlagSpec>& RenderFlags() {
   static const std::vector<FlagSpec> kFlags = {
-      {"camera", "EX,EY,EZ,TX,TY,TZ[,FOV]", "eye and target in metres, vertical field of view in degrees (40)"},
+      {"camera", "EX,EY,EZ,TX,TY,TZ[,FOV]",
+       "eye and target in metres, vertical field of view in degrees (40)"},
       {"up", "X,Y,Z", "camera up direction with --camera (0,1,0)"},
-      {"view", "NAME", "cornell (the Cornell box's published camera), front or top (framing the scene)"},
+      {"view", "NAME",
+       "cornell (the Cornell box's published camera), front or top (framing the scene)"},
       {"exposure", "E", "radiance multiplier before tone mapping (default: automatic, printed)"},
       {"width", "PIXELS", "image width (512)"},
       {"height", "PIXELS", "image height (the width)"},
@@ -573,9 +621,13 @@ const std::vector<FlagSpec>& RenderFlags() {
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> kCommands = {
-      {"upload", "upload a scene file and print its id", "FILE [options]",
-       "Uploads a scene (FILE.obj with its .mtl, FILE.scene, or builtin:cornell_box) and prints its id on the\n"
-       "last line of standard output. The server meshes and factors it in the background; --wait shows a\n"
+      {"upload",
+       "upload a scene file and print its id",
+       "FILE [options]",
+       "Uploads a scene (FILE.obj with its .mtl, FILE.scene, or builtin:cornell_box) and prints "
+       "its id on the\n"
+       "last line of standard output. The server meshes and factors it in the background; --wait "
+       "shows a\n"
        "progress bar until it is READY (exit 0) or FAILED (exit 1).",
        {{"name", "NAME", "display name (default: the file's stem)"},
         {"max-edge", "METRES", "longest patch edge (server default 0.25 m)"},
@@ -583,34 +635,72 @@ const std::vector<Command>& Commands() {
         {"quality", "Q", "form-factor quality: draft, normal (default) or high"},
         {"double", "", "factor in double precision (twice the memory)"},
         {"units", "U", "OBJ length unit: m (default), cm or mm"},
-        {"groups", "FILE", "OBJ emitter-group side file (default: FILE.groups next to the OBJ, if any)"},
+        {"groups", "FILE",
+         "OBJ emitter-group side file (default: FILE.groups next to the OBJ, if any)"},
         {"surfaces", "MODE", "OBJ surfaces per material (default) or per group"},
         {"wait", "", "wait for READY with a progress bar"}},
-       1, 1, Upload},
-      {"list", "list the scenes", "", "Lists every scene the server knows: id, name, state, patches, factor size.", {}, 0, 0,
+       1,
+       1,
+       Upload},
+      {"list",
+       "list the scenes",
+       "",
+       "Lists every scene the server knows: id, name, state, patches, factor size.",
+       {},
+       0,
+       0,
        List},
-      {"status", "one scene's state, groups, sizes and timings", "SCENE", "Shows one scene's state, progress, groups, sizes and timings.", {}, 1, 1,
+      {"status",
+       "one scene's state, groups, sizes and timings",
+       "SCENE",
+       "Shows one scene's state, progress, groups, sizes and timings.",
+       {},
+       1,
+       1,
        StatusCmd},
-      {"watch", "wait for a scene with a progress bar", "SCENE",
-       "Shows a progress bar until the scene is READY (exit 0) or FAILED (exit 1).", {}, 1, 1, Watch},
-      {"delete", "delete a scene and its cached factor", "SCENE", "Cancels the scene's work and removes it and its cached factor.", {}, 1, 1,
+      {"watch",
+       "wait for a scene with a progress bar",
+       "SCENE",
+       "Shows a progress bar until the scene is READY (exit 0) or FAILED (exit 1).",
+       {},
+       1,
+       1,
+       Watch},
+      {"delete",
+       "delete a scene and its cached factor",
+       "SCENE",
+       "Cancels the scene's work and removes it and its cached factor.",
+       {},
+       1,
+       1,
        Delete},
-      {"solve", "relight: radiosity per patch to CSV, JSON or PLY", "SCENE [--group NAME=SCALE|NAME=R,G,B ...] [--emission FILE.csv] -o OUT",
-       "Relights the scene and writes the radiosity of every patch to OUT: .csv (patch, surface, area_m2,\n"
-       "cx cy cz, nx ny nz, b_r b_g b_b), .json, .ply (per-vertex colours for MeshLab or Blender) or - (CSV\n"
+      {"solve", "relight: radiosity per patch to CSV, JSON or PLY",
+       "SCENE [--group NAME=SCALE|NAME=R,G,B ...] [--emission FILE.csv] -o OUT",
+       "Relights the scene and writes the radiosity of every patch to OUT: .csv (patch, surface, "
+       "area_m2,\n"
+       "cx cy cz, nx ny nz, b_r b_g b_b), .json, .ply (per-vertex colours for MeshLab or Blender) "
+       "or - (CSV\n"
        "on standard output). With neither --group nor --emission the scene's own emission is used.",
        Concat({{"output", "OUT", "output file (.csv, .json, .ply, or -)", 'o'},
                {"exposure", "E", "PLY colours: radiance multiplier (default automatic)"}},
               EmissionFlags()),
        1, 1, Solve},
-      {"render", "relight and render a PNG", "SCENE [--group ...] [--camera ... | --view NAME] [--exposure E] -o OUT.png",
-       "Relights the scene and renders it to a PNG on this machine (Embree primary rays, smooth shading from\n"
-       "the vertex map, tone mapping). A scene named like \"Cornell box\" defaults to the box's published\n"
+      {"render", "relight and render a PNG",
+       "SCENE [--group ...] [--camera ... | --view NAME] [--exposure E] -o OUT.png",
+       "Relights the scene and renders it to a PNG on this machine (Embree primary rays, smooth "
+       "shading from\n"
+       "the vertex map, tone mapping). A scene named like \"Cornell box\" defaults to the box's "
+       "published\n"
        "camera, others to a front view that frames the whole scene.",
-       Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()), 1, 1, RenderCmd},
-      {"demo", "Cornell box: upload, wait, relight, write PNGs", "[--out-dir DIR]",
-       "Uploads the built-in Cornell box, waits for it with a progress bar, relights it at full output,\n"
-       "dimmed, warm and cool, and writes cornell_*.png to DIR (default ./relight-demo). A second run is a\n"
+       Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()),
+       1, 1, RenderCmd},
+      {"demo",
+       "Cornell box: upload, wait, relight, write PNGs",
+       "[--out-dir DIR]",
+       "Uploads the built-in Cornell box, waits for it with a progress bar, relights it at full "
+       "output,\n"
+       "dimmed, warm and cool, and writes cornell_*.png to DIR (default ./relight-demo). A second "
+       "run is a\n"
        "cache hit.",
        {{"out-dir", "DIR", "where the images go (relight-demo)"},
         {"patches", "N", "patches to mesh the box into (4000)"},
@@ -618,14 +708,16 @@ const std::vector<Command>& Commands() {
         {"height", "PIXELS", "image height (the width)"},
         {"samples", "S", "S x S rays per pixel (2)"},
         {"flat", "", "flat shading"}},
-       0, 0, Demo},
+       0,
+       0,
+       Demo},
   };
   return kCommands;
 }
 
 std::string CommandHelp(const Command& c) {
-  std::string h = "usage: relight " + c.name + (c.synopsis.empty() ? "" : " " + c.synopsis) + "\n\n" +
-                  c.description + "\n";
+  std::string h = "usage: relight " + c.name + (c.synopsis.empty() ? "" : " " + c.synopsis) +
+                  "\n\n" + c.description + "\n";
   if (!c.flags.empty()) h += "\noptions:\n" + FlagHelp(c.flags);
   h += "\nglobal options:\n" + FlagHelp(GlobalFlags());
   return h;
@@ -634,19 +726,20 @@ std::string CommandHelp(const Command& c) {
 std::string MainHelp() {
   std::string h =
       "usage: relight [--server ADDR] COMMAND [ARGS...]\n\n"
-      "relight talks to a relightd server: upload a scene once, then relight it in milliseconds.\n\n"
+      "relight talks to a relightd server: upload a scene once, then relight it in "
+      "milliseconds.\n\n"
       "commands:\n";
   for (const Command& c : Commands()) {
     h += "  " + c.name + std::string(10 - c.name.size(), ' ') + c.summary + "\n";
   }
   h += "  help      relight help COMMAND shows a command's options\n";
   h += "\nglobal options (any command):\n" + FlagHelp(GlobalFlags());
-  h +=
-      "\nexit codes: 0 ok, 1 refused by the server or scene FAILED, 2 usage, 3 local file, 4 not found,\n"
-      "            5 server unreachable or timed out, 6 authentication\n"
-      "example:\n"
-      "  id=$(relight upload room.obj --patches 4000 --wait)\n"
-      "  relight render \"$id\" --group downlights=0.5 -o room.png\n";
+  h += "\nexit codes: 0 ok, 1 refused by the server or scene FAILED, 2 usage, 3 local file, 4 not "
+       "found,\n"
+       "            5 server unreachable or timed out, 6 authentication\n"
+       "example:\n"
+       "  id=$(relight upload room.obj --patches 4000 --wait)\n"
+       "  relight render \"$id\" --group downlights=0.5 -o room.png\n";
   return h;
 }
 
@@ -677,17 +770,21 @@ int RunCli(const std::vector<std::string>& argv) {
           return kExitOk;
         }
       }
-      std::fprintf(stderr, "relight: unknown command \"%s\"\n\n%s", rest[0].c_str(), MainHelp().c_str());
+      std::fprintf(stderr, "relight: unknown command \"%s\"\n\n%s", rest[0].c_str(),
+                   MainHelp().c_str());
       return kExitUsage;
     }
-    const bool asked = command == "help" || std::find(rest.begin(), rest.end(), "--help") != rest.end() ||
+    const bool asked = command == "help" ||
+                       std::find(rest.begin(), rest.end(), "--help") != rest.end() ||
                        std::find(rest.begin(), rest.end(), "-h") != rest.end();
     std::fprintf(asked ? stdout : stderr, "%s", MainHelp().c_str());
     return asked ? kExitOk : kExitUsage;
   }
-  auto it = std::find_if(Commands().begin(), Commands().end(), [&](const Command& c) { return c.name == command; });
+  auto it = std::find_if(Commands().begin(), Commands().end(),
+                         [&](const Command& c) { return c.name == command; });
   if (it == Commands().end()) {
-    std::fprintf(stderr, "relight: unknown command \"%s\" (relight help lists them)\n", command.c_str());
+    std::fprintf(stderr, "relight: unknown command \"%s\" (relight help lists them)\n",
+                 command.c_str());
     return kExitUsage;
   }
   const Command& cmd = *it;
@@ -706,7 +803,8 @@ int RunCli(const std::vector<std::string>& argv) {
   const int np = static_cast<int>(ctx.args.positional.size());
   if (np < cmd.min_positional || np > cmd.max_positional) {
     std::fprintf(stderr, "relight %s: expected %s\n\n%s", cmd.name.c_str(),
-                 cmd.synopsis.empty() ? "no arguments" : cmd.synopsis.c_str(), CommandHelp(cmd).c_str());
+                 cmd.synopsis.empty() ? "no arguments" : cmd.synopsis.c_str(),
+                 CommandHelp(cmd).c_str());
     return kExitUsage;
   }
   if (auto f = Connect(&ctx)) return Report(ctx, *f);

@@ -45,7 +45,8 @@ Status SetEmission(const std::vector<std::string>& groups, const std::string& cs
         return InvalidArgumentError("--group " + flag + ": expected NAME=SCALE or NAME=R,G,B");
       }
       const std::string name = flag.substr(0, eq);
-      if (g->scales().count(name) != 0) return InvalidArgumentError("--group " + name + " given twice");
+      if (g->scales().count(name) != 0)
+        return InvalidArgumentError("--group " + name + " given twice");
       RELIGHT_ASSIGN_OR_RETURN(v1::Rgb rgb, ParseRgb(flag.substr(eq + 1), "--group " + name));
       (*g->mutable_scales())[name] = rgb;
     }
@@ -80,14 +81,15 @@ Status SetEmission(const std::vector<std::string>& groups, const std::string& cs
       if (ok) v[k] = *x;
     }
     if (!ok) {
-      return InvalidArgumentError(where + "expected \"patch,r,g,b\" (4 numbers), got \"" + line + "\"");
+      return InvalidArgumentError(where + "expected \"patch,r,g,b\" (4 numbers), got \"" + line +
+                                  "\"");
     }
     // The index as an integer: a float would round indices above 2^24.
     const std::optional<long> index = ParseInteger(cols[0]);
     if (!index || *index < 0 || *index >= num_patches) {
-      return InvalidArgumentError(where + "patch " + cols[0] + " is not a patch index (the scene has " +
-                                  std::to_string(num_patches) + " patches, 0.." +
-                                  std::to_string(num_patches - 1) + ")");
+      return InvalidArgumentError(
+          where + "patch " + cols[0] + " is not a patch index (the scene has " +
+          std::to_string(num_patches) + " patches, 0.." + std::to_string(num_patches - 1) + ")");
     }
     const auto p = static_cast<std::size_t>(*index);
     if (line_of[p] != 0) {
@@ -97,7 +99,8 @@ Status SetEmission(const std::vector<std::string>& groups, const std::string& cs
     line_of[p] = number;
     for (int c = 0; c < 3; ++c) {
       if (v[c + 1] < 0) {
-        return InvalidArgumentError(where + "patch " + std::to_string(p) + ": emission " + cols[static_cast<std::size_t>(c) + 1] +
+        return InvalidArgumentError(where + "patch " + std::to_string(p) + ": emission " +
+                                    cols[static_cast<std::size_t>(c) + 1] +
                                     " must be non-negative");
       }
       rgb[3 * p + static_cast<std::size_t>(c)] = v[c + 1];

@@ -23,7 +23,7 @@ StatusOr<v1::Rgb> ParseRgb(const std::string& text, const std::string& what);
 // (0-based patch index, W/m^2); '#' comments, blank lines and one header
 // line are allowed, patches not listed emit 0. Its errors name the file and
 // line (an unreadable file is NOT_FOUND).
-Status SetEmission(const std::vector<std::string>& groups, const std::string& emission_csv, int num_patches,
-                   v1::RelightRequest* request);
+Status SetEmission(const std::vector<std::string>& groups, const std::string& emission_csv,
+                   int num_patches, v1::RelightRequest* request);
 
 }  // namespace relight::cli

@@ -27,8 +27,9 @@ void ProgressBar::Update(const v1::SceneStatus& s) {
   if (s.state() != v1::READY && s.state() != v1::FAILED && s.eta_s() >= 0) {
     std::snprintf(eta, sizeof eta, "  ETA %.0f s", std::ceil(s.eta_s()));
   }
-  std::fprintf(out_, "%s%-12s [%s] %3.0f%%%s%s", tty_ ? "\r" : "", v1::SceneState_Name(s.state()).c_str(),
-               bar.c_str(), 100 * progress, eta, tty_ ? "\033[K" : "\n");
+  std::fprintf(out_, "%s%-12s [%s] %3.0f%%%s%s", tty_ ? "\r" : "",
+               v1::SceneState_Name(s.state()).c_str(), bar.c_str(), 100 * progress, eta,
+               tty_ ? "\033[K" : "\n");
   std::fflush(out_);
   open_line_ = tty_;
 }
@@ -42,7 +43,9 @@ void ProgressBar::Done() {
 std::string StateText(const v1::SceneStatus& s) {
   std::string t = v1::SceneState_Name(s.state());
   if (s.state() == v1::FAILED) return t + ": " + s.failure();
-  if (s.state() != v1::READY && std::isfinite(s.progress())) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
+  if (s.state() != v1::READY &&
+      std::isfinite(
+          s.progress())) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
     t += ' ';
     t += std::to_string(static_cast<int>(std::lround(100 * s.progress())));
     t += '%';

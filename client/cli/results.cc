@@ -36,11 +36,21 @@ std::string JsonString(const std::string& s) {
   std::string out = "\"";
   for (unsigned char c : s) {
     switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (c < 0x20) {
           char buf[8];
@@ -54,7 +64,8 @@ std::string JsonString(const std::string& s) {
   return out + "\"";
 }
 
-std::string Triple(const float* v) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
+std::string Triple(
+    const float* v) {  // appended piecewise: GCC 12 -O3 -Wrestrict false positive otherwise
   std::string out(1, '[');
   for (int k = 0; k < 3; ++k) {
     if (k > 0) out += ',';
@@ -85,15 +96,17 @@ void WriteJson(std::ostream& out, const Results& r) {
     const auto k = static_cast<std::size_t>(i);
     out << "{\"index\":" << i << ",\"surface\":" << JsonString(p.surface_name(i))
         << ",\"area_m2\":" << Num(p.areas_m2[k]) << ",\"centroid\":" << Triple(&p.centroids[3 * k])
-        << ",\"normal\":" << Triple(&p.normals[3 * k]) << ",\"radiosity\":" << Triple(&r.radiosity[3 * k])
-        << "}" << (i + 1 < p.num_patches ? ",\n" : "\n");
+        << ",\"normal\":" << Triple(&p.normals[3 * k])
+        << ",\"radiosity\":" << Triple(&r.radiosity[3 * k]) << "}"
+        << (i + 1 < p.num_patches ? ",\n" : "\n");
   }
   out << "]}\n";
 }
 
 template <typename T>
 void Put(std::ostream& out, T v) {
-  static_assert(std::endian::native == std::endian::little, "PLY writer assumes a little-endian host");
+  static_assert(std::endian::native == std::endian::little,
+                "PLY writer assumes a little-endian host");
   out.write(reinterpret_cast<const char*>(&v), sizeof v);
 }
 
@@ -105,8 +118,8 @@ void WritePly(std::ostream& out, const Results& r) {
   for (float& v : radiance) v *= static_cast<float>(std::numbers::inv_pi);
   const float exposure = r.exposure > 0 ? r.exposure : client::AutoExposure(radiance);
   out << "ply\nformat binary_little_endian 1.0\n"
-      << "comment relight scene " << r.scene_id << "; b_* radiosity W/m^2; colours tone-mapped, exposure "
-      << Num(exposure) << "\n"
+      << "comment relight scene " << r.scene_id
+      << "; b_* radiosity W/m^2; colours tone-mapped, exposure " << Num(exposure) << "\n"
       << "element vertex " << nv << "\n"
       << "property float x\nproperty float y\nproperty float z\n"
       << "property uchar red\nproperty uchar green\nproperty uchar blue\n"
@@ -115,14 +128,17 @@ void WritePly(std::ostream& out, const Results& r) {
       << "property list uchar int vertex_indices\nend_header\n";
   for (std::size_t v = 0; v < nv; ++v) {
     for (int c = 0; c < 3; ++c) Put(out, p.vertex_positions[3 * v + static_cast<std::size_t>(c)]);
-    for (int c = 0; c < 3; ++c) Put(out, client::ToneMapChannel(radiance[3 * v + static_cast<std::size_t>(c)], exposure));
+    for (int c = 0; c < 3; ++c)
+      Put(out, client::ToneMapChannel(radiance[3 * v + static_cast<std::size_t>(c)], exposure));
     for (int c = 0; c < 3; ++c) Put(out, r.vertex_radiosity[3 * v + static_cast<std::size_t>(c)]);
   }
   for (int i = 0; i < p.num_patches; ++i) {
     const int corners = p.is_triangle(i) ? 3 : 4;
     Put(out, static_cast<uint8_t>(corners));
     for (int k = 0; k < corners; ++k) {
-      Put(out, static_cast<int32_t>(p.patch_vertices[4 * static_cast<std::size_t>(i) + static_cast<std::size_t>(k)]));
+      Put(out,
+          static_cast<int32_t>(
+              p.patch_vertices[4 * static_cast<std::size_t>(i) + static_cast<std::size_t>(k)]));
     }
   }
 }
@@ -136,18 +152,21 @@ StatusOr<ResultFormat> ResultFormatOf(const std::string& path) {
   if (ext == ".csv") return ResultFormat::kCsv;
   if (ext == ".json") return ResultFormat::kJson;
   if (ext == ".ply") return ResultFormat::kPly;
-  return InvalidArgumentError("-o " + path + ": unknown output format \"" + ext + "\" (expected .csv, .json or .ply)");
+  return InvalidArgumentError("-o " + path + ": unknown output format \"" + ext +
+                              "\" (expected .csv, .json or .ply)");
 }
 
 Status WriteResults(const std::string& path, const Results& r) {
   RELIGHT_ASSIGN_OR_RETURN(ResultFormat format, ResultFormatOf(path));
-  if (r.patches == nullptr || r.radiosity.size() != 3 * static_cast<std::size_t>(r.patches->num_patches)) {
+  if (r.patches == nullptr ||
+      r.radiosity.size() != 3 * static_cast<std::size_t>(r.patches->num_patches)) {
     return InternalError("results do not match the patches");
   }
   if (format == ResultFormat::kPly &&
       r.vertex_radiosity.size() != 3 * static_cast<std::size_t>(r.patches->num_vertices())) {
-    return InternalError("PLY needs vertex radiosity: got " + std::to_string(r.vertex_radiosity.size()) +
-                         " values for " + std::to_string(r.patches->num_vertices()) + " vertices");
+    return InternalError("PLY needs vertex radiosity: got " +
+                         std::to_string(r.vertex_radiosity.size()) + " values for " +
+                         std::to_string(r.patches->num_vertices()) + " vertices");
   }
   if (path == "-") {
     WriteCsv(std::cout, r);
@@ -161,9 +180,15 @@ Status WriteResults(const std::string& path, const Results& r) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) return UnavailableError("cannot write " + path + ": " + std::strerror(errno));
     switch (format) {
-      case ResultFormat::kCsv: WriteCsv(out, r); break;
-      case ResultFormat::kJson: WriteJson(out, r); break;
-      case ResultFormat::kPly: WritePly(out, r); break;
+      case ResultFormat::kCsv:
+        WriteCsv(out, r);
+        break;
+      case ResultFormat::kJson:
+        WriteJson(out, r);
+        break;
+      case ResultFormat::kPly:
+        WritePly(out, r);
+        break;
     }
     out.flush();
     if (!out) {

@@ -33,14 +33,16 @@ client::SceneData ToSceneData(const engine::Scene& scene) {
   }
   d.vertices.reserve(3 * scene.vertices_m.size());
   for (const Vec3& v : scene.vertices_m) {
-    d.vertices.insert(d.vertices.end(), {static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)});
+    d.vertices.insert(d.vertices.end(),
+                      {static_cast<float>(v.x), static_cast<float>(v.y), static_cast<float>(v.z)});
   }
   d.faces.reserve(5 * scene.faces.size());
   for (const engine::Face& f : scene.faces) {
     d.faces.push_back(static_cast<uint32_t>(f.surface));
     for (int k = 0; k < 4; ++k) {
-      d.faces.push_back(k < f.num_vertices ? static_cast<uint32_t>(f.vertex[static_cast<std::size_t>(k)])
-                                           : client::SceneData::kTriangle);
+      d.faces.push_back(k < f.num_vertices
+                            ? static_cast<uint32_t>(f.vertex[static_cast<std::size_t>(k)])
+                            : client::SceneData::kTriangle);
     }
   }
   return d;
@@ -66,12 +68,15 @@ StatusOr<LoadedScene> LoadScene(const std::string& path, const client::ObjImport
   if (ext == ".obj") {
     RELIGHT_ASSIGN_OR_RETURN(client::ImportedScene imported, client::ImportObjFile(path, obj));
     out.scene = std::move(imported.scene);
-    if (!imported.groups_file.empty()) out.notes.push_back("emitter groups from " + imported.groups_file);
+    if (!imported.groups_file.empty())
+      out.notes.push_back("emitter groups from " + imported.groups_file);
     if (imported.quads_split > 0) {
-      out.notes.push_back(std::to_string(imported.quads_split) + " non-planar or non-convex quads split");
+      out.notes.push_back(std::to_string(imported.quads_split) +
+                          " non-planar or non-convex quads split");
     }
     if (imported.polygons_triangulated > 0) {
-      out.notes.push_back(std::to_string(imported.polygons_triangulated) + " polygons triangulated");
+      out.notes.push_back(std::to_string(imported.polygons_triangulated) +
+                          " polygons triangulated");
     }
     for (std::string& w : imported.warnings) out.notes.push_back("warning: " + w);
     return out;
@@ -82,7 +87,8 @@ StatusOr<LoadedScene> LoadScene(const std::string& path, const client::ObjImport
     return out;
   }
   return InvalidArgumentError(path + ": unknown scene format \"" + ext +
-                              "\" (expected .obj with its .mtl, .scene, or " + kBuiltinCornellBox + ")");
+                              "\" (expected .obj with its .mtl, .scene, or " + kBuiltinCornellBox +
+                              ")");
 }
 
 }  // namespace relight::cli

@@ -18,8 +18,8 @@ inline constexpr const char* kBuiltinCornellBox = "builtin:cornell_box";
 
 struct LoadedScene {
   client::SceneData scene;
-  std::string default_name;           // the file's stem, for --name's default
-  std::vector<std::string> notes;     // what the import did, for standard error
+  std::string default_name;        // the file's stem, for --name's default
+  std::vector<std::string> notes;  // what the import did, for standard error
 };
 
 // Reads `path` by its extension (.obj, .scene) or built-in name. OBJ units

@@ -28,9 +28,11 @@ namespace relight::internal {
 
 template <typename T>
 std::string CheckValueString(const T& v) {
-  if constexpr (requires { { v.ToString() } -> std::convertible_to<std::string>; }) {
+  if constexpr (requires {
+                  { v.ToString() } -> std::convertible_to<std::string>;
+                }) {
     return v.ToString();
-  } else if constexpr (requires(std::ostream& os) { os << v; }) {
+  } else if constexpr (requires(std::ostream & os) { os << v; }) {
     std::ostringstream out;
     out.precision(9);
     out << v;
@@ -50,16 +52,15 @@ inline void CheckOp(const A& a, const B& b, Op op, const char* file, int line,
 
 }  // namespace relight::internal
 
-#define RELIGHT_CHECK_OP_(a, b, op)                                                        \
-  ::relight::internal::CheckOp(                                                            \
-      (a), (b), [](const auto& x, const auto& y) { return x op y; }, __FILE__, __LINE__, \
-      #a " " #op " " #b)
+#define RELIGHT_CHECK_OP_(a, b, op)                                                           \
+  ::relight::internal::CheckOp((a), (b), [](const auto& x, const auto& y) { return x op y; }, \
+                               __FILE__, __LINE__, #a " " #op " " #b)
 
-#define CHECK(condition)                                                            \
-  do {                                                                              \
-    if (!(condition)) [[unlikely]] {                                                \
+#define CHECK(condition)                                                               \
+  do {                                                                                 \
+    if (!(condition)) [[unlikely]] {                                                   \
       ::relight::internal::CheckFailed(__FILE__, __LINE__, #condition, std::string()); \
-    }                                                                               \
+    }                                                                                  \
   } while (0)
 #define CHECK_EQ(a, b) RELIGHT_CHECK_OP_(a, b, ==)
 #define CHECK_NE(a, b) RELIGHT_CHECK_OP_(a, b, !=)

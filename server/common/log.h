@@ -12,13 +12,13 @@ void SetLogEnabled(bool enabled);  // tests silence routine lines
 
 }  // namespace relight
 
-#define RELIGHT_LOG(...)                              \
-  do {                                                \
-    if (::relight::LogEnabled()) {                    \
-      char relight_log_line_[1024];                   \
+#define RELIGHT_LOG(...)                                                       \
+  do {                                                                         \
+    if (::relight::LogEnabled()) {                                             \
+      char relight_log_line_[1024];                                            \
       std::snprintf(relight_log_line_, sizeof relight_log_line_, __VA_ARGS__); \
-      ::relight::LogLine(relight_log_line_);          \
-    }                                                 \
+      ::relight::LogLine(relight_log_line_);                                   \
+    }                                                                          \
   } while (0)
 
 namespace relight {

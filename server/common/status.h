@@ -87,7 +87,8 @@ class [[nodiscard]] StatusOr {
   // REQUIRES: !status.ok(). An OK status without a value is a programmer
   // error; it is turned into INTERNAL so the failure is never silent.
   StatusOr(Status status) : status_(std::move(status)) {  // NOLINT: implicit by design
-    if (status_.ok()) status_ = InternalError("StatusOr constructed from OK status without a value");
+    if (status_.ok())
+      status_ = InternalError("StatusOr constructed from OK status without a value");
   }
   StatusOr(T value) : value_(std::move(value)) {}  // NOLINT: implicit by design
 
@@ -119,9 +120,9 @@ class [[nodiscard]] StatusOr {
 }  // namespace relight
 
 // Evaluates `expr` (a Status); returns it from the enclosing function if not OK.
-#define RELIGHT_RETURN_IF_ERROR(expr)              \
-  do {                                             \
-    ::relight::Status relight_status_ = (expr);    \
+#define RELIGHT_RETURN_IF_ERROR(expr)                  \
+  do {                                                 \
+    ::relight::Status relight_status_ = (expr);        \
     if (!relight_status_.ok()) return relight_status_; \
   } while (0)
 

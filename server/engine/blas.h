@@ -61,8 +61,8 @@ struct Ops<double> {
   }
   static void trsm_left(char uplo, char trans, int m, int n, const double* a, int lda, double* b,
                         int ldb) {
-    cblas_dtrsm(CblasColMajor, CblasLeft, Uplo(uplo), Trans(trans), CblasNonUnit, m, n, 1.0, a,
-                lda, b, ldb);
+    cblas_dtrsm(CblasColMajor, CblasLeft, Uplo(uplo), Trans(trans), CblasNonUnit, m, n, 1.0, a, lda,
+                b, ldb);
   }
   static void trsm_right(char uplo, char trans, int m, int n, const double* a, int lda, double* b,
                          int ldb) {

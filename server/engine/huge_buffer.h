@@ -11,14 +11,14 @@
 // Not thread-safe for concurrent mutation; const access from many threads is.
 #pragma once
 
+#include <sys/mman.h>
+
 #include <cstddef>
 #include <cstdlib>
 #include <new>
 #include <span>
 #include <type_traits>
 #include <utility>
-
-#include <sys/mman.h>
 
 namespace relight::engine {
 

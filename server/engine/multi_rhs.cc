@@ -20,8 +20,8 @@ std::size_t Idx(int i, int j, int ld) {
 // loaded vector feeds NR fused multiply-adds. (24 rows, for 12
 // accumulators, measured slower: the loads straddle cache lines.)
 template <int NR>
-RELIGHT_AVX2 void SweepN(int rows, int j0, int nc, const float* m, int ld, const float* x, float* y, int r0,
-                         int ldx) {
+RELIGHT_AVX2 void SweepN(int rows, int j0, int nc, const float* m, int ld, const float* x, float* y,
+                         int r0, int ldx) {
   int i = 0;
   for (; i + 16 <= rows; i += 16) {
     __m256 acc0[NR], acc1[NR];
@@ -57,18 +57,25 @@ RELIGHT_AVX2 void SweepN(int rows, int j0, int nc, const float* m, int ld, const
   }
 }
 
-RELIGHT_AVX2 void UpdateN(int rows, int cols, const float* m, int ld, const float* x, float* y, int nrhs,
-                          int ldx) {
+RELIGHT_AVX2 void UpdateN(int rows, int cols, const float* m, int ld, const float* x, float* y,
+                          int nrhs, int ldx) {
   constexpr int kColumns = 8;  // columns streamed together
   for (int j0 = 0; j0 < cols; j0 += kColumns) {
     const int nc = std::min(kColumns, cols - j0);
     int r0 = 0;
     for (; r0 + 4 <= nrhs; r0 += 4) SweepN<4>(rows, j0, nc, m, ld, x, y, r0, ldx);
     switch (nrhs - r0) {
-      case 3: SweepN<3>(rows, j0, nc, m, ld, x, y, r0, ldx); break;
-      case 2: SweepN<2>(rows, j0, nc, m, ld, x, y, r0, ldx); break;
-      case 1: SweepN<1>(rows, j0, nc, m, ld, x, y, r0, ldx); break;
-      default: break;
+      case 3:
+        SweepN<3>(rows, j0, nc, m, ld, x, y, r0, ldx);
+        break;
+      case 2:
+        SweepN<2>(rows, j0, nc, m, ld, x, y, r0, ldx);
+        break;
+      case 1:
+        SweepN<1>(rows, j0, nc, m, ld, x, y, r0, ldx);
+        break;
+      default:
+        break;
     }
   }
 }
@@ -82,7 +89,8 @@ RELIGHT_AVX2 float HorizontalSum(__m256 v) {
 // y[j0:j0+NC, r0:r0+NR] -= M[:, j0:j0+NC]^T x[:, r0:r0+NR]: NC columns of M
 // stream down together, each dotted with NR right-hand sides.
 template <int NC, int NR>
-RELIGHT_AVX2 void DotT(int rows, int j0, const float* m, int ld, const float* x, float* y, int r0, int ldx) {
+RELIGHT_AVX2 void DotT(int rows, int j0, const float* m, int ld, const float* x, float* y, int r0,
+                       int ldx) {
   __m256 acc[NC][NR];
 #pragma GCC unroll 4
   for (int c = 0; c < NC; ++c)
@@ -95,7 +103,8 @@ RELIGHT_AVX2 void DotT(int rows, int j0, const float* m, int ld, const float* x,
     for (int r = 0; r < NR; ++r) xv[r] = _mm256_loadu_ps(x + Idx(i, r0 + r, ldx));
 #pragma GCC unroll 4
     for (int c = 0; c < NC; ++c) {
-      if ((i & 15) == 0) _mm_prefetch(reinterpret_cast<const char*>(m + Idx(i + 256, j0 + c, ld)), _MM_HINT_T0);
+      if ((i & 15) == 0)
+        _mm_prefetch(reinterpret_cast<const char*>(m + Idx(i + 256, j0 + c, ld)), _MM_HINT_T0);
       const __m256 a = _mm256_loadu_ps(m + Idx(i, j0 + c, ld));
 #pragma GCC unroll 4
       for (int r = 0; r < NR; ++r) acc[c][r] = _mm256_fmadd_ps(a, xv[r], acc[c][r]);
@@ -113,8 +122,8 @@ RELIGHT_AVX2 void DotT(int rows, int j0, const float* m, int ld, const float* x,
 // Groups of 4 columns (4 parallel sequential streams) against groups of 3
 // right-hand sides (12 accumulators), ending 2 + 2 rather than 3 + 1. (Pairs
 // of columns against 4 right-hand sides measured slower: too few streams.)
-RELIGHT_AVX2 void UpdateT(int rows, int cols, const float* m, int ld, const float* x, float* y, int nrhs,
-                          int ldx) {
+RELIGHT_AVX2 void UpdateT(int rows, int cols, const float* m, int ld, const float* x, float* y,
+                          int nrhs, int ldx) {
   int j0 = 0;
   for (; j0 + 4 <= cols; j0 += 4) {
     for (int r0 = 0; r0 < nrhs;) {
@@ -154,8 +163,8 @@ namespace {
 // Each form walks the stored triangle down its columns (contiguous), so
 // the inner loops vectorize: column (axpy) updates when op(A) = A, dot
 // products down the columns when op(A) = A^T.
-RELIGHT_AVX2 void LeafKernel(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
-                             int ldx) {
+RELIGHT_AVX2 void LeafKernel(char uplo, char trans, int n, const float* a, int ld, float* x,
+                             int nrhs, int ldx) {
   const bool t = trans != 'N';
   const bool lower = (uplo == 'L') != t;  // op(A) is lower triangular: forward substitution
   for (int r = 0; r < nrhs; ++r) {
@@ -192,8 +201,8 @@ RELIGHT_AVX2 void LeafKernel(char uplo, char trans, int n, const float* a, int l
 
 }  // namespace
 
-void MultiRhsUpdate(char trans, int rows, int cols, const float* m, int ld, const float* x, float* y,
-                    int nrhs, int ldx) {
+void MultiRhsUpdate(char trans, int rows, int cols, const float* m, int ld, const float* x,
+                    float* y, int nrhs, int ldx) {
   if (rows == 0 || cols == 0 || nrhs == 0) return;
   if (trans == 'N') {
     UpdateN(rows, cols, m, ld, x, y, nrhs, ldx);
@@ -202,8 +211,8 @@ void MultiRhsUpdate(char trans, int rows, int cols, const float* m, int ld, cons
   }
 }
 
-void MultiRhsTriangularLeaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
-                            int ldx) {
+void MultiRhsTriangularLeaf(char uplo, char trans, int n, const float* a, int ld, float* x,
+                            int nrhs, int ldx) {
   LeafKernel(uplo, trans, n, a, ld, x, nrhs, ldx);
 }
 

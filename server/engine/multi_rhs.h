@@ -23,14 +23,14 @@ bool HasMultiRhsKernels();
 // op(M) = M (trans 'N'; x has cols rows, y has rows) or M^T ('T'; x has rows
 // rows, y has cols). x and y hold nrhs columns with leading dimension ldx.
 // REQUIRES: HasMultiRhsKernels().
-void MultiRhsUpdate(char trans, int rows, int cols, const float* m, int ld, const float* x, float* y,
-                    int nrhs, int ldx);
+void MultiRhsUpdate(char trans, int rows, int cols, const float* m, int ld, const float* x,
+                    float* y, int nrhs, int ldx);
 
 // In-place op(A) X = B for a small order-n triangle (uplo: the stored
 // triangle of a, column-major, leading dimension ld; trans: op(A) = A^T).
 // Plain vectorized loops: callers keep n small (the recursive solve's
 // leaves). REQUIRES: HasMultiRhsKernels().
-void MultiRhsTriangularLeaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
-                            int ldx);
+void MultiRhsTriangularLeaf(char uplo, char trans, int n, const float* a, int ld, float* x,
+                            int nrhs, int ldx);
 
 }  // namespace relight::engine

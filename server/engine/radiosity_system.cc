@@ -119,7 +119,8 @@ std::string AssemblyReport::ToString() const {
   out << ", active patches";
   for (int a : factor_active_patches) out << ' ' << a;
   out << ", rows rescaled " << rows_rescaled;
-  if (rows_rescaled > 0) out << " (max excess " << max_row_excess << " at patch " << max_excess_patch << ")";
+  if (rows_rescaled > 0)
+    out << " (max excess " << max_row_excess << " at patch " << max_excess_patch << ")";
   out << ", assembly " << assembly_s << " s, factorization " << factor_s << " s";
   return out.str();
 }
@@ -134,7 +135,8 @@ class SystemBuilder {
   // ChannelSystem; does not factor it.
   ChannelSystem<T> Assemble(int c) const {
     ChannelSystem<T> sys;
-    std::vector<int32_t> amap(static_cast<std::size_t>(n_), -1), pmap(static_cast<std::size_t>(n_), -1);
+    std::vector<int32_t> amap(static_cast<std::size_t>(n_), -1),
+        pmap(static_cast<std::size_t>(n_), -1);
     std::vector<double> inv_sqrt_d;  // per patch, 0 for passive ones
     inv_sqrt_d.assign(static_cast<std::size_t>(n_), 0.0);
     for (int i = 0; i < n_; ++i) {
@@ -165,16 +167,19 @@ class SystemBuilder {
         const int32_t ai = amap[static_cast<std::size_t>(i)];
         const double wi = inv_sqrt_d[static_cast<std::size_t>(i)];
         for (int j = 0; j <= i; ++j) {
-          const double g = si * scale_[static_cast<std::size_t>(j)] * row[static_cast<std::size_t>(j)];
+          const double g =
+              si * scale_[static_cast<std::size_t>(j)] * row[static_cast<std::size_t>(j)];
           const int32_t aj = amap[static_cast<std::size_t>(j)];
           if (ai >= 0 && aj >= 0) {
             const double k = g * wi * inv_sqrt_d[static_cast<std::size_t>(j)];
             s.Set(ai, aj, static_cast<T>(i == j ? 1.0 - k : -k));
           } else if (ai >= 0) {  // j passive
-            cp[static_cast<std::size_t>(ai) + static_cast<std::size_t>(pmap[static_cast<std::size_t>(j)]) * na] =
+            cp[static_cast<std::size_t>(ai) +
+               static_cast<std::size_t>(pmap[static_cast<std::size_t>(j)]) * na] =
                 static_cast<T>(g * wi);
           } else if (aj >= 0) {  // i passive
-            cp[static_cast<std::size_t>(aj) + static_cast<std::size_t>(pmap[static_cast<std::size_t>(i)]) * na] =
+            cp[static_cast<std::size_t>(aj) +
+               static_cast<std::size_t>(pmap[static_cast<std::size_t>(i)]) * na] =
                 static_cast<T>(g * inv_sqrt_d[static_cast<std::size_t>(j)]);
           }
         }
@@ -277,7 +282,8 @@ StatusOr<RadiositySystem> RadiositySystem::FromParts(int num_patches, AssemblyRe
   }
   for (int c = 0; c < kNumChannels; ++c) {
     const int k = report.channel_factor[static_cast<std::size_t>(c)];
-    if (k < 0 || k >= report.num_factors) return bad("channel " + std::to_string(c) + " maps to factor " + std::to_string(k));
+    if (k < 0 || k >= report.num_factors)
+      return bad("channel " + std::to_string(c) + " maps to factor " + std::to_string(k));
   }
   report.factor_active_patches.clear();
   for (std::size_t k = 0; k < systems.size(); ++k) {
@@ -285,8 +291,8 @@ StatusOr<RadiositySystem> RadiositySystem::FromParts(int num_patches, AssemblyRe
     const std::string f = "factor " + std::to_string(k) + ": ";
     const std::size_t na = sys.active.size(), np = sys.passive.size();
     if (na + np != static_cast<std::size_t>(num_patches)) {
-      return bad(f + std::to_string(na) + " active + " + std::to_string(np) + " passive patches != " +
-                 std::to_string(num_patches));
+      return bad(f + std::to_string(na) + " active + " + std::to_string(np) +
+                 " passive patches != " + std::to_string(num_patches));
     }
     std::vector<char> seen(static_cast<std::size_t>(num_patches), 0);
     for (const std::vector<int32_t>* list : {&sys.active, &sys.passive}) {
@@ -294,19 +300,26 @@ StatusOr<RadiositySystem> RadiositySystem::FromParts(int num_patches, AssemblyRe
         const int32_t p = (*list)[i];
         if (p < 0 || p >= num_patches || seen[static_cast<std::size_t>(p)] ||
             (i > 0 && (*list)[i - 1] >= p)) {
-          return bad(f + "patch lists are not an ascending partition (patch " + std::to_string(p) + ")");
+          return bad(f + "patch lists are not an ascending partition (patch " + std::to_string(p) +
+                     ")");
         }
         seen[static_cast<std::size_t>(p)] = 1;
       }
     }
-    if (sys.sqrt_d.size() != na) return bad(f + "scaling vector has " + std::to_string(sys.sqrt_d.size()) + " entries, expected " + std::to_string(na));
+    if (sys.sqrt_d.size() != na)
+      return bad(f + "scaling vector has " + std::to_string(sys.sqrt_d.size()) +
+                 " entries, expected " + std::to_string(na));
     for (T d : sys.sqrt_d) {
-      if (!(d > T(0)) || !std::isfinite(d)) return bad(f + "scaling entry " + Num(double(d)) + " is not positive and finite");
+      if (!(d > T(0)) || !std::isfinite(d))
+        return bad(f + "scaling entry " + Num(double(d)) + " is not positive and finite");
     }
-    if (sys.passive_coupling.size() != na * np) return bad(f + "passive coupling has " + std::to_string(sys.passive_coupling.size()) + " entries, expected " + std::to_string(na * np));
+    if (sys.passive_coupling.size() != na * np)
+      return bad(f + "passive coupling has " + std::to_string(sys.passive_coupling.size()) +
+                 " entries, expected " + std::to_string(na * np));
     if (sys.factor.n() != static_cast<int>(na) || !sys.factor.factored()) {
       return bad(f + "Cholesky factor of order " + std::to_string(sys.factor.n()) +
-                 (sys.factor.factored() ? "" : " (not factored)") + ", expected " + std::to_string(na));
+                 (sys.factor.factored() ? "" : " (not factored)") + ", expected " +
+                 std::to_string(na));
     }
     report.factor_active_patches.push_back(static_cast<int>(na));
   }
@@ -318,12 +331,17 @@ StatusOr<RadiositySystem> RadiositySystem::FromParts(int num_patches, AssemblyRe
   return out;
 }
 
-template StatusOr<RadiositySystem> RadiositySystem::FromParts<float>(int, AssemblyReport, std::vector<ChannelSystem<float>>);
-template StatusOr<RadiositySystem> RadiositySystem::FromParts<double>(int, AssemblyReport, std::vector<ChannelSystem<double>>);
+template StatusOr<RadiositySystem> RadiositySystem::FromParts<float>(
+    int, AssemblyReport, std::vector<ChannelSystem<float>>);
+template StatusOr<RadiositySystem> RadiositySystem::FromParts<double>(
+    int, AssemblyReport, std::vector<ChannelSystem<double>>);
 
 std::size_t RadiositySystem::factor_bytes(int k) const {
-  return std::visit([k](const auto& systems) { return systems.at(static_cast<std::size_t>(k)).factor.size_bytes(); },
-                    systems_);
+  return std::visit(
+      [k](const auto& systems) {
+        return systems.at(static_cast<std::size_t>(k)).factor.size_bytes();
+      },
+      systems_);
 }
 
 const std::vector<ChannelSystem<float>>* RadiositySystem::float_systems() const {
@@ -366,10 +384,10 @@ Status RadiositySystem::SolveBatchImpl(int count, std::span<const IO> emission,
   for (std::size_t v = 0; v < emission.size(); ++v) {
     if (!(emission[v] >= 0) || !std::isfinite(emission[v])) {
       const std::size_t k = v / stride, i = (v % stride) / kNumChannels, c = v % kNumChannels;
-      return InvalidArgumentError((count > 1 ? "emission " + std::to_string(k) + ", " : std::string()) +
-                                  "patch " + std::to_string(i) + ": emission " + kChannelNames[c] +
-                                  " = " + Num(static_cast<double>(emission[v])) +
-                                  " must be non-negative and finite");
+      return InvalidArgumentError(
+          (count > 1 ? "emission " + std::to_string(k) + ", " : std::string()) + "patch " +
+          std::to_string(i) + ": emission " + kChannelNames[c] + " = " +
+          Num(static_cast<double>(emission[v])) + " must be non-negative and finite");
     }
   }
   std::vector<std::span<const IO>> in(static_cast<std::size_t>(count));
@@ -404,9 +422,12 @@ Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> em
     // emission per channel.
     std::vector<std::vector<int>> factor_channels(systems.size());
     for (int c = 0; c < kNumChannels; ++c) {
-      factor_channels[static_cast<std::size_t>(report_.channel_factor[static_cast<std::size_t>(c)])].push_back(c);
+      factor_channels[static_cast<std::size_t>(report_.channel_factor[static_cast<std::size_t>(c)])]
+          .push_back(c);
     }
-    auto columns = [&](std::size_t k) { return static_cast<int>(factor_channels[k].size()) * count; };
+    auto columns = [&](std::size_t k) {
+      return static_cast<int>(factor_channels[k].size()) * count;
+    };
     // Solves columns [first, first + ncols) of factor k; `threads` as in
     // RfpCholesky::SolveMany.
     auto solve_factor = [&](std::size_t k, int first, int ncols, int threads) {
@@ -477,7 +498,9 @@ Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> em
     const int num_factors = static_cast<int>(systems.size());
     bool side_by_side = num_factors > 1 && cores > 1;
     for (int k = 0; k < num_factors; ++k) {
-      side_by_side = side_by_side && systems[static_cast<std::size_t>(k)].factor.UsesMultiRhsKernels(columns(static_cast<std::size_t>(k)));
+      side_by_side =
+          side_by_side && systems[static_cast<std::size_t>(k)].factor.UsesMultiRhsKernels(
+                              columns(static_cast<std::size_t>(k)));
     }
     if (side_by_side) {
       struct Task {

@@ -39,8 +39,8 @@ enum class Scalar { kFloat, kDouble };
 std::string_view ScalarName(Scalar s);  // "float" / "double"
 
 struct RadiosityInput {
-  std::span<const double> area_m2;  // n patch areas, > 0 and finite
-  std::span<const Rgb> reflectance;  // n reflectances, each channel in [0, 1)
+  std::span<const double> area_m2;              // n patch areas, > 0 and finite
+  std::span<const Rgb> reflectance;             // n reflectances, each channel in [0, 1)
   const SymmetricCoupling* coupling = nullptr;  // G = A F, n x n, entries >= 0
 };
 
@@ -60,7 +60,7 @@ struct AssemblyReport {
   int max_excess_patch = -1;  // the patch with that excess, -1 if none
   int num_factors = 0;        // distinct channel systems (1 to 3)
   std::array<int, kNumChannels> channel_factor{};  // channel -> factor index
-  std::vector<int> factor_active_patches;  // per factor: patches with rho > 0
+  std::vector<int> factor_active_patches;          // per factor: patches with rho > 0
   double assembly_s = 0;
   double factor_s = 0;
   std::string ToString() const;
@@ -125,8 +125,7 @@ class RadiositySystem {
   // k * n * 3). One multi-right-hand-side solve per channel factor; results
   // equal `count` single solves to rounding.
   Status SolveBatch(int count, std::span<const float> emission, std::span<float> radiosity) const;
-  Status SolveBatch(int count, std::span<const double> emission,
-                    std::span<double> radiosity) const;
+  Status SolveBatch(int count, std::span<const double> emission, std::span<double> radiosity) const;
 
   // The same multi-right-hand-side solve for emissions that have already
   // been validated, each in its own buffer: emission k is read from

@@ -133,7 +133,8 @@ class Factorizer {
 struct BlasKernels {
   static constexpr int kLeaf = kSolveLeaf;
   template <typename T>
-  static void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs, int ldx) {
+  static void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs,
+                     int ldx) {
     if (rows == 0 || cols == 0) return;
     const int out_rows = trans == 'N' ? rows : cols;
     const int inner = trans == 'N' ? cols : rows;
@@ -156,11 +157,12 @@ struct BlasKernels {
 // The few-right-hand-side kernels (multi_rhs.h), float only, one thread.
 struct MultiRhsKernels {
   static constexpr int kLeaf = 64;
-  static void Update(char trans, int rows, int cols, const float* m, int ld, const float* x, float* y,
-                     int nrhs, int ldx) {
+  static void Update(char trans, int rows, int cols, const float* m, int ld, const float* x,
+                     float* y, int nrhs, int ldx) {
     MultiRhsUpdate(trans, rows, cols, m, ld, x, y, nrhs, ldx);
   }
-  static void Leaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs, int ldx) {
+  static void Leaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
+                   int ldx) {
     MultiRhsTriangularLeaf(uplo, trans, n, a, ld, x, nrhs, ldx);
   }
 };
@@ -182,8 +184,8 @@ void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int
   const int r = n - m;
   const T* a11 = a;
   const T* a22 = a + m + static_cast<std::size_t>(m) * ld;
-  const T* a21 = a + m;                                   // lower storage
-  const T* a12 = a + static_cast<std::size_t>(m) * ld;    // upper storage
+  const T* a21 = a + m;                                 // lower storage
+  const T* a12 = a + static_cast<std::size_t>(m) * ld;  // upper storage
   const bool forward = (uplo == 'L') == (trans == 'N');
   // Off-diagonal block as it appears in op(A), with its BLAS transpose flag.
   const T* off = uplo == 'L' ? a21 : a12;
@@ -204,7 +206,8 @@ void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int
 
 // The L L^T solve on the three RFP pieces (T1 = L11, S = L21, T2 = L22^T).
 template <typename K, typename T>
-void SolveRfp(const T* t1, const T* s, const T* t2, int n1, int n2, int ld, T* b, int nrhs, int ldb) {
+void SolveRfp(const T* t1, const T* s, const T* t2, int n1, int n2, int ld, T* b, int nrhs,
+              int ldb) {
   T* b1 = b;
   T* b2 = b + n1;
   // L Y = B:   Y1 = L11^-1 B1;  B2 -= L21 Y1;  Y2 = L22^-1 B2  (L22 = T2^T)
@@ -258,9 +261,8 @@ template <typename T>
 Status RfpCholesky<T>::Factorize(const JobHooks& hooks, int* failed_row) {
   if (factored_) return FailedPreconditionError("matrix is already factored");
   Factorizer<T> f(hooks, PotrfFlops(n_));
-  Status status =
-      f.FactorRfp(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
-                  BlockStart(data_.data(), t2_), n1_, n2_, ld_);
+  Status status = f.FactorRfp(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
+                              BlockStart(data_.data(), t2_), n1_, n2_, ld_);
   if (failed_row != nullptr) *failed_row = f.failed_row();
   RELIGHT_RETURN_IF_ERROR(status);
   // ?potrf stops at a non-positive pivot but lets NaN through; a factor with a

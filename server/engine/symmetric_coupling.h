@@ -34,7 +34,9 @@ class SymmetricCoupling {
   float get(int i, int j) const { return i >= j ? at(i, j) : at(j, i); }
 
   // G(i, 0..i).
-  std::span<float> row(int i) { return {data_.data() + RowOffset(i), static_cast<std::size_t>(i) + 1}; }
+  std::span<float> row(int i) {
+    return {data_.data() + RowOffset(i), static_cast<std::size_t>(i) + 1};
+  }
   std::span<const float> row(int i) const {
     return {data_.data() + RowOffset(i), static_cast<std::size_t>(i) + 1};
   }

@@ -44,8 +44,8 @@ Status ParseInt(const std::string& key, const std::string& value, int64_t min, i
   int64_t v = 0;
   auto [ptr, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
   if (ec != std::errc() || ptr != value.data() + value.size() || v < min) {
-    return InvalidArgumentError("--" + key + "=" + value + ": expected an integer >= " +
-                                std::to_string(min));
+    return InvalidArgumentError("--" + key + "=" + value +
+                                ": expected an integer >= " + std::to_string(min));
   }
   *out = v;
   return OkStatus();
@@ -88,7 +88,8 @@ Status Apply(const std::string& key, const std::string& value, service::ServerOp
     o->batching.max_batch = static_cast<int>(v);
   } else if (key == "token-file") {
     RELIGHT_RETURN_IF_ERROR(ReadFile(value, "token", &o->token));
-    while (!o->token.empty() && (o->token.back() == '\n' || o->token.back() == '\r' || o->token.back() == ' ')) {
+    while (!o->token.empty() &&
+           (o->token.back() == '\n' || o->token.back() == '\r' || o->token.back() == ' ')) {
       o->token.pop_back();
     }
     if (o->token.empty()) return InvalidArgumentError("token file " + value + " is empty");
@@ -122,7 +123,8 @@ Status ParseConfig(const std::vector<std::string>& args, service::ServerOptions*
       *help = kUsage;
       return OkStatus();
     }
-    if (a.rfind("--", 0) != 0) return InvalidArgumentError("unexpected argument " + a + " (see --help)");
+    if (a.rfind("--", 0) != 0)
+      return InvalidArgumentError("unexpected argument " + a + " (see --help)");
     std::string key = a.substr(2), value;
     if (const auto eq = key.find('='); eq != std::string::npos) {
       value = key.substr(eq + 1);

@@ -1,8 +1,10 @@
 // relightd: flags, config, signals; everything else is relight_service.
+// clang-format off
 #include <utility>  // before Boost.Asio (Boost 1.74 + g++ 12, C++20)
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/signal_set.hpp>
+// clang-format on
 
 #include <csignal>
 #include <cstdio>
@@ -15,8 +17,8 @@
 int main(int argc, char** argv) {
   relight::service::ServerOptions options;
   std::string help;
-  const relight::Status parsed =
-      relight::relightd::ParseConfig(std::vector<std::string>(argv + 1, argv + argc), &options, &help);
+  const relight::Status parsed = relight::relightd::ParseConfig(
+      std::vector<std::string>(argv + 1, argv + argc), &options, &help);
   if (!help.empty()) {
     std::fputs(help.c_str(), stdout);
     return 0;

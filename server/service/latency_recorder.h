@@ -35,7 +35,9 @@ class LatencyRecorder {
     }
     if (v.empty()) return s;
     std::sort(v.begin(), v.end());
-    auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size())))]; };
+    auto at = [&](double q) {
+      return v[std::min(v.size() - 1, static_cast<std::size_t>(q * double(v.size())))];
+    };
     s.p50_ms = at(0.50);
     s.p99_ms = at(0.99);
     s.max_ms = v.back();

@@ -188,7 +188,8 @@ std::span<float> RadiosityOutput(const RelightPlan& plan, const ServedScene& s,
     return *scratch;
   }
   if (plan.float_le_bytes) {
-    static_assert(std::endian::native == std::endian::little, "relight targets little-endian hosts");
+    static_assert(std::endian::native == std::endian::little,
+                  "relight targets little-endian hosts");
     std::string* bytes = response->mutable_radiosity_le();
     bytes->resize(values * sizeof(float));
     // The string's buffer is the float array the client receives.
@@ -199,8 +200,7 @@ std::span<float> RadiosityOutput(const RelightPlan& plan, const ServedScene& s,
   return std::span<float>(floats->mutable_data(), values);
 }
 
-void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s,
-                           std::span<float> b) {
+void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s, std::span<float> b) {
   CHECK(plan.path == RelightPlan::Path::kGroupResponses);
   CHECK_EQ(plan.group_scales.size(), s.group_responses.size());
   CHECK_EQ(b.size(), 3 * Index(s.num_patches()));

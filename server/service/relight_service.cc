@@ -1,12 +1,10 @@
 #include "server/service/relight_service.h"
 
-#include <utility>
-
 #include <boost/asio/post.hpp>
-
 #include <deque>
 #include <fstream>
 #include <map>
+#include <utility>
 
 #include "server/common/log.h"
 #include "server/common/mutex.h"
@@ -38,8 +36,8 @@ Clock::time_point SteadyDeadline(const grpc::CallbackServerContext* ctx) {
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(left);
 }
 
-RelightService::RelightService(const Options& options, SceneManager* manager,
-                               SolveBatcher* batcher, storage::SceneStore* store)
+RelightService::RelightService(const Options& options, SceneManager* manager, SolveBatcher* batcher,
+                               storage::SceneStore* store)
     : options_(options),
       manager_(manager),
       batcher_(batcher),
@@ -335,8 +333,9 @@ class RelightService::PatchesReactor : public grpc::ServerWriteReactor<v1::Patch
       Finish(ToGrpcStatus(s));
       return;
     }
-    per_chunk_ = static_cast<int>(request.patches_per_chunk() > 0 ? request.patches_per_chunk()
-                                                                  : svc->options_.default_patches_per_chunk);
+    per_chunk_ =
+        static_cast<int>(request.patches_per_chunk() > 0 ? request.patches_per_chunk()
+                                                         : svc->options_.default_patches_per_chunk);
     const std::string id = request.scene_id();
     boost::asio::post(svc->control_, [this, id] {
       StatusOr<std::shared_ptr<const ServedScene>> scene = svc_->manager_->Acquire(id);
@@ -400,9 +399,8 @@ struct RelightService::Call {
   std::vector<float> scratch;  // the full radiosity when only a subset is sent
 };
 
-void RelightService::HandleRelight(const v1::RelightRequest* request,
-                                   v1::RelightResponse* response, Clock::time_point deadline,
-                                   Answered answered) {
+void RelightService::HandleRelight(const v1::RelightRequest* request, v1::RelightResponse* response,
+                                   Clock::time_point deadline, Answered answered) {
   relight_requests_.fetch_add(1, std::memory_order_relaxed);
   auto call = std::make_shared<Call>(
       Call{request, response, deadline, Clock::now(), std::move(answered), nullptr, {}, {}});

@@ -25,9 +25,11 @@
 // service must outlive the grpc::Server it is registered with.
 #pragma once
 
+// clang-format off
 #include <utility>  // before Boost.Asio: Boost 1.74 + g++ 12 in C++20 need it
 
 #include <boost/asio/thread_pool.hpp>
+// clang-format on
 
 #include <atomic>
 #include <chrono>
@@ -48,8 +50,8 @@ class RelightService final : public v1::Relight::CallbackService {
   static constexpr int kMaxInFlight = 32;
 
   struct Options {
-    std::string token;          // "" = no authentication
-    int control_threads = 2;    // store I/O off gRPC's threads
+    std::string token;        // "" = no authentication
+    int control_threads = 2;  // store I/O off gRPC's threads
     uint32_t default_patches_per_chunk = 4096;
     UploadLimits limits;
   };
@@ -73,10 +75,10 @@ class RelightService final : public v1::Relight::CallbackService {
   grpc::ServerUnaryReactor* DeleteScene(grpc::CallbackServerContext* ctx,
                                         const v1::DeleteSceneRequest* request,
                                         v1::DeleteSceneResponse* response) override;
-  grpc::ServerWriteReactor<v1::SceneStatus>* WatchScene(grpc::CallbackServerContext* ctx,
-                                                        const v1::WatchSceneRequest* request) override;
-  grpc::ServerWriteReactor<v1::PatchChunk>* GetPatches(grpc::CallbackServerContext* ctx,
-                                                       const v1::GetPatchesRequest* request) override;
+  grpc::ServerWriteReactor<v1::SceneStatus>* WatchScene(
+      grpc::CallbackServerContext* ctx, const v1::WatchSceneRequest* request) override;
+  grpc::ServerWriteReactor<v1::PatchChunk>* GetPatches(
+      grpc::CallbackServerContext* ctx, const v1::GetPatchesRequest* request) override;
   grpc::ServerBidiReactor<v1::RelightRequest, v1::RelightResponse>* Relight(
       grpc::CallbackServerContext* ctx) override;
   grpc::ServerUnaryReactor* Solve(grpc::CallbackServerContext* ctx,
@@ -90,7 +92,8 @@ class RelightService final : public v1::Relight::CallbackService {
   Status Authorize(const grpc::CallbackServerContext* ctx) const;
   // For unary RPCs: finishes `reactor` with UNAUTHENTICATED and returns true
   // when Authorize fails.
-  bool RejectUnauthorized(grpc::CallbackServerContext* ctx, grpc::ServerUnaryReactor* reactor) const;
+  bool RejectUnauthorized(grpc::CallbackServerContext* ctx,
+                          grpc::ServerUnaryReactor* reactor) const;
 
   // Answers one relight request, from either transport: writes the answer
   // into *response (on failure: only `error`, request_id and server_ms) and

@@ -149,8 +149,7 @@ class SceneManager {
   Status EnqueueLocked(Entry& e, Job job) REQUIRES(mu_);
   void RunJob(Job job) EXCLUDES(mu_);
   Status RunPipeline(Job& job, std::shared_ptr<const ServedScene>* served);
-  StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id)
-      EXCLUDES(mu_);
+  StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id) EXCLUDES(mu_);
   // Re-queues a READY-on-disk scene whose stored factor is unusable.
   Status RequeueFromStore(const std::string& id) EXCLUDES(mu_);
   // Makes `e` (an entry of entries_, so the caller holds mu_) the READY, not

@@ -33,7 +33,9 @@ void DeriveEmitters(ServedScene* s) {
   const int n = s->num_patches();
   s->own_emission.assign(static_cast<std::size_t>(n) * 3, 0.0f);
   for (int p = 0; p < n; ++p) {
-    const engine::Rgb& e = s->surfaces[static_cast<std::size_t>(s->mesh.patches[static_cast<std::size_t>(p)].surface)].emission_w_m2;
+    const engine::Rgb& e =
+        s->surfaces[static_cast<std::size_t>(s->mesh.patches[static_cast<std::size_t>(p)].surface)]
+            .emission_w_m2;
     std::copy(e.begin(), e.end(), s->own_emission.begin() + 3 * p);
   }
 }
@@ -88,7 +90,8 @@ std::vector<float> GroupEmissions(const ServedScene& s) {
   const std::size_t stride = s.own_emission.size();
   std::vector<float> out(stride * s.group_names.size(), 0.0f);
   for (int p = 0; p < s.num_patches(); ++p) {
-    const int g = s.surface_group[static_cast<std::size_t>(s.mesh.patches[static_cast<std::size_t>(p)].surface)];
+    const int g = s.surface_group[static_cast<std::size_t>(
+        s.mesh.patches[static_cast<std::size_t>(p)].surface)];
     if (g < 0) continue;
     for (int c = 0; c < 3; ++c) {
       out[static_cast<std::size_t>(g) * stride + 3 * static_cast<std::size_t>(p) + c] =
@@ -111,7 +114,8 @@ v1::PatchChunk MakePatchChunk(const ServedScene& s, int first, int count) {
       chunk.add_corners(static_cast<float>(c.z));
     }
     for (double v : {p.normal.x, p.normal.y, p.normal.z}) chunk.add_normals(static_cast<float>(v));
-    for (double v : {p.centroid_m.x, p.centroid_m.y, p.centroid_m.z}) chunk.add_centroids(static_cast<float>(v));
+    for (double v : {p.centroid_m.x, p.centroid_m.y, p.centroid_m.z})
+      chunk.add_centroids(static_cast<float>(v));
     chunk.add_areas_m2(static_cast<float>(p.area_m2));
     chunk.add_surface_ids(static_cast<uint32_t>(p.surface));
   }

@@ -34,10 +34,10 @@ struct ServedScene {
   std::shared_ptr<const engine::RadiositySystem> system;
   engine::Mesh mesh;
   std::vector<engine::Surface> surfaces;
-  std::vector<std::string> group_names;       // sorted, unique
-  std::vector<int> surface_group;             // per surface: index into group_names, or -1
+  std::vector<std::string> group_names;             // sorted, unique
+  std::vector<int> surface_group;                   // per surface: index into group_names, or -1
   std::vector<std::vector<float>> group_responses;  // per group: n x 3 radiosity
-  std::vector<float> own_emission;            // n x 3: each patch's surface emission
+  std::vector<float> own_emission;                  // n x 3: each patch's surface emission
 
   int num_patches() const { return mesh.num_patches(); }
   // Resident bytes (factors as record::ResidentFactorBytes counts them,
@@ -65,7 +65,6 @@ StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
 // The group's own emission (n x 3) for every group, stacked group-major:
 // the right-hand sides of the group-response solve.
 std::vector<float> GroupEmissions(const ServedScene& scene);
-
 
 // Patches [first, first + count) as a PatchChunk; the first chunk (first ==
 // 0) also carries the vertex map and surface names.

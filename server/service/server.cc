@@ -42,14 +42,15 @@ StatusOr<std::unique_ptr<RelightServer>> RelightServer::Create(const ServerOptio
   storage::SqliteSceneStore::Options store_options;
   store_options.budget_bytes = options.cache_budget_bytes;
   store_options.sync = options.store_sync;
-  RELIGHT_ASSIGN_OR_RETURN(s->store_, storage::SqliteSceneStore::Open(options.db_path, store_options));
+  RELIGHT_ASSIGN_OR_RETURN(s->store_,
+                           storage::SqliteSceneStore::Open(options.db_path, store_options));
   RELIGHT_ASSIGN_OR_RETURN(s->manager_, SceneManager::Create(options.scenes, s->store_.get()));
   s->batcher_ = std::make_unique<SolveBatcher>(options.batching);
   RelightService::Options service_options;
   service_options.token = options.token;
   service_options.limits = options.scenes.limits;
   s->service_ = std::make_unique<RelightService>(service_options, s->manager_.get(),
-                                                  s->batcher_.get(), s->store_.get());
+                                                 s->batcher_.get(), s->store_.get());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -102,7 +103,8 @@ void RelightServer::Shutdown(std::chrono::milliseconds grace) {
     if (shut_down_) return;
     shut_down_ = true;
   }
-  RELIGHT_LOG("shutting down: draining RPCs for up to %lld ms", static_cast<long long>(grace.count()));
+  RELIGHT_LOG("shutting down: draining RPCs for up to %lld ms",
+              static_cast<long long>(grace.count()));
   if (server_) {
     server_->GetHealthCheckService()->SetServingStatus(false);
     server_->Shutdown(std::chrono::system_clock::now() + grace);

@@ -30,14 +30,14 @@ struct ServerOptions {
   // Plaintext is refused on a non-loopback address unless this is set.
   bool allow_insecure_remote = false;
   std::string db_path = "./relight.db";
-  int64_t cache_budget_bytes = 0;  // SQLite cache size budget, 0 = unlimited
-  std::string token;               // bearer token; "" = no authentication
+  int64_t cache_budget_bytes = 0;         // SQLite cache size budget, 0 = unlimited
+  std::string token;                      // bearer token; "" = no authentication
   std::string tls_cert_pem, tls_key_pem;  // both set: TLS
-  int threads = 0;                 // cores to use; 0 = all
+  int threads = 0;                        // cores to use; 0 = all
   int max_message_bytes = 64 << 20;
   SceneManagerOptions scenes;
   SolveBatcher::Options batching;
-  bool store_sync = true;          // fsync every committed write
+  bool store_sync = true;  // fsync every committed write
 };
 
 class RelightServer {

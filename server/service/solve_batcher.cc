@@ -37,7 +37,8 @@ SolveBatcher::Queue* SolveBatcher::PickDue(Clock::time_point now, Clock::time_po
   Queue* due = nullptr;
   for (auto& [key, q] : queues_) {
     if (q.running || q.pending.empty()) continue;
-    const Clock::time_point ready_at = std::max(q.pending.front().enqueued, q.last_finished) + options_.window;
+    const Clock::time_point ready_at =
+        std::max(q.pending.front().enqueued, q.last_finished) + options_.window;
     const bool full = q.pending.size() >= static_cast<std::size_t>(options_.max_batch);
     if (full || ready_at <= now) {
       // Oldest first, so a busy scene cannot starve another.

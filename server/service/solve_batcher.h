@@ -92,7 +92,7 @@ class SolveBatcher {
   struct Queue {
     std::shared_ptr<const engine::RadiositySystem> system;
     std::deque<Pending> pending;
-    bool running = false;  // a worker is solving a batch of this queue
+    bool running = false;               // a worker is solving a batch of this queue
     Clock::time_point last_finished{};  // when its previous batch finished
   };
 

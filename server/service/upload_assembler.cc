@@ -1,6 +1,5 @@
 #include "server/service/upload_assembler.h"
 
-
 namespace relight::service {
 namespace {
 
@@ -10,9 +9,12 @@ constexpr int kFaceValues = 5;  // values per face in a SceneChunk
 
 Status UploadAssembler::OnMessage(const v1::UploadSceneRequest& message) {
   switch (message.kind_case()) {
-    case v1::UploadSceneRequest::kHeader: return OnHeader(message.header());
-    case v1::UploadSceneRequest::kChunk: return OnChunk(message.chunk());
-    case v1::UploadSceneRequest::KIND_NOT_SET: break;
+    case v1::UploadSceneRequest::kHeader:
+      return OnHeader(message.header());
+    case v1::UploadSceneRequest::kChunk:
+      return OnChunk(message.chunk());
+    case v1::UploadSceneRequest::KIND_NOT_SET:
+      break;
   }
   return InvalidArgumentError("upload message " + std::to_string(next_sequence_) +
                               " has neither header nor chunk");
@@ -41,8 +43,8 @@ Status UploadAssembler::OnHeader(const v1::SceneHeader& h) {
   const uint64_t expected = 12 * h.num_vertices() + 4 * kFaceValues * h.num_faces();
   if (h.total_bytes() != expected) {
     return InvalidArgumentError("header declares " + std::to_string(h.total_bytes()) +
-                                " bytes, but " + std::to_string(h.num_vertices()) + " vertices and " +
-                                std::to_string(h.num_faces()) + " faces are " +
+                                " bytes, but " + std::to_string(h.num_vertices()) +
+                                " vertices and " + std::to_string(h.num_faces()) + " faces are " +
                                 std::to_string(expected) + " bytes");
   }
   declared_vertices_ = h.num_vertices();

@@ -23,12 +23,12 @@ class Json {
     j.value_ = List{};
     return j;
   }
-  Json(double v) : value_(v) {}            // NOLINT: implicit by design
-  Json(int v) : value_(double(v)) {}       // NOLINT
-  Json(long v) : value_(double(v)) {}      // NOLINT
-  Json(std::size_t v) : value_(double(v)) {}  // NOLINT
-  Json(bool v) : value_(v) {}              // NOLINT
-  Json(std::string v) : value_(std::move(v)) {}  // NOLINT
+  Json(double v) : value_(v) {}                    // NOLINT: implicit by design
+  Json(int v) : value_(double(v)) {}               // NOLINT
+  Json(long v) : value_(double(v)) {}              // NOLINT
+  Json(std::size_t v) : value_(double(v)) {}       // NOLINT
+  Json(bool v) : value_(v) {}                      // NOLINT
+  Json(std::string v) : value_(std::move(v)) {}    // NOLINT
   Json(const char* v) : value_(std::string(v)) {}  // NOLINT
 
   // Object member (appended; replaces an existing key in place).

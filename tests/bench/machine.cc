@@ -103,7 +103,8 @@ double MeasureReadGbps(std::size_t bytes, int threads, int repeats) {
         }
         const auto t0 = Clock::now();
         sink[static_cast<std::size_t>(t)] ^= avx2 ? ReadAvx2(p, share) : ReadScalar(p, share);
-        took[static_cast<std::size_t>(t)] = std::chrono::duration<double>(Clock::now() - t0).count();
+        took[static_cast<std::size_t>(t)] =
+            std::chrono::duration<double>(Clock::now() - t0).count();
       });
     }
     while (ready.load() < threads) {

@@ -21,9 +21,9 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
-#include <deque>
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -32,9 +32,9 @@
 #include <thread>
 #include <vector>
 
+#include "client/cli/scene_source.h"
 #include "client/client.h"
 #include "server/common/log.h"
-#include "client/cli/scene_source.h"
 #include "server/service/server.h"
 #include "tests/bench/json_writer.h"
 
@@ -52,9 +52,9 @@ struct Flags {
   int streams = 8;
   int batch_window_us = -1;  // --spawn: the server's batching window (-1: default)
   std::string json_path;
-  bool soak = false;         // --soak: the bounded load run instead of the phases
-  int requests = 0;          // --soak: requests per stream (0: --seconds decides)
-  int in_flight = 4;         // --soak: requests each stream keeps in flight
+  bool soak = false;  // --soak: the bounded load run instead of the phases
+  int requests = 0;   // --soak: requests per stream (0: --seconds decides)
+  int in_flight = 4;  // --soak: requests each stream keeps in flight
 };
 
 [[noreturn]] void Usage(const std::string& why) {
@@ -76,22 +76,35 @@ Flags ParseFlags(int argc, char** argv) {
       if (i + 1 >= argc) Usage("missing value for " + a);
       return argv[++i];
     };
-    if (a == "--server") f.server = value();
-    else if (a == "--spawn") f.spawn = true;
-    else if (a == "--token-file") f.token_file = value();
-    else if (a == "--patches") f.patches = std::atoi(value().c_str());
-    else if (a == "--seconds") f.seconds = std::atof(value().c_str());
-    else if (a == "--streams") f.streams = std::atoi(value().c_str());
-    else if (a == "--json") f.json_path = value();
-    else if (a == "--batch-window-us") f.batch_window_us = std::atoi(value().c_str());
-    else if (a == "--soak") f.soak = true;
-    else if (a == "--requests") f.requests = std::atoi(value().c_str());
-    else if (a == "--in-flight") f.in_flight = std::atoi(value().c_str());
+    if (a == "--server")
+      f.server = value();
+    else if (a == "--spawn")
+      f.spawn = true;
+    else if (a == "--token-file")
+      f.token_file = value();
+    else if (a == "--patches")
+      f.patches = std::atoi(value().c_str());
+    else if (a == "--seconds")
+      f.seconds = std::atof(value().c_str());
+    else if (a == "--streams")
+      f.streams = std::atoi(value().c_str());
+    else if (a == "--json")
+      f.json_path = value();
+    else if (a == "--batch-window-us")
+      f.batch_window_us = std::atoi(value().c_str());
+    else if (a == "--soak")
+      f.soak = true;
+    else if (a == "--requests")
+      f.requests = std::atoi(value().c_str());
+    else if (a == "--in-flight")
+      f.in_flight = std::atoi(value().c_str());
     else if (a == "--quick") {
       f.patches = 2000;
       f.seconds = 2;
-    } else if (a == "--help" || a == "-h") Usage("help");
-    else Usage("unknown flag " + a);
+    } else if (a == "--help" || a == "-h")
+      Usage("help");
+    else
+      Usage("unknown flag " + a);
   }
   if (f.server.empty() && !f.spawn) f.server = "127.0.0.1:50051";
   if (f.patches <= 0 || f.seconds <= 0 || f.streams <= 0 || f.requests < 0 || f.in_flight <= 0 ||
@@ -140,7 +153,8 @@ Phase Run(client::Client& c, int streams, double seconds,
   std::mutex mu;
   std::vector<std::thread> threads;
   const Clock::time_point t0 = Clock::now();
-  const Clock::time_point end = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  const Clock::time_point end =
+      t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
   for (int t = 0; t < streams; ++t) {
     threads.emplace_back([&, t] {
       Phase local;
@@ -153,7 +167,8 @@ Phase Run(client::Client& c, int streams, double seconds,
           ++local.errors;
           break;
         }
-        local.latency_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s).count());
+        local.latency_ms.push_back(
+            std::chrono::duration<double, std::milli>(Clock::now() - s).count());
         if (resp.error().code() != 0 || resp.request_id() != req.request_id()) ++local.errors;
         ++local.requests;
       }
@@ -161,7 +176,8 @@ Phase Run(client::Client& c, int streams, double seconds,
       std::lock_guard<std::mutex> lock(mu);
       total.requests += local.requests;
       total.errors += local.errors;
-      total.latency_ms.insert(total.latency_ms.end(), local.latency_ms.begin(), local.latency_ms.end());
+      total.latency_ms.insert(total.latency_ms.end(), local.latency_ms.begin(),
+                              local.latency_ms.end());
     });
   }
   for (auto& th : threads) th.join();
@@ -170,9 +186,10 @@ Phase Run(client::Client& c, int streams, double seconds,
 }
 
 void Report(const char* name, const Phase& p, Json& j) {
-  std::printf("  %-10s %8.1f relights/s  p50 %7.2f ms  p99 %7.2f ms  (%llu requests, %llu errors)\n", name,
-              p.rate(), p.Percentile(0.5), p.Percentile(0.99), static_cast<unsigned long long>(p.requests),
-              static_cast<unsigned long long>(p.errors));
+  std::printf(
+      "  %-10s %8.1f relights/s  p50 %7.2f ms  p99 %7.2f ms  (%llu requests, %llu errors)\n", name,
+      p.rate(), p.Percentile(0.5), p.Percentile(0.99), static_cast<unsigned long long>(p.requests),
+      static_cast<unsigned long long>(p.errors));
   Json& o = j.Set(name, Json());
   o.Set("relights_per_s", p.rate());
   o.Set("p50_ms", p.Percentile(0.5));
@@ -203,7 +220,8 @@ double MaxRelativeError(const std::vector<float>& got, const std::vector<float>&
   if (got.size() != want.size()) return 1e30;
   double worst = 0, scale = 0;
   for (float w : want) scale = std::max(scale, double(std::abs(w)));
-  for (std::size_t i = 0; i < got.size(); ++i) worst = std::max(worst, double(std::abs(got[i] - want[i])));
+  for (std::size_t i = 0; i < got.size(); ++i)
+    worst = std::max(worst, double(std::abs(got[i] - want[i])));
   return scale > 0 ? worst / scale : worst;
 }
 
@@ -213,7 +231,8 @@ SoakResult Soak(client::Client& c, const Flags& f, const std::vector<v1::Relight
   std::mutex mu;
   std::atomic<bool> done{false};
   const Clock::time_point t0 = Clock::now();
-  const Clock::time_point end = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(f.seconds));
+  const Clock::time_point end =
+      t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(f.seconds));
   std::thread sampler([&] {
     while (!done.load()) {
       auto st = c.GetServerStats();
@@ -221,7 +240,8 @@ SoakResult Soak(client::Client& c, const Flags& f, const std::vector<v1::Relight
         std::lock_guard<std::mutex> lock(mu);
         total.rss_mb.push_back(double(st->resident_memory_bytes()) / 1e6);
       }
-      for (int i = 0; i < 50 && !done.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      for (int i = 0; i < 50 && !done.load(); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   });
   std::vector<std::thread> streams;
@@ -269,7 +289,8 @@ SoakResult Soak(client::Client& c, const Flags& f, const std::vector<v1::Relight
           sent.pop_front();
           cv.notify_all();
         }
-        lat.push_back(std::chrono::duration<double, std::milli>(Clock::now() - front.second).count());
+        lat.push_back(
+            std::chrono::duration<double, std::milli>(Clock::now() - front.second).count());
         ++answered;
         if (resp.error().code() != 0 || resp.request_id() != front.first) {
           ++local_errors;
@@ -341,10 +362,12 @@ int RunSoak(client::Client& c, const Flags& f, const std::string& id, const v1::
     }
     expected.push_back(client::Radiosity(*resp));
   }
-  std::printf("soak: %d streams x %s, %d in flight each, %zu request kinds (dense, sparse, groups, own)\n",
-              f.streams, f.requests > 0 ? (std::to_string(f.requests) + " requests").c_str()
-                                        : (std::to_string(f.seconds) + " s").c_str(),
-              f.in_flight, kinds.size());
+  std::printf(
+      "soak: %d streams x %s, %d in flight each, %zu request kinds (dense, sparse, groups, own)\n",
+      f.streams,
+      f.requests > 0 ? (std::to_string(f.requests) + " requests").c_str()
+                     : (std::to_string(f.seconds) + " s").c_str(),
+      f.in_flight, kinds.size());
   const SoakResult r = Soak(c, f, kinds, expected);
   Phase p;
   p.requests = r.requests;
@@ -353,16 +376,19 @@ int RunSoak(client::Client& c, const Flags& f, const std::string& id, const v1::
   p.latency_ms = r.latency_ms;
   // Memory: the first sample after a tenth of the run (warm: every buffer
   // and cache allocated) against the last and the largest.
-  const std::size_t warm = r.rss_mb.empty() ? 0 : std::min(r.rss_mb.size() - 1, r.rss_mb.size() / 10);
+  const std::size_t warm =
+      r.rss_mb.empty() ? 0 : std::min(r.rss_mb.size() - 1, r.rss_mb.size() / 10);
   const double rss_warm = r.rss_mb.empty() ? 0 : r.rss_mb[warm];
   const double rss_last = r.rss_mb.empty() ? 0 : r.rss_mb.back();
   const double rss_max = r.rss_mb.empty() ? 0 : *std::max_element(r.rss_mb.begin(), r.rss_mb.end());
-  std::printf("  %.1f s: %llu requests, %.1f relights/s, p50 %.2f ms, p99 %.2f ms, max %.2f ms\n", r.seconds,
-              static_cast<unsigned long long>(r.requests), p.rate(), p.Percentile(0.5), p.Percentile(0.99),
-              p.Percentile(1.0));
-  std::printf("  errors %llu, wrong answers %llu; server RSS warm %.0f MB, last %.0f MB, max %.0f MB (%zu samples)\n",
-              static_cast<unsigned long long>(r.errors), static_cast<unsigned long long>(r.mismatches), rss_warm,
-              rss_last, rss_max, r.rss_mb.size());
+  std::printf("  %.1f s: %llu requests, %.1f relights/s, p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
+              r.seconds, static_cast<unsigned long long>(r.requests), p.rate(), p.Percentile(0.5),
+              p.Percentile(0.99), p.Percentile(1.0));
+  std::printf(
+      "  errors %llu, wrong answers %llu; server RSS warm %.0f MB, last %.0f MB, max %.0f MB (%zu "
+      "samples)\n",
+      static_cast<unsigned long long>(r.errors), static_cast<unsigned long long>(r.mismatches),
+      rss_warm, rss_last, rss_max, r.rss_mb.size());
   Json& o = json.Set("soak", Json());
   o.Set("streams", f.streams);
   o.Set("requests_per_stream", f.requests);
@@ -402,7 +428,8 @@ int Main(int argc, char** argv) {
     o.listen_address = "127.0.0.1:0";
     o.db_path = (tmp / "relight.db").string();
     o.token = token;
-    if (flags.batch_window_us >= 0) o.batching.window = std::chrono::microseconds(flags.batch_window_us);
+    if (flags.batch_window_us >= 0)
+      o.batching.window = std::chrono::microseconds(flags.batch_window_us);
     SetLogEnabled(false);
     auto s = service::RelightServer::Create(o);
     if (!s.ok()) {
@@ -430,8 +457,8 @@ int Main(int argc, char** argv) {
   std::fprintf(stderr, "uploaded %s: %u patches, %s\n", up->scene_id().c_str(), up->num_patches(),
                up->cache_hit() ? "cache hit" : "factorizing");
   auto ready = c->WaitReady(up->scene_id(), [](const v1::SceneStatus& s) {
-    std::fprintf(stderr, "\r  %-12s %5.1f%%  ETA %5.0f s   ", v1::SceneState_Name(s.state()).c_str(),
-                 100 * s.progress(), s.eta_s());
+    std::fprintf(stderr, "\r  %-12s %5.1f%%  ETA %5.0f s   ",
+                 v1::SceneState_Name(s.state()).c_str(), 100 * s.progress(), s.eta_s());
   });
   std::fprintf(stderr, "\n");
   if (!ready.ok()) {
@@ -441,9 +468,11 @@ int Main(int argc, char** argv) {
   const double ready_s = std::chrono::duration<double>(Clock::now() - t_up).count();
   const int n = static_cast<int>(ready->num_patches());
   const std::string id = up->scene_id();
-  std::printf("Cornell box, %d patches, READY in %.1f s (form factors %.1f s, factoring %.1f s), %d groups\n",
-              n, ready_s, ready->timings().form_factors_s(), ready->timings().factoring_s(),
-              ready->emitter_groups_size());
+  std::printf(
+      "Cornell box, %d patches, READY in %.1f s (form factors %.1f s, factoring %.1f s), %d "
+      "groups\n",
+      n, ready_s, ready->timings().form_factors_s(), ready->timings().factoring_s(),
+      ready->emitter_groups_size());
 
   std::mt19937 rng(1);
   std::vector<std::vector<float>> emissions(16);
@@ -542,12 +571,14 @@ int Main(int argc, char** argv) {
   const double e2e_ms = median(e2e), transfer_ms = median(up_bytes) + median(down_bytes);
   serving.Set("single_e2e_ms", e2e_ms);
   serving.Set("payload_transfer_ms", transfer_ms);
-  std::printf("  single dense relight end to end %.2f ms; payload transfer %.2f ms", e2e_ms, transfer_ms);
+  std::printf("  single dense relight end to end %.2f ms; payload transfer %.2f ms", e2e_ms,
+              transfer_ms);
   if (!engine_ms.empty()) {
     const double eng = median(engine_ms);
     serving.Set("engine_solve_ms", eng);
     serving.Set("single_over_engine_plus_transfer", e2e_ms / (eng + transfer_ms));
-    std::printf("; engine solve %.2f ms => %.2fx of (engine + transfer)", eng, e2e_ms / (eng + transfer_ms));
+    std::printf("; engine solve %.2f ms => %.2fx of (engine + transfer)", eng,
+                e2e_ms / (eng + transfer_ms));
     if (!server_ms.empty()) {
       // The server's own share: receive to send, less the engine's solve.
       const double srv = median(server_ms);
@@ -563,8 +594,9 @@ int Main(int argc, char** argv) {
     serving.Set("mean_batch_size", stats->mean_batch_size());
     serving.Set("max_batch_size", static_cast<int>(stats->max_batch_size()));
     serving.Set("resident_memory_mb", double(stats->resident_memory_bytes()) / 1e6);
-    std::printf("  server: mean batch %.2f, max batch %u, %llu errors, RSS %.0f MB\n", stats->mean_batch_size(),
-                stats->max_batch_size(), static_cast<unsigned long long>(stats->relight_errors()),
+    std::printf("  server: mean batch %.2f, max batch %u, %llu errors, RSS %.0f MB\n",
+                stats->mean_batch_size(), stats->max_batch_size(),
+                static_cast<unsigned long long>(stats->relight_errors()),
                 double(stats->resident_memory_bytes()) / 1e6);
   }
   if (!flags.json_path.empty()) {

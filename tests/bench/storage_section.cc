@@ -167,7 +167,7 @@ void RunLargeCache(const std::string& dir, const engine::RadiositySystem& sys,
     Check(store.status(), "open large cache");
     for (int i = 0; i < o.small_scenes; ++i) {
       Check(PutScene(**store, {std::string("s").append(std::to_string(i)), "small scene",
-                                std::string(2000, 'x'), std::string(4000, 'y')}),
+                               std::string(2000, 'x'), std::string(4000, 'y')}),
             "put small scene");
     }
     for (int i = 0;; ++i) {
@@ -175,9 +175,8 @@ void RunLargeCache(const std::string& dir, const engine::RadiositySystem& sys,
       ::stat(db.c_str(), &st);
       if (st.st_size >= target) break;
       const std::string key = std::string("f").append(std::to_string(i));
-      Check(
-          PutScene(**store, {key, "factor copy", std::string(1000, 's'), std::string(1000, 'p')}),
-          "put scene");
+      Check(PutScene(**store, {key, "factor copy", std::string(1000, 's'), std::string(1000, 'p')}),
+            "put scene");
       Check(record::PutFactor(**store, key, sys, {}), "put factor");
     }
   }
@@ -251,7 +250,7 @@ void RunStorageSection(const StorageBenchOptions& o, Json& root) {
     for (int i = 0; i < o.small_scenes; ++i) {
       // append(), not "s" + ...: GCC 12 at -O3 warns (-Wrestrict) on that.
       Check(PutScene(**store, {std::string("s").append(std::to_string(i)), "small scene",
-                                std::string(2000, 'x'), std::string(4000, 'y')}),
+                               std::string(2000, 'x'), std::string(4000, 'y')}),
             "put small scene");
     }
   }  // close: checkpoints the WAL into the main file

@@ -35,7 +35,8 @@ const std::vector<FlagSpec> kSpecs = {
     {"output", "OUT", "", 'o'}, {"group", "G", "", 0, true}, {"wait", "", ""}, {"width", "W", ""}};
 
 TEST(ArgsTest, ParsesValuesAliasesRepeatsAndPositionals) {
-  auto a = ParseArgs({"scene", "--group", "a=1", "--group=b=2", "-o", "x.csv", "--wait", "--width=64"}, kSpecs);
+  auto a = ParseArgs(
+      {"scene", "--group", "a=1", "--group=b=2", "-o", "x.csv", "--wait", "--width=64"}, kSpecs);
   ASSERT_TRUE(a.ok()) << a.status().ToString();
   EXPECT_EQ(a->positional, std::vector<std::string>{"scene"});
   EXPECT_EQ(a->GetAll("group"), (std::vector<std::string>{"a=1", "b=2"}));
@@ -57,7 +58,8 @@ TEST(ArgsTest, UsageErrorsNameTheFlag) {
   auto valued_bool = ParseArgs({"--wait=yes"}, kSpecs);
   EXPECT_NE(valued_bool.status().message().find("takes no value"), std::string::npos);
   auto a = ParseArgs({"--width", "12x"}, kSpecs);
-  EXPECT_NE(a->GetInt("width", 0, 1, 100).status().message().find("--width=12x"), std::string::npos);
+  EXPECT_NE(a->GetInt("width", 0, 1, 100).status().message().find("--width=12x"),
+            std::string::npos);
 }
 
 TEST(ArgsTest, NumbersAndFieldsFollowOneRule) {
@@ -84,10 +86,12 @@ TEST(EmissionTest, GroupsScalesAndOwnEmission) {
   ASSERT_TRUE(SetEmission({}, "", 10, &own).ok());
   EXPECT_TRUE(own.has_own());
   v1::RelightRequest bad;
-  EXPECT_NE(SetEmission({"lamp=-1"}, "", 10, &bad).message().find("--group lamp"), std::string::npos);
+  EXPECT_NE(SetEmission({"lamp=-1"}, "", 10, &bad).message().find("--group lamp"),
+            std::string::npos);
   EXPECT_NE(SetEmission({"lamp"}, "", 10, &bad).message().find("NAME=SCALE"), std::string::npos);
   EXPECT_NE(SetEmission({"a=1", "a=2"}, "", 10, &bad).message().find("twice"), std::string::npos);
-  EXPECT_NE(SetEmission({"a=1"}, "e.csv", 10, &bad).message().find("cannot be combined"), std::string::npos);
+  EXPECT_NE(SetEmission({"a=1"}, "e.csv", 10, &bad).message().find("cannot be combined"),
+            std::string::npos);
   EXPECT_EQ(ParseRgb("1,2", "x").status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(ParseRgb("nan", "x").status().code(), StatusCode::kInvalidArgument);
 }
@@ -95,7 +99,8 @@ TEST(EmissionTest, GroupsScalesAndOwnEmission) {
 TEST(EmissionTest, CsvFileSetsDenseEmissionAndErrorsNameTheLine) {
   TempDir dir;
   v1::RelightRequest r;
-  const std::string good = dir.Write("e.csv", "patch,r,g,b\n# comment\n\n2, 1, 2, 3\n0,4,5,6  # trailing\n");
+  const std::string good =
+      dir.Write("e.csv", "patch,r,g,b\n# comment\n\n2, 1, 2, 3\n0,4,5,6  # trailing\n");
   ASSERT_TRUE(SetEmission({}, good, 3, &r).ok());
   ASSERT_TRUE(r.has_dense());
   EXPECT_EQ(std::vector<float>(r.dense().rgb().begin(), r.dense().rgb().end()),
@@ -133,13 +138,15 @@ client::Patches TwoQuads() {
   client::Patches p;
   p.num_patches = 2;
   p.surface_names = {"plus_x", "minus, x"};
-  p.vertex_positions = {0, -0.5f, 1, 0, 0.5f, 1, 1, 0.5f, 1, 1, -0.5f, 1,      // patch 0
+  p.vertex_positions = {0,  -0.5f, 1, 0,  0.5f, 1, 1, 0.5f, 1, 1, -0.5f, 1,   // patch 0
                         -1, -0.5f, 1, -1, 0.5f, 1, 0, 0.5f, 1, 0, -0.5f, 1};  // patch 1
   p.patch_vertices = {0, 1, 2, 3, 4, 5, 6, 7};
   for (int i = 0; i < 2; ++i) {
     for (int k = 0; k < 4; ++k) {
-      const std::size_t v = p.patch_vertices[4 * static_cast<std::size_t>(i) + static_cast<std::size_t>(k)];
-      p.corners.insert(p.corners.end(), p.vertex_positions.begin() + static_cast<std::ptrdiff_t>(3 * v),
+      const std::size_t v =
+          p.patch_vertices[4 * static_cast<std::size_t>(i) + static_cast<std::size_t>(k)];
+      p.corners.insert(p.corners.end(),
+                       p.vertex_positions.begin() + static_cast<std::ptrdiff_t>(3 * v),
                        p.vertex_positions.begin() + static_cast<std::ptrdiff_t>(3 * v + 3));
     }
     p.normals.insert(p.normals.end(), {0, 0, -1});
@@ -162,7 +169,8 @@ TEST(PatchesTest, AssembleChecksTheChunks) {
     const int i = static_cast<int>(c->first_patch());
     for (int k = 0; k < 12; ++k) c->add_corners(want.corners[static_cast<std::size_t>(12 * i + k)]);
     for (int k = 0; k < 3; ++k) c->add_normals(want.normals[static_cast<std::size_t>(3 * i + k)]);
-    for (int k = 0; k < 3; ++k) c->add_centroids(want.centroids[static_cast<std::size_t>(3 * i + k)]);
+    for (int k = 0; k < 3; ++k)
+      c->add_centroids(want.centroids[static_cast<std::size_t>(3 * i + k)]);
     c->add_areas_m2(1);
     c->add_surface_ids(static_cast<uint32_t>(i));
   }
@@ -175,8 +183,10 @@ TEST(PatchesTest, AssembleChecksTheChunks) {
   EXPECT_EQ(p->corners, want.corners);
   EXPECT_EQ(p->surface_name(1), "minus, x");
 
-  EXPECT_EQ(client::AssemblePatches({a}).status().code(), StatusCode::kDataLoss);     // a chunk missing
-  EXPECT_EQ(client::AssemblePatches({b, a}).status().code(), StatusCode::kDataLoss);  // out of order
+  EXPECT_EQ(client::AssemblePatches({a}).status().code(),
+            StatusCode::kDataLoss);  // a chunk missing
+  EXPECT_EQ(client::AssemblePatches({b, a}).status().code(),
+            StatusCode::kDataLoss);  // out of order
   v1::PatchChunk bad_vertex = a;
   bad_vertex.set_patch_vertices(3, 99);
   auto s = client::AssemblePatches({bad_vertex, b});
@@ -201,8 +211,9 @@ TEST(ResultsTest, CsvJsonAndPlyCarryEveryPatch) {
   ASSERT_TRUE(WriteResults(dir.File("r.json"), r).ok());
   const std::string json = ReadAll(dir.File("r.json"));
   EXPECT_NE(json.find("\"scene_id\":\"scene-1\""), std::string::npos);
-  EXPECT_NE(json.find("{\"index\":1,\"surface\":\"minus, x\",\"area_m2\":1,\"centroid\":[-0.5,0,1]"),
-            std::string::npos);
+  EXPECT_NE(
+      json.find("{\"index\":1,\"surface\":\"minus, x\",\"area_m2\":1,\"centroid\":[-0.5,0,1]"),
+      std::string::npos);
   ASSERT_TRUE(WriteResults(dir.File("r.ply"), r).ok());
   const std::string ply = ReadAll(dir.File("r.ply"));
   const std::size_t body = ply.find("end_header\n") + 11;
@@ -227,7 +238,8 @@ client::Camera LookingAlongZ() {
 }
 
 const float* Pixel(const client::LinearImage& img, int x, int y) {
-  return &img.rgb[3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(img.width) + static_cast<std::size_t>(x))];
+  return &img.rgb[3 * (static_cast<std::size_t>(y) * static_cast<std::size_t>(img.width) +
+                       static_cast<std::size_t>(x))];
 }
 
 TEST(RenderTest, RadianceIsRadiosityOverPiAndPlusXIsOnTheLeft) {
@@ -280,11 +292,13 @@ TEST(RenderTest, BadOptionsAreInvalidArgument) {
   EXPECT_EQ(client::Render(p, std::vector<float>(5), {}, LookingAlongZ(), o).status().code(),
             StatusCode::kInvalidArgument);
   o.smooth = true;
-  EXPECT_NE(client::Render(p, b, {}, LookingAlongZ(), o).status().message().find("vertex radiosity"),
-            std::string::npos);
+  EXPECT_NE(
+      client::Render(p, b, {}, LookingAlongZ(), o).status().message().find("vertex radiosity"),
+      std::string::npos);
   o.smooth = false;
   o.width = 0;
-  EXPECT_EQ(client::Render(p, b, {}, LookingAlongZ(), o).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(client::Render(p, b, {}, LookingAlongZ(), o).status().code(),
+            StatusCode::kInvalidArgument);
   o.width = 8;
   client::Camera c = LookingAlongZ();
   c.up = {0, 0, 1};  // collinear with the view direction
@@ -308,7 +322,7 @@ TEST(RenderTest, CamerasFrameTheScene) {
   ASSERT_TRUE(img.ok());
   int hits = 0;
   for (uint8_t h : img->hit) hits += h;
-  EXPECT_GT(hits, 32 * 32 / 10);          // in view
+  EXPECT_GT(hits, 32 * 32 / 10);             // in view
   EXPECT_EQ(img->hit[0] + img->hit[31], 0);  // and with a margin
 }
 

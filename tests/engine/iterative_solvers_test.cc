@@ -32,8 +32,8 @@ TEST(IterativeSolversTest, AllConvergeToTheDirectSolution) {
   using Solver = IterativeResult (*)(const DenseChannel<double>&, std::span<const double>,
                                      std::span<double>, double, int);
   const std::pair<const char*, Solver> solvers[] = {{"jacobi", SolveJacobi<double>},
-                                                     {"gauss-seidel", SolveGaussSeidel<double>},
-                                                     {"pcg", SolvePcg<double>}};
+                                                    {"gauss-seidel", SolveGaussSeidel<double>},
+                                                    {"pcg", SolvePcg<double>}};
   for (const auto& [name, solve] : solvers) {
     std::vector<double> b(e.size());
     const IterativeResult r = solve(dense, e, b, 1e-9, 5000);

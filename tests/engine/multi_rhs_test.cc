@@ -29,7 +29,8 @@ TEST(MultiRhsTest, UpdateMatchesPlainLoops) {
     for (int rows : {1, 15, 16, 37, 130}) {
       for (int cols : {1, 7, 13, 64}) {
         for (int nrhs = 1; nrhs <= 9; ++nrhs) {
-          const int ld = rows + 3, xrows = trans == 'N' ? cols : rows, yrows = trans == 'N' ? rows : cols;
+          const int ld = rows + 3, xrows = trans == 'N' ? cols : rows,
+                    yrows = trans == 'N' ? rows : cols;
           const int ldx = std::max(xrows, yrows) + 1;
           const std::vector<float> m = Random(static_cast<std::size_t>(ld) * cols, 1);
           const std::vector<float> x = Random(static_cast<std::size_t>(ldx) * nrhs, 2);
@@ -47,7 +48,8 @@ TEST(MultiRhsTest, UpdateMatchesPlainLoops) {
           }
           MultiRhsUpdate(trans, rows, cols, m.data(), ld, x.data(), y.data(), nrhs, ldx);
           for (std::size_t v = 0; v < y.size(); ++v) {
-            ASSERT_NEAR(y[v], want[v], 1e-4) << trans << " rows " << rows << " cols " << cols << " nrhs " << nrhs;
+            ASSERT_NEAR(y[v], want[v], 1e-4)
+                << trans << " rows " << rows << " cols " << cols << " nrhs " << nrhs;
           }
         }
       }
@@ -59,7 +61,8 @@ TEST(MultiRhsTest, TriangularLeafSolvesEveryForm) {
   if (!HasMultiRhsKernels()) GTEST_SKIP() << "no AVX2/FMA";
   const int n = 45, ld = 50, nrhs = 3;
   std::vector<float> a = Random(static_cast<std::size_t>(ld) * n, 4);
-  for (int i = 0; i < n; ++i) a[static_cast<std::size_t>(i + i * ld)] = 4 + float(i % 3);  // well conditioned
+  for (int i = 0; i < n; ++i)
+    a[static_cast<std::size_t>(i + i * ld)] = 4 + float(i % 3);  // well conditioned
   for (char uplo : {'L', 'U'}) {
     for (char trans : {'N', 'T'}) {
       // op(A)(i, k) from the stored triangle only.
@@ -96,7 +99,8 @@ TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {
     for (int threads : {0, 1}) {
       if (nrhs == 1 && threads == 0) continue;  // the ?gemv path itself
       EXPECT_EQ(m.UsesMultiRhsKernels(nrhs), nrhs > 1 && HasMultiRhsKernels());
-      EXPECT_EQ(m.UsesMultiRhsKernels(nrhs, threads), (nrhs > 1 || threads == 1) && HasMultiRhsKernels());
+      EXPECT_EQ(m.UsesMultiRhsKernels(nrhs, threads),
+                (nrhs > 1 || threads == 1) && HasMultiRhsKernels());
       const std::vector<float> b = Random(static_cast<std::size_t>(n) * nrhs, 7);
       std::vector<float> many = b, single = b;
       m.SolveMany(many.data(), nrhs, n, threads);

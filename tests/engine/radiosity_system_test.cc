@@ -1,5 +1,4 @@
 #include "server/engine/radiosity_system.h"
-#include "server/engine/rfp_cholesky.h"
 
 #include <gtest/gtest.h>
 
@@ -9,6 +8,7 @@
 #include <span>
 #include <tuple>
 
+#include "server/engine/rfp_cholesky.h"
 #include "tests/support/compare.h"
 #include "tests/support/synthetic_system.h"
 
@@ -16,8 +16,8 @@ namespace relight::engine {
 namespace {
 
 using testing::MakeSyntheticSystem;
-using testing::RelativeError;
 using testing::RandomEmission;
+using testing::RelativeError;
 using testing::SyntheticOptions;
 using testing::SyntheticSystem;
 
@@ -31,16 +31,17 @@ std::vector<double> DenseLuSolve(const RadiosityInput& in, const std::vector<flo
     for (int i = 0; i < n; ++i) {
       const double rho = in.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)];
       for (int j = 0; j < n; ++j) {
-        m(i, j) = (i == j ? 1.0 : 0.0) - rho * in.coupling->get(i, j) / in.area_m2[static_cast<std::size_t>(i)];
+        m(i, j) = (i == j ? 1.0 : 0.0) -
+                  rho * in.coupling->get(i, j) / in.area_m2[static_cast<std::size_t>(i)];
       }
       rhs(i) = e[static_cast<std::size_t>(i) * 3 + static_cast<std::size_t>(c)];
     }
     const Eigen::VectorXd x = m.partialPivLu().solve(rhs);
-    for (int i = 0; i < n; ++i) b[static_cast<std::size_t>(i) * 3 + static_cast<std::size_t>(c)] = x(i);
+    for (int i = 0; i < n; ++i)
+      b[static_cast<std::size_t>(i) * 3 + static_cast<std::size_t>(c)] = x(i);
   }
   return b;
 }
-
 
 // Random physically valid systems: rho in [0, 0.99), F >= 0, row sums <= 1
 // (open by up to 50%, never over, so assembly must not rescale anything).
@@ -116,7 +117,9 @@ TEST(RadiositySystemTest, FactorsAtRho0999WithClosedRows) {
     // ~1e-5 in B even for a double factor; float adds kappa * 6e-8.
     std::vector<float> e(static_cast<std::size_t>(o.num_patches) * 3, 1.0f), b(e.size());
     ASSERT_TRUE(solver->Solve(e, b).ok());
-    for (float v : b) ASSERT_NEAR(v, 1000.0, 1000.0 * (s == Scalar::kFloat ? 1e-3 : 1e-4)) << solver->report().ToString();
+    for (float v : b)
+      ASSERT_NEAR(v, 1000.0, 1000.0 * (s == Scalar::kFloat ? 1e-3 : 1e-4))
+          << solver->report().ToString();
   }
 }
 
@@ -136,7 +139,8 @@ TEST(RadiositySystemTest, BlackPatchesAreExactAndStillEmit) {
     }
   }
   ASSERT_GE(lit, 0);
-  for (int c = 0; c < 3; ++c) e[static_cast<std::size_t>(lit) * 3 + static_cast<std::size_t>(c)] = 7.25f;
+  for (int c = 0; c < 3; ++c)
+    e[static_cast<std::size_t>(lit) * 3 + static_cast<std::size_t>(c)] = 7.25f;
   e[3 * 3 + 1] = 1.5f;
   ASSERT_TRUE(solver->Solve(e, b).ok());
   for (int i = 0; i < o.num_patches; ++i)
@@ -235,8 +239,8 @@ TEST(RadiositySystemTest, SideBySideBatchEqualsSingleSolves) {
 // black patches included.
 TEST(RadiositySystemTest, SolveColumnsEqualsSolveBatchBitForBit) {
   const int big = RfpCholesky<float>::kMinMultiRhsOrder + 7;
-  for (const auto& [n, seed, grey] : {std::tuple{300, 21, true}, std::tuple{300, 22, false},
-                                      std::tuple{big, 23, false}}) {
+  for (const auto& [n, seed, grey] :
+       {std::tuple{300, 21, true}, std::tuple{300, 22, false}, std::tuple{big, 23, false}}) {
     SyntheticOptions options = RandomOptions(n, static_cast<uint64_t>(seed));
     options.distinct_channels = !grey;
     options.zero_rho_fraction = 0.1;  // black patches: the passive coupling too
@@ -285,7 +289,8 @@ TEST(RadiositySystemTest, ResidentFactorIsHalfStorage) {
     const std::size_t scalar_bytes = s == Scalar::kFloat ? 4 : 8;
     for (int k = 0; k < solver->report().num_factors; ++k) {
       const int na = solver->report().factor_active_patches[static_cast<std::size_t>(k)];
-      EXPECT_EQ(solver->factor_bytes(k), static_cast<std::size_t>(na) * (na + 1) / 2 * scalar_bytes);
+      EXPECT_EQ(solver->factor_bytes(k),
+                static_cast<std::size_t>(na) * (na + 1) / 2 * scalar_bytes);
       EXPECT_LE(double(solver->factor_bytes(k)), 0.55 * n * n * double(scalar_bytes));
     }
   }
@@ -367,11 +372,9 @@ INSTANTIATE_TEST_SUITE_P(
                      "patch 5: reflectance red = 1.5"},
         BadInputCase{"RhoNegative", [](SyntheticSystem& s) { s.reflectance[6][2] = -0.25f; },
                      "patch 6: reflectance blue = -0.25"},
-        BadInputCase{"RhoNan",
-                     [](SyntheticSystem& s) { s.reflectance[7][0] = std::nanf(""); },
+        BadInputCase{"RhoNan", [](SyntheticSystem& s) { s.reflectance[7][0] = std::nanf(""); },
                      "patch 7: reflectance red = nan"},
-        BadInputCase{"RhoInf",
-                     [](SyntheticSystem& s) { s.reflectance[8][0] = INFINITY; },
+        BadInputCase{"RhoInf", [](SyntheticSystem& s) { s.reflectance[8][0] = INFINITY; },
                      "patch 8: reflectance red = inf"},
         BadInputCase{"AreaZero", [](SyntheticSystem& s) { s.area_m2[9] = 0.0; },
                      "patch 9: area_m2 = 0"},
@@ -417,7 +420,8 @@ TEST(RadiositySystemTest, BadEmissionRejectedAndOutputUntouched) {
   EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("emission has 89 values, expected 90"), std::string::npos);
   std::vector<float> short_b(10);
-  EXPECT_EQ(solver->Solve(std::vector<float>(90, 1.0f), short_b).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(solver->Solve(std::vector<float>(90, 1.0f), short_b).code(),
+            StatusCode::kInvalidArgument);
   std::vector<float> e2(180, 1.0f), b2(180);
   e2[90 + 4 * 3] = INFINITY;
   s = solver->SolveBatch(2, e2, b2);
@@ -441,7 +445,8 @@ std::vector<ChannelSystem<T>> CopyParts(const std::vector<ChannelSystem<T>>& in)
     c.passive = s.passive;
     c.sqrt_d = s.sqrt_d;
     c.passive_coupling = HugeBuffer<T>(s.passive_coupling.size());
-    std::copy(s.passive_coupling.span().begin(), s.passive_coupling.span().end(), c.passive_coupling.data());
+    std::copy(s.passive_coupling.span().begin(), s.passive_coupling.span().end(),
+              c.passive_coupling.data());
     HugeBuffer<T> rfp(s.factor.data().size());
     std::copy(s.factor.data().span().begin(), s.factor.data().span().end(), rfp.data());
     c.factor = RfpCholesky<T>::FromRfpArray(s.factor.n(), true, std::move(rfp)).value();
@@ -456,7 +461,8 @@ TEST(RadiositySystemFromPartsTest, RoundTripSolvesIdentically) {
   const SyntheticSystem sys = MakeSyntheticSystem(o);
   auto built = RadiositySystem::Build(sys.input());
   ASSERT_TRUE(built.ok());
-  auto again = RadiositySystem::FromParts<float>(300, built->report(), CopyParts(*built->float_systems()));
+  auto again =
+      RadiositySystem::FromParts<float>(300, built->report(), CopyParts(*built->float_systems()));
   ASSERT_TRUE(again.ok()) << again.status().ToString();
   const std::vector<float> e = RandomEmission(300, 0.3, 2);
   std::vector<float> b1(e.size()), b2(e.size());

@@ -54,10 +54,12 @@ TEST_P(RfpLayoutTest, LayoutIsLapackRfp) {
   for (int j = 0; j < n; ++j)
     for (int i = j; i < n; ++i) m.Set(i, j, 1000.0 * i + j);
   std::vector<double> dense(static_cast<std::size_t>(n) * n, -1.0);
-  ASSERT_EQ(LAPACKE_dtfttr_work(LAPACK_COL_MAJOR, 'N', 'L', n, m.data().data(), dense.data(), n), 0);
+  ASSERT_EQ(LAPACKE_dtfttr_work(LAPACK_COL_MAJOR, 'N', 'L', n, m.data().data(), dense.data(), n),
+            0);
   for (int j = 0; j < n; ++j)
     for (int i = j; i < n; ++i)
-      ASSERT_EQ(dense[static_cast<std::size_t>(i) + static_cast<std::size_t>(j) * n], 1000.0 * i + j);
+      ASSERT_EQ(dense[static_cast<std::size_t>(i) + static_cast<std::size_t>(j) * n],
+                1000.0 * i + j);
 }
 
 INSTANTIATE_TEST_SUITE_P(Orders, RfpLayoutTest, ::testing::Values(0, 1, 2, 3, 4, 7, 10, 101));
@@ -102,7 +104,8 @@ TEST_P(RfpFactorTest, SolveMatchesDenseForOneAndManyRhs) {
     // side), including one column through the kernels.
     Eigen::MatrixXf x1 = b.cast<float>();
     mf.SolveMany(x1.data(), nrhs, n, /*threads=*/1);
-    EXPECT_LT((x1.cast<double>() - want).norm() / want.norm(), 1e-5) << "nrhs " << nrhs << ", 1 thread";
+    EXPECT_LT((x1.cast<double>() - want).norm() / want.norm(), 1e-5)
+        << "nrhs " << nrhs << ", 1 thread";
   }
 }
 

@@ -5,12 +5,11 @@
 // clients must keep being served with their usual latency.
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <atomic>
@@ -47,7 +46,8 @@ class CuttableProxy {
     a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     a.sin_port = 0;
     socklen_t len = sizeof a;
-    if (bind(listen_fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 || listen(listen_fd_, 16) != 0 ||
+    if (bind(listen_fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+        listen(listen_fd_, 16) != 0 ||
         getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
       ADD_FAILURE() << "proxy: cannot listen";
     }
@@ -121,7 +121,8 @@ class CuttableProxy {
         const ssize_t n = read(fds[i].fd, buf, sizeof buf);
         if (n <= 0) return;
         for (ssize_t done = 0; done < n;) {
-          const ssize_t w = send(fds[1 - i].fd, buf + done, static_cast<std::size_t>(n - done), MSG_NOSIGNAL);
+          const ssize_t w =
+              send(fds[1 - i].fd, buf + done, static_cast<std::size_t>(n - done), MSG_NOSIGNAL);
           if (w <= 0) return;
           done += w;
         }
@@ -140,7 +141,8 @@ class CuttableProxy {
 
 class ClientFaultsTest : public ::testing::Test {
  protected:
-  ClientFaultsTest() : server_({dir_.File("relight.db"), dir_.File("relightd.log"), {"--threads=2"}, 0}) {}
+  ClientFaultsTest()
+      : server_({dir_.File("relight.db"), dir_.File("relightd.log"), {"--threads=2"}, 0}) {}
 
   void SetUp() override {
     ASSERT_TRUE(server_.Start().ok());
@@ -159,7 +161,8 @@ class ClientFaultsTest : public ::testing::Test {
   int SettledFds(int limit = -1) {
     int fds = server_.OpenFds();
     Clock::time_point changed = Clock::now();
-    for (const Clock::time_point end = Clock::now() + std::chrono::seconds(20); Clock::now() < end;) {
+    for (const Clock::time_point end = Clock::now() + std::chrono::seconds(20);
+         Clock::now() < end;) {
       if (limit >= 0 && fds <= limit) break;
       if (limit < 0 && MsSince(changed) > 300) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -176,7 +179,8 @@ class ClientFaultsTest : public ::testing::Test {
     std::vector<double> ms;
     for (int i = 0; i < count; ++i) {
       const Clock::time_point t0 = Clock::now();
-      auto r = c->Solve(requests_[static_cast<std::size_t>(i) % requests_.size()], std::chrono::milliseconds(60000));
+      auto r = c->Solve(requests_[static_cast<std::size_t>(i) % requests_.size()],
+                        std::chrono::milliseconds(60000));
       EXPECT_TRUE(r.ok()) << r.status().ToString();
       ms.push_back(MsSince(t0));
     }
@@ -219,12 +223,14 @@ void UploadAndLeave(std::shared_ptr<grpc::Channel> channel, const client::SceneD
   (void)writer->Finish();
 }
 
-void StreamAndLeave(std::shared_ptr<grpc::Channel> channel, const std::vector<v1::RelightRequest>& requests,
+void StreamAndLeave(std::shared_ptr<grpc::Channel> channel,
+                    const std::vector<v1::RelightRequest>& requests,
                     const std::function<void()>& leave) {
   auto stub = v1::Relight::NewStub(channel);
   grpc::ClientContext ctx;
   auto stream = stub->Relight(&ctx);
-  for (int k = 0; k < 8; ++k) stream->Write(requests[static_cast<std::size_t>(k) % requests.size()]);
+  for (int k = 0; k < 8; ++k)
+    stream->Write(requests[static_cast<std::size_t>(k) % requests.size()]);
   v1::RelightResponse first;
   stream->Read(&first);  // the server is working on the others now
   leave();
@@ -243,7 +249,8 @@ TEST_F(ClientFaultsTest, ThousandDisconnectsLeaveDescriptorsAndMemoryFlat) {
       // A channel of its own: a new TCP connection, torn down afterwards.
       grpc::ChannelArguments args;
       args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-      channel = grpc::CreateCustomChannel(server_.address(), grpc::InsecureChannelCredentials(), args);
+      channel =
+          grpc::CreateCustomChannel(server_.address(), grpc::InsecureChannelCredentials(), args);
     } else if (how == Leave::kCutConnection) {
       grpc::ChannelArguments args;
       args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
@@ -268,8 +275,8 @@ TEST_F(ClientFaultsTest, ThousandDisconnectsLeaveDescriptorsAndMemoryFlat) {
   const double seconds = MsSince(t0) / 1000;
   const int fds1 = SettledFds(fds0 + 2);
   const int64_t rss1 = server_.RssBytes();
-  std::printf("%d disconnects in %.1f s; server fds %d -> %d, RSS %.1f -> %.1f MiB\n", kTotal, seconds, fds0,
-              fds1, double(rss0) / (1 << 20), double(rss1) / (1 << 20));
+  std::printf("%d disconnects in %.1f s; server fds %d -> %d, RSS %.1f -> %.1f MiB\n", kTotal,
+              seconds, fds0, fds1, double(rss0) / (1 << 20), double(rss1) / (1 << 20));
   EXPECT_LE(fds1, fds0 + 2);
   // ASan's quarantine keeps freed memory out of reuse: only a loose bound there.
   EXPECT_LT(rss1 - rss0, (kUnderSanitizer ? int64_t{512} : int64_t{20}) << 20);
@@ -280,9 +287,11 @@ TEST_F(ClientFaultsTest, ThousandDisconnectsLeaveDescriptorsAndMemoryFlat) {
   // wait for the queues to drain, bounded: work that never drains still fails.
   auto stats = server_.client().GetServerStats();
   auto busy = [&] {
-    return stats.ok() && stats->pending_solves() + stats->queued_jobs() + stats->running_jobs() != 0;
+    return stats.ok() &&
+           stats->pending_solves() + stats->queued_jobs() + stats->running_jobs() != 0;
   };
-  for (const Clock::time_point end = Clock::now() + std::chrono::seconds(10); busy() && Clock::now() < end;) {
+  for (const Clock::time_point end = Clock::now() + std::chrono::seconds(10);
+       busy() && Clock::now() < end;) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     stats = server_.client().GetServerStats();
   }
@@ -336,10 +345,12 @@ TEST_F(ClientFaultsTest, ClientThatNeverReadsIsThrottledOthersAreServed) {
   const int fds1 = SettledFds(fds0 + 2);
 
   auto median = [](const std::vector<double>& v) { return v[v.size() / 2]; };
-  std::printf("never-reading client: stalled after %lld requests (%.0f MB of answers unread); server RSS "
-              "%.1f -> %.1f MiB; other client p50 %.2f -> %.2f ms, max %.2f -> %.2f ms; fds %d -> %d\n",
-              static_cast<long long>(stalled_at), double(stalled_at) * answer_bytes / 1e6, double(rss0) / (1 << 20),
-              double(rss1) / (1 << 20), median(before), median(during), before.back(), during.back(), fds0, fds1);
+  std::printf(
+      "never-reading client: stalled after %lld requests (%.0f MB of answers unread); server RSS "
+      "%.1f -> %.1f MiB; other client p50 %.2f -> %.2f ms, max %.2f -> %.2f ms; fds %d -> %d\n",
+      static_cast<long long>(stalled_at), double(stalled_at) * answer_bytes / 1e6,
+      double(rss0) / (1 << 20), double(rss1) / (1 << 20), median(before), median(during),
+      before.back(), during.back(), fds0, fds1);
   // Bounded: flow control stops the writer long before a million requests,
   // and the server holds at most kMaxInFlight (32) answers plus what the
   // HTTP/2 windows hold.

@@ -56,7 +56,9 @@ std::string SqlText(const std::string& db, const std::string& sql) {
 }
 
 std::string IntegrityCheck(const std::string& db) { return SqlText(db, "PRAGMA integrity_check"); }
-int QuarantineRows(const std::string& db) { return std::atoi(SqlText(db, "SELECT count(*) FROM quarantine").c_str()); }
+int QuarantineRows(const std::string& db) {
+  return std::atoi(SqlText(db, "SELECT count(*) FROM quarantine").c_str());
+}
 
 // Bytes the process has written with write()-family calls (/proc/PID/io
 // wchar; the server writes little else than the database while factoring).
@@ -72,7 +74,8 @@ int64_t WrittenBytes(pid_t pid) {
 
 class CrashRestartTest : public ::testing::Test {
  protected:
-  CrashRestartTest() : server_({dir_.File("relight.db"), dir_.File("relightd.log"), {"--threads=2"}, 0}) {}
+  CrashRestartTest()
+      : server_({dir_.File("relight.db"), dir_.File("relightd.log"), {"--threads=2"}, 0}) {}
 
   void SetUp() override {
     ASSERT_TRUE(server_.Start().ok());
@@ -110,7 +113,8 @@ class CrashRestartTest : public ::testing::Test {
     auto answers = Answers(server_.client(), requests);
     ASSERT_TRUE(answers.ok()) << answers.status().ToString();
     for (std::size_t i = 0; i < requests.size(); ++i) {
-      EXPECT_LT(RelativeError((*answers)[i], direct_->Solve(direct_->EmissionOf(requests[i]))), 1e-5)
+      EXPECT_LT(RelativeError((*answers)[i], direct_->Solve(direct_->EmissionOf(requests[i]))),
+                1e-5)
           << "request " << i;
     }
   }
@@ -120,7 +124,8 @@ class CrashRestartTest : public ::testing::Test {
     const std::string log = server_.Log();
     const std::string needle = "scene " + id + ": READY";
     int n = 0;
-    for (std::size_t at = log.find(needle); at != std::string::npos; at = log.find(needle, at + 1)) ++n;
+    for (std::size_t at = log.find(needle); at != std::string::npos; at = log.find(needle, at + 1))
+      ++n;
     return n;
   }
 
@@ -154,7 +159,8 @@ TEST_F(CrashRestartTest, KillDuringFactorizationRecomputesOnRestartWithoutUpload
     ASSERT_EQ(seen->state(), point.state) << "the kill point was passed: " << seen->DebugString();
     server_.Kill();
     EXPECT_EQ(ReadyLines(id), 0);
-    std::printf("killed in %s at progress %.2f\n", v1::SceneState_Name(point.state).c_str(), seen->progress());
+    std::printf("killed in %s at progress %.2f\n", v1::SceneState_Name(point.state).c_str(),
+                seen->progress());
 
     ASSERT_TRUE(server_.Start().ok());
     ExpectSurvivorIntact();
@@ -212,9 +218,11 @@ TEST_F(CrashRestartTest, KillDuringFactorWriteNeverServesAPartialFactor) {
     const int readies_before = ReadyLines(id);
     const int64_t base = WrittenBytes(server_.pid());
     const int64_t target = base + static_cast<int64_t>(point.of_factor * double(factor_bytes));
-    const Clock::time_point give_up = Clock::now() + std::chrono::seconds(kUnderSanitizer ? 600 : 120);
+    const Clock::time_point give_up =
+        Clock::now() + std::chrono::seconds(kUnderSanitizer ? 600 : 120);
     int64_t written = base;
-    for (int spins = 1; (written = WrittenBytes(server_.pid())) < target && Clock::now() < give_up; ++spins) {
+    for (int spins = 1; (written = WrittenBytes(server_.pid())) < target && Clock::now() < give_up;
+         ++spins) {
       // Now and then: stop waiting if the write finished short of the point.
       if (spins % 200 == 0 && ReadyLines(id) > readies_before) break;
       std::this_thread::sleep_for(std::chrono::microseconds(500));
@@ -232,7 +240,8 @@ TEST_F(CrashRestartTest, KillDuringFactorWriteNeverServesAPartialFactor) {
     auto st = server_.client().GetScene(id);
     ASSERT_TRUE(st.ok()) << st.status().ToString();
     const bool whole = st->state() == v1::READY;
-    std::printf("  after restart: the interrupted factor is %s\n", whole ? "whole (READY)" : "absent (re-queued)");
+    std::printf("  after restart: the interrupted factor is %s\n",
+                whole ? "whole (READY)" : "absent (re-queued)");
     if (point.must_be_whole) {
       EXPECT_TRUE(whole) << "a factor past its WAL fsync was lost";
     }
@@ -261,7 +270,8 @@ TEST_F(CrashRestartTest, KillDuringFactorWriteNeverServesAPartialFactor) {
 
 // Flips one bit of the `seq`-th chunk row (-1: the last) of stream `role` of
 // `key`, in the file, as a bad sector would. The server must be stopped.
-void FlipStoredBit(const std::string& db, const std::string& key, const std::string& role, int seq) {
+void FlipStoredBit(const std::string& db, const std::string& key, const std::string& role,
+                   int seq) {
   sqlite3* raw = nullptr;
   ASSERT_EQ(sqlite3_open(db.c_str(), &raw), SQLITE_OK);
   std::unique_ptr<sqlite3, int (*)(sqlite3*)> hold(raw, sqlite3_close);
@@ -276,7 +286,8 @@ void FlipStoredBit(const std::string& db, const std::string& key, const std::str
   sqlite3_bind_text(st, 1, key.c_str(), -1, SQLITE_TRANSIENT);
   sqlite3_bind_text(st, 2, role.c_str(), -1, SQLITE_TRANSIENT);
   std::vector<std::pair<sqlite3_int64, int>> rows;
-  while (sqlite3_step(st) == SQLITE_ROW) rows.emplace_back(sqlite3_column_int64(st, 0), sqlite3_column_int(st, 1));
+  while (sqlite3_step(st) == SQLITE_ROW)
+    rows.emplace_back(sqlite3_column_int64(st, 0), sqlite3_column_int(st, 1));
   sqlite3_finalize(st);
   ASSERT_FALSE(rows.empty()) << "no stream " << role << " of " << key;
   const auto [rowid, length] = seq < 0 ? rows.back() : rows.at(static_cast<std::size_t>(seq));
@@ -308,9 +319,9 @@ TEST(CorruptChunkTest, FlippedBitIsRecomputedOrReuploadedNeverServed) {
     int seq;
     bool whole_record;  // the scene's own source is damaged: a new upload is needed
   };
-  const Damage damages[] = {{"factor/0/rfp", 0, false},   {"factor/2/rfp", -1, false},
-                            {"factor/1/rfp", 1, false},   {"factor/meta", 0, false},
-                            {"responses", 0, false},      {"patches", 0, true},
+  const Damage damages[] = {{"factor/0/rfp", 0, false}, {"factor/2/rfp", -1, false},
+                            {"factor/1/rfp", 1, false}, {"factor/meta", 0, false},
+                            {"responses", 0, false},    {"patches", 0, true},
                             {"scene", 0, true}};
   int quarantined = 0;
   for (const Damage& d : damages) {
@@ -332,7 +343,8 @@ TEST(CorruptChunkTest, FlippedBitIsRecomputedOrReuploadedNeverServed) {
       EXPECT_EQ(again->scene_id(), *id);
       EXPECT_FALSE(again->cache_hit());
     } else {
-      EXPECT_EQ(during.status().code(), StatusCode::kFailedPrecondition) << during.status().ToString();
+      EXPECT_EQ(during.status().code(), StatusCode::kFailedPrecondition)
+          << during.status().ToString();
     }
     EXPECT_EQ(QuarantineRows(db), ++quarantined);
     auto ready = server.client().WaitReady(*id, {}, std::chrono::seconds(300));
@@ -348,7 +360,8 @@ TEST(CorruptChunkTest, FlippedBitIsRecomputedOrReuploadedNeverServed) {
     EXPECT_EQ(IntegrityCheck(db), "ok");  // the damage was in the payload, not SQLite's structure
   }
   EXPECT_EQ(server.Stop(), 0);
-  if (::testing::Test::HasFailure()) std::fprintf(stderr, "relightd log:\n%s\n", server.Log().c_str());
+  if (::testing::Test::HasFailure())
+    std::fprintf(stderr, "relightd log:\n%s\n", server.Log().c_str());
 }
 
 }  // namespace

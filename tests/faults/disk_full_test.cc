@@ -31,7 +31,8 @@ std::string IntegrityCheck(const std::string& db) {
   if (sqlite3_open(db.c_str(), &raw) == SQLITE_OK) {
     sqlite3_stmt* s = nullptr;
     if (sqlite3_prepare_v2(raw, "PRAGMA integrity_check", -1, &s, nullptr) == SQLITE_OK) {
-      while (sqlite3_step(s) == SQLITE_ROW) out += reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+      while (sqlite3_step(s) == SQLITE_ROW)
+        out += reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
     }
     sqlite3_finalize(s);
   }
@@ -71,8 +72,10 @@ TEST(DiskFullTest, UploadsAreRefusedFactorsServedFromMemoryOlderDataIntact) {
     expect_older_intact(*full);
     auto refused = full->client().Upload(Box(), BoxOptions(0.5, "refused"));
     ASSERT_FALSE(refused.ok());
-    EXPECT_EQ(refused.status().code(), StatusCode::kResourceExhausted) << refused.status().ToString();
-    EXPECT_NE(refused.status().message().find("cannot store the uploaded scene"), std::string::npos);
+    EXPECT_EQ(refused.status().code(), StatusCode::kResourceExhausted)
+        << refused.status().ToString();
+    EXPECT_NE(refused.status().message().find("cannot store the uploaded scene"),
+              std::string::npos);
     EXPECT_NE(refused.status().message().find("disk is full"), std::string::npos);
     std::printf("upload on a full disk: %s\n", refused.status().ToString().c_str());
     auto listed = full->client().ListScenes();
@@ -95,7 +98,8 @@ TEST(DiskFullTest, UploadsAreRefusedFactorsServedFromMemoryOlderDataIntact) {
     auto answers = Answers(p.client(), requests);
     ASSERT_TRUE(answers.ok()) << answers.status().ToString();
     for (std::size_t i = 0; i < requests.size(); ++i) {
-      EXPECT_LT(RelativeError((*answers)[i], direct.Solve(direct.EmissionOf(requests[i]))), 1e-5) << i;
+      EXPECT_LT(RelativeError((*answers)[i], direct.Solve(direct.EmissionOf(requests[i]))), 1e-5)
+          << i;
     }
   };
   {
@@ -113,7 +117,8 @@ TEST(DiskFullTest, UploadsAreRefusedFactorsServedFromMemoryOlderDataIntact) {
     const std::string log = tight->Log();
     const std::size_t at = log.find("scene " + big_id + ": factor not cached: RESOURCE_EXHAUSTED");
     EXPECT_NE(at, std::string::npos) << log;
-    if (at != std::string::npos) std::printf("logged: %s\n", log.substr(at, log.find('\n', at) - at).c_str());
+    if (at != std::string::npos)
+      std::printf("logged: %s\n", log.substr(at, log.find('\n', at) - at).c_str());
     EXPECT_EQ(tight->Stop(), 0);
     if (HasFailure()) std::fprintf(stderr, "relightd log:\n%s\n", tight->Log().c_str());
   }

@@ -21,13 +21,15 @@ std::vector<v1::RelightRequest> ProbeRequests(const std::string& scene_id, int n
   v1::RelightRequest dense;
   dense.set_scene_id(scene_id);
   dense.set_request_id(1);
-  for (int i = 0; i < 3 * num_patches; ++i) dense.mutable_dense()->add_rgb(u(rng) < 0.2f ? 4 * u(rng) : 0.0f);
+  for (int i = 0; i < 3 * num_patches; ++i)
+    dense.mutable_dense()->add_rgb(u(rng) < 0.2f ? 4 * u(rng) : 0.0f);
   out.push_back(dense);
   v1::RelightRequest sparse;
   sparse.set_scene_id(scene_id);
   sparse.set_request_id(2);
   for (int k = 0; k < 4; ++k) {
-    sparse.mutable_sparse()->add_patches(static_cast<uint32_t>(rng() % static_cast<uint32_t>(num_patches)));
+    sparse.mutable_sparse()->add_patches(
+        static_cast<uint32_t>(rng() % static_cast<uint32_t>(num_patches)));
     for (int c = 0; c < 3; ++c) sparse.mutable_sparse()->add_rgb(1.0f + float(k + c));
   }
   out.push_back(sparse);

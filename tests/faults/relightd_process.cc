@@ -69,11 +69,13 @@ Status RelightdProcess::Start(std::chrono::seconds timeout) {
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
 
-  const std::size_t log_offset = static_cast<std::size_t>(std::max<int64_t>(0, FileSize(options_.log_path)));
+  const std::size_t log_offset =
+      static_cast<std::size_t>(std::max<int64_t>(0, FileSize(options_.log_path)));
   posix_spawn_file_actions_t fa;
   posix_spawn_file_actions_init(&fa);
   posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&fa, 2, options_.log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_addopen(&fa, 2, options_.log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND,
+                                   0644);
   posix_spawn_file_actions_adddup2(&fa, 2, 1);
   pid_t pid = 0;
   const int rc = posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ);
@@ -96,7 +98,8 @@ Status RelightdProcess::Start(std::chrono::seconds timeout) {
     }
     if (Clock::now() > deadline) {
       Kill();
-      return Status(StatusCode::kDeadlineExceeded, "relightd did not listen within the timeout:\n" + Tail(log));
+      return Status(StatusCode::kDeadlineExceeded,
+                    "relightd did not listen within the timeout:\n" + Tail(log));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }

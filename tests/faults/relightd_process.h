@@ -25,8 +25,8 @@ namespace relight::faults {
 class RelightdProcess {
  public:
   struct Options {
-    std::string db_path;                 // REQUIRES: set
-    std::string log_path;                // stderr of every run, appended; REQUIRES: set
+    std::string db_path;                  // REQUIRES: set
+    std::string log_path;                 // stderr of every run, appended; REQUIRES: set
     std::vector<std::string> extra_args;  // more relightd flags
     // RLIMIT_FSIZE of the server (0 = inherit): it is started through
     // relight_fault_launcher, which sets the limit and ignores SIGXFSZ, so a

@@ -85,14 +85,18 @@ DirectSolver::DirectSolver(const client::SceneData& scene, const client::UploadO
   EXPECT_TRUE(up.ok()) << up.status().ToString();
   StatusOr<engine::Mesh> mesh = engine::MeshScene(up->scene, up->mesh_options);
   EXPECT_TRUE(mesh.ok()) << mesh.status().ToString();
-  StatusOr<engine::SymmetricCoupling> g = engine::ComputeCoupling(up->scene, *mesh, up->form_factor_options);
+  StatusOr<engine::SymmetricCoupling> g =
+      engine::ComputeCoupling(up->scene, *mesh, up->form_factor_options);
   EXPECT_TRUE(g.ok()) << g.status().ToString();
   const int n = mesh->num_patches();
   std::vector<double> area(static_cast<std::size_t>(n));
   std::vector<engine::Rgb> rho(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
     area[static_cast<std::size_t>(i)] = mesh->patches[static_cast<std::size_t>(i)].area_m2;
-    rho[static_cast<std::size_t>(i)] = up->scene.surfaces[static_cast<std::size_t>(mesh->patches[static_cast<std::size_t>(i)].surface)].reflectance;
+    rho[static_cast<std::size_t>(i)] =
+        up->scene
+            .surfaces[static_cast<std::size_t>(mesh->patches[static_cast<std::size_t>(i)].surface)]
+            .reflectance;
   }
   auto system = engine::RadiositySystem::Build({area, rho, &*g}, up->solver_options);
   EXPECT_TRUE(system.ok()) << system.status().ToString();
@@ -117,11 +121,13 @@ std::vector<float> DirectSolver::EmissionOf(const v1::RelightRequest& request) c
   }
   std::vector<float> e(served_.own_emission.size(), 0.0f);
   for (int p = 0; p < served_.num_patches(); ++p) {
-    const int g = served_.surface_group[static_cast<std::size_t>(served_.mesh.patches[static_cast<std::size_t>(p)].surface)];
+    const int g = served_.surface_group[static_cast<std::size_t>(
+        served_.mesh.patches[static_cast<std::size_t>(p)].surface)];
     if (g < 0) continue;
     for (int c = 0; c < 3; ++c) {
-      e[3 * static_cast<std::size_t>(p) + c] = served_.own_emission[3 * static_cast<std::size_t>(p) + c] *
-                                               plan->group_scales[static_cast<std::size_t>(g)][static_cast<std::size_t>(c)];
+      e[3 * static_cast<std::size_t>(p) + c] =
+          served_.own_emission[3 * static_cast<std::size_t>(p) + c] *
+          plan->group_scales[static_cast<std::size_t>(g)][static_cast<std::size_t>(c)];
     }
   }
   return e;

@@ -11,13 +11,12 @@
 
 #include "client/client.h"
 #include "server/engine/radiosity_system.h"
-#include "server/service/server.h"
 #include "server/service/served_scene.h"
+#include "server/service/server.h"
 #include "tests/support/compare.h"
 #include "tests/support/temp_dir.h"
 
 namespace relight::testing {
-
 
 // A closed unit box, faces inward: floor, ceiling (emitter group "ceiling"),
 // back, front (group "front"), red left and green right walls.

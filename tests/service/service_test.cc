@@ -2,7 +2,9 @@
 // SQLite file, reached through an in-process channel and through loopback TCP
 // (port 0); the same cases run over both. Results are compared with the
 // engine's own direct solve of the same scene.
+#include <grpcpp/generic/generic_stub.h>
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include <atomic>
 #include <cstdlib>
@@ -10,9 +12,6 @@
 #include <random>
 #include <sstream>
 #include <thread>
-
-#include <grpcpp/generic/generic_stub.h>
-#include <sqlite3.h>
 
 #include "health.grpc.pb.h"
 #include "tests/service/service_fixture.h"
@@ -103,7 +102,8 @@ TEST_P(ServiceTest, UploadWatchAndStreamOfRelightsMatchTheEngine) {
     ASSERT_EQ(resp.request_id(), sent[static_cast<std::size_t>(k)].request_id());  // in order
     ASSERT_EQ(resp.error().code(), 0) << resp.error().message();
     EXPECT_EQ(resp.path(), k % 3 == 2 ? v1::GROUP_RESPONSES : v1::TRIANGULAR_SOLVE);
-    const std::vector<float> want = direct.Solve(direct.EmissionOf(sent[static_cast<std::size_t>(k)]));
+    const std::vector<float> want =
+        direct.Solve(direct.EmissionOf(sent[static_cast<std::size_t>(k)]));
     EXPECT_LT(RelativeError(client::Radiosity(resp), want), 1e-5) << "request " << k;
   }
   writer.join();
@@ -130,7 +130,9 @@ TEST_P(ServiceTest, OwnEmissionIsTheUploadedEmission) {
   auto grouped = fx_.client().Solve(r);
   ASSERT_TRUE(grouped.ok()) << grouped.status().ToString();
   EXPECT_EQ(grouped->path(), v1::GROUP_RESPONSES);
-  EXPECT_LT(RelativeError(client::Radiosity(*grouped), direct.Solve(OwnEmission(BoxScene(), direct))), 1e-5);
+  EXPECT_LT(
+      RelativeError(client::Radiosity(*grouped), direct.Solve(OwnEmission(BoxScene(), direct))),
+      1e-5);
 
   // An ungrouped emitter: the full solve, still the uploaded emission.
   client::SceneData loose = BoxScene();
@@ -143,7 +145,9 @@ TEST_P(ServiceTest, OwnEmissionIsTheUploadedEmission) {
   ASSERT_TRUE(full.ok()) << full.status().ToString();
   EXPECT_EQ(full->path(), v1::TRIANGULAR_SOLVE);
   const DirectSolver loose_direct(loose, BoxUploadOptions());
-  EXPECT_LT(RelativeError(client::Radiosity(*full), loose_direct.Solve(OwnEmission(loose, loose_direct))), 1e-5);
+  EXPECT_LT(
+      RelativeError(client::Radiosity(*full), loose_direct.Solve(OwnEmission(loose, loose_direct))),
+      1e-5);
 }
 
 TEST_P(ServiceTest, ReuploadIsACacheHit) {
@@ -177,7 +181,7 @@ TEST_P(ServiceTest, RestartServesTheSceneWithoutUpload) {
   auto second = fx_.client().Solve(r);
   ASSERT_TRUE(second.ok()) << second.status().ToString();
   EXPECT_EQ(client::Radiosity(*first), client::Radiosity(*second));  // bit-identical
-  auto g = fx_.client().Solve(GroupRequest(id, 8, 1, 1));  // responses were stored too
+  auto g = fx_.client().Solve(GroupRequest(id, 8, 1, 1));            // responses were stored too
   ASSERT_TRUE(g.ok()) << g.status().ToString();
   EXPECT_EQ(g->path(), v1::GROUP_RESPONSES);
   const auto stats = fx_.client().GetServerStats();
@@ -231,7 +235,8 @@ TEST_P(ServiceTest, BadRequestsGetTheirOwnErrorAndTheStreamStaysOpen) {
     v1::RelightResponse resp;
     ASSERT_TRUE(stream->Read(&resp));
     EXPECT_EQ(resp.request_id(), req.request_id());
-    EXPECT_EQ(resp.error().code(), code) << "request " << req.request_id() << ": " << resp.error().message();
+    EXPECT_EQ(resp.error().code(), code)
+        << "request " << req.request_id() << ": " << resp.error().message();
     if (code != 0) {
       EXPECT_FALSE(resp.error().message().empty());
     }
@@ -268,7 +273,8 @@ TEST_P(ServiceTest, DeleteCancelsARunningFactorization) {
 TEST_P(ServiceTest, NotReadySceneIsFailedPrecondition) {
   auto up = fx_.client().Upload(BoxScene(), BoxUploadOptions(0.05));
   ASSERT_TRUE(up.ok());
-  auto r = fx_.client().Solve(DenseRequest(up->scene_id(), 1, static_cast<int>(up->num_patches()), 1));
+  auto r =
+      fx_.client().Solve(DenseRequest(up->scene_id(), 1, static_cast<int>(up->num_patches()), 1));
   EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition) << r.status().ToString();
   EXPECT_TRUE(fx_.client().DeleteScene(up->scene_id()).ok());
 }
@@ -284,15 +290,19 @@ TEST_P(ServiceTest, ConcurrentStreamsAreCorrectAndBatched) {
       auto stream = fx_.client().OpenRelightStream();
       std::vector<v1::RelightRequest> sent;
       for (int k = 0; k < 30; ++k) {
-        sent.push_back(DenseRequest(id, static_cast<uint64_t>(t * 100 + k), n, static_cast<uint64_t>(t * 100 + k)));
+        sent.push_back(DenseRequest(id, static_cast<uint64_t>(t * 100 + k), n,
+                                    static_cast<uint64_t>(t * 100 + k)));
         if (!stream->Write(sent.back())) ++bad;
       }
       for (const v1::RelightRequest& req : sent) {
         v1::RelightResponse resp;
-        if (!stream->Read(&resp) || resp.request_id() != req.request_id() || resp.error().code() != 0 ||
-            RelativeError(client::Radiosity(resp), direct.Solve(req.dense().rgb().empty()
-                                                                    ? std::vector<float>()
-                                                                    : std::vector<float>(req.dense().rgb().begin(), req.dense().rgb().end()))) > 1e-5) {
+        if (!stream->Read(&resp) || resp.request_id() != req.request_id() ||
+            resp.error().code() != 0 ||
+            RelativeError(client::Radiosity(resp),
+                          direct.Solve(req.dense().rgb().empty()
+                                           ? std::vector<float>()
+                                           : std::vector<float>(req.dense().rgb().begin(),
+                                                                req.dense().rgb().end()))) > 1e-5) {
           ++bad;
         }
       }
@@ -355,7 +365,8 @@ TEST_P(ServiceTest, HealthIsServingAndReflectionListsTheService) {
   grpc::GenericStub generic(channel);
   grpc::CompletionQueue cq;
   grpc::ClientContext rctx;
-  auto call = generic.PrepareCall(&rctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  auto call = generic.PrepareCall(
+      &rctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
   void* tag = nullptr;
   bool ok = false;
   auto step = [&](int want) {
@@ -378,7 +389,8 @@ TEST_P(ServiceTest, HealthIsServingAndReflectionListsTheService) {
   std::vector<grpc::Slice> slices;
   ASSERT_TRUE(response.Dump(&slices).ok());
   std::string bytes;
-  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  for (const grpc::Slice& s : slices)
+    bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
   EXPECT_NE(bytes.find("relight.v1.Relight"), std::string::npos);
   grpc::Status final_status;
   call->Finish(&final_status, reinterpret_cast<void*>(5));
@@ -403,8 +415,7 @@ TEST_P(ServiceTest, BadUploadsAreRejectedAndNothingIsStored) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Transports, ServiceTest,
-                         ::testing::Values(Transport::kInProcess, Transport::kTcp),
-                         TransportName);
+                         ::testing::Values(Transport::kInProcess, Transport::kTcp), TransportName);
 
 // --- deadlines: a request whose deadline passes while it waits for its
 // batch leaves the batch and is never solved ---
@@ -419,7 +430,8 @@ TEST_P(DeadlineTest, ExpiredRequestLeavesTheBatch) {
   ASSERT_TRUE(up.ok());
   ASSERT_TRUE(fx.client().WaitReady(up->scene_id()).ok());
   const int n = static_cast<int>(up->num_patches());
-  auto late = fx.client().Solve(DenseRequest(up->scene_id(), 1, n, 1), std::chrono::milliseconds(50));
+  auto late =
+      fx.client().Solve(DenseRequest(up->scene_id(), 1, n, 1), std::chrono::milliseconds(50));
   EXPECT_EQ(late.status().code(), StatusCode::kDeadlineExceeded) << late.status().ToString();
   // Without a deadline the same request waits out the window and succeeds.
   auto patient = fx.client().Solve(DenseRequest(up->scene_id(), 2, n, 1));
@@ -430,8 +442,7 @@ TEST_P(DeadlineTest, ExpiredRequestLeavesTheBatch) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Transports, DeadlineTest,
-                         ::testing::Values(Transport::kInProcess, Transport::kTcp),
-                         TransportName);
+                         ::testing::Values(Transport::kInProcess, Transport::kTcp), TransportName);
 
 // --- a corrupt stored factor is never served: the scene is recomputed from
 // its stored source, automatically, and then served correctly ---
@@ -441,10 +452,11 @@ void CorruptStoredFactor(const std::string& db_path, const std::string& key) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(db_path.c_str(), &db), SQLITE_OK);
   sqlite3_stmt* st = nullptr;
-  ASSERT_EQ(sqlite3_prepare_v2(db,
-                               "SELECT chunks.rowid FROM chunks JOIN streams ON streams.id = chunks.stream_id "
-                               "WHERE streams.scene_key = ?1 AND streams.role = 'factor/0/rfp' AND chunks.seq = 0",
-                               -1, &st, nullptr),
+  ASSERT_EQ(sqlite3_prepare_v2(
+                db,
+                "SELECT chunks.rowid FROM chunks JOIN streams ON streams.id = chunks.stream_id "
+                "WHERE streams.scene_key = ?1 AND streams.role = 'factor/0/rfp' AND chunks.seq = 0",
+                -1, &st, nullptr),
             SQLITE_OK)
       << sqlite3_errmsg(db);
   sqlite3_bind_text(st, 1, key.c_str(), -1, SQLITE_TRANSIENT);
@@ -522,7 +534,8 @@ TEST_P(AuthTest, TokenIsRequiredAndChecked) {
   EXPECT_TRUE(ok.ok()) << ok.status().ToString();
   auto none = fx.NewClient("");
   EXPECT_EQ(none->ListScenes().status().code(), StatusCode::kUnauthenticated);
-  EXPECT_EQ(none->Upload(BoxScene(), BoxUploadOptions()).status().code(), StatusCode::kUnauthenticated);
+  EXPECT_EQ(none->Upload(BoxScene(), BoxUploadOptions()).status().code(),
+            StatusCode::kUnauthenticated);
   auto wrong = fx.NewClient("s3cret-tokem");
   EXPECT_EQ(wrong->ListScenes().status().code(), StatusCode::kUnauthenticated);
   auto longer = fx.NewClient("s3cret-token-and-more");
@@ -532,8 +545,7 @@ TEST_P(AuthTest, TokenIsRequiredAndChecked) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Transports, AuthTest,
-                         ::testing::Values(Transport::kInProcess, Transport::kTcp),
-                         TransportName);
+                         ::testing::Values(Transport::kInProcess, Transport::kTcp), TransportName);
 
 // --- TLS, with a self-signed certificate made by the test ---
 
@@ -547,9 +559,10 @@ std::string ReadAll(const std::string& path) {
 TEST(TlsTest, ServesTlsWithASelfSignedCertificate) {
   TempDir dir;
   const std::string key = dir.File("server.key"), cert = dir.File("server.crt");
-  const std::string cmd = "openssl req -x509 -newkey rsa:2048 -nodes -keyout " + key + " -out " + cert +
-                          " -days 1 -subj /CN=localhost -addext subjectAltName=DNS:localhost,IP:127.0.0.1"
-                          " >/dev/null 2>&1";
+  const std::string cmd =
+      "openssl req -x509 -newkey rsa:2048 -nodes -keyout " + key + " -out " + cert +
+      " -days 1 -subj /CN=localhost -addext subjectAltName=DNS:localhost,IP:127.0.0.1"
+      " >/dev/null 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   service::ServerOptions o;
   o.tls_cert_pem = ReadAll(cert);

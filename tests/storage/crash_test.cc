@@ -116,7 +116,7 @@ TEST(StorageCrash, KillDuringFactorWriteLosesNothingAcknowledged) {
         ASSERT_TRUE(got.ok()) << k << ": " << got.status().ToString();
         EXPECT_EQ(SystemFingerprint(got->system), Expected(s)) << k;
       }
-      auto got = GetFactor(**store, key);      // interrupted: absent or whole
+      auto got = GetFactor(**store, key);       // interrupted: absent or whole
       if (points[i].mode == "checkpoint-io") {  // it was acknowledged: present
         ASSERT_TRUE(got.ok()) << got.status().ToString();
         EXPECT_EQ(SystemFingerprint(got->system), Expected(seed));

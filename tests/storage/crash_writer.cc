@@ -214,9 +214,8 @@ int main(int argc, char** argv) {
     return store.status().code() == relight::StatusCode::kFailedPrecondition ? 3 : 1;
   }
   if (g_mode == Mode::kOpen) return 0;
-  relight::Status st =
-      relight::storage::testing::PutRecord(**store, relight::storage::testing::MakeRecord(
-                                                        key, 1000, 1000, seed));
+  relight::Status st = relight::storage::testing::PutRecord(
+      **store, relight::storage::testing::MakeRecord(key, 1000, 1000, seed));
   if (!st.ok()) {
     std::fprintf(stderr, "crash_writer: %s\n", st.ToString().c_str());
     return 1;

@@ -14,8 +14,8 @@
 #include <span>
 #include <thread>
 
-#include "storage/chunked_stream.h"
 #include "server/record/legacy_factor_format.h"
+#include "storage/chunked_stream.h"
 #include "tests/storage/storage_test_util.h"
 
 namespace relight::storage {
@@ -28,11 +28,11 @@ using record::GetFactor;
 using record::PutFactor;
 using testing::FabricatedSystem;
 using testing::GetRecord;
-using testing::PutRecord;
-using testing::SceneRecord;
 using testing::MakeRecord;
+using testing::PutRecord;
 using testing::RealSystem;
 using testing::SameSystem;
+using testing::SceneRecord;
 using testing::SystemFingerprint;
 using testing::TempDir;
 

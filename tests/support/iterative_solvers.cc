@@ -39,7 +39,8 @@ DenseChannel<T> MakeDenseChannel(const engine::RadiosityInput& in, int channel) 
   sys.m.assign(static_cast<std::size_t>(n) * n, T(0));
   sys.d.resize(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
-    const double rho = in.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(channel)];
+    const double rho =
+        in.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(channel)];
     const double a = in.area_m2[static_cast<std::size_t>(i)];
     sys.d[static_cast<std::size_t>(i)] = rho > 0 ? a / rho : 0.0;
     T* row = sys.m.data() + static_cast<std::size_t>(i) * n;

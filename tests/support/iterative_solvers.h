@@ -18,8 +18,8 @@ namespace relight::testing {
 template <typename T>
 struct DenseChannel {
   int n = 0;
-  std::vector<T> m;           // M = rho F, n x n row-major
-  std::vector<double> d;      // D_i = A_i / rho_i (PCG's symmetric form)
+  std::vector<T> m;       // M = rho F, n x n row-major
+  std::vector<double> d;  // D_i = A_i / rho_i (PCG's symmetric form)
 };
 
 // REQUIRES: input valid; for PCG every rho in `channel` > 0.

@@ -19,14 +19,14 @@ namespace relight::testing {
 
 struct SyntheticOptions {
   int num_patches = 100;
-  double rho_min = 0.0;   // per patch and channel, uniform in [rho_min, rho_max]
+  double rho_min = 0.0;  // per patch and channel, uniform in [rho_min, rho_max]
   double rho_max = 0.9;
   bool distinct_channels = true;  // false: one rho for all three channels
   double closure_min = 1.0;       // row sums of F, uniform in [min, max]
   double closure_max = 1.0;
-  double zero_rho_fraction = 0;   // patches whose rho is 0 in every channel
-  double kernel_width = 0.1;      // Gaussian width on the unit torus
-  double kernel_floor = 0.02;     // constant coupling added to every pair
+  double zero_rho_fraction = 0;  // patches whose rho is 0 in every channel
+  double kernel_width = 0.1;     // Gaussian width on the unit torus
+  double kernel_floor = 0.02;    // constant coupling added to every pair
   uint64_t seed = 1;
 };
 

@@ -11,7 +11,8 @@ namespace relight::testing {
 
 TempDir::TempDir() {
   const char* base = std::getenv("TMPDIR");
-  std::string tmpl = std::string(base != nullptr && *base != 0 ? base : "/tmp") + "/relight-test-XXXXXX";
+  std::string tmpl =
+      std::string(base != nullptr && *base != 0 ? base : "/tmp") + "/relight-test-XXXXXX";
   if (mkdtemp(tmpl.data()) == nullptr) throw std::runtime_error("mkdtemp failed for " + tmpl);
   path_ = tmpl;
 }
