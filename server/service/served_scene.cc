@@ -1,9 +1,6 @@
 #include "server/service/served_scene.h"
 
 #include <algorithm>
-#include <bit>
-#include <cmath>
-#include <cstring>
 #include <map>
 
 namespace relight::service {

@@ -1,5 +1,5 @@
 // ServedScene: everything the service needs to answer relight requests for
-// one READY scene, and the request/response conversions around it.
+// one READY scene (the requests themselves are planned in relight_plan.h).
 //
 // A ServedScene is immutable once built and shared (shared_ptr<const>) by
 // every request that uses it; eviction from memory only drops the registry's
@@ -15,7 +15,6 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
-#include <span>
 #include <string>
 #include <vector>
 
