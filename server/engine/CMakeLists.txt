@@ -10,6 +10,7 @@ add_library(relight_engine
   mesher.cc
   multi_rhs.cc
   parallel.cc
+  photometry.cc
   radiosity_system.cc
   rfp_cholesky.cc
   scene.cc
