@@ -18,6 +18,19 @@ namespace {
 int64_t ToSql(uint64_t v) { return std::bit_cast<int64_t>(v); }
 uint64_t FromSql(int64_t v) { return std::bit_cast<uint64_t>(v); }
 
+// The SQL condition on streams.kind that selects one half's rows.
+const char* KindsOf(Half half) {
+  switch (half) {
+    case Half::kScene:
+      return "kind IN (0, 1)";
+    case Half::kFactor:
+      return "kind IN (2, 3)";
+    case Half::kLayout:
+      return "kind = 4";
+  }
+  return "0";  // unreachable: every Half is listed
+}
+
 std::string Describe(std::string_view what, const StreamInfo& info, int64_t seq) {
   return std::string(what) + " (stream " + std::to_string(info.id) + ", chunk " +
          std::to_string(seq) + ")";
@@ -79,7 +92,7 @@ StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key
   RELIGHT_ASSIGN_OR_RETURN(
       Stmt s, Stmt::Prepare(db,
                             "SELECT id, size_bytes, chunk_bytes, num_chunks, xxh3 FROM streams "
-                            "WHERE scene_key = ? AND role = ?"));
+                            "WHERE scene_key = ? AND role = ? AND kind != 4"));
   s.Bind(1, key).Bind(2, role);
   RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find stream"));
   if (!row) return std::optional<StreamInfo>();
@@ -87,12 +100,12 @@ StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key
   return std::optional<StreamInfo>(info);
 }
 
-StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, bool factor_half) {
+StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, Half half) {
   RELIGHT_ASSIGN_OR_RETURN(
-      Stmt s, Stmt::Prepare(db,
-                            "SELECT id, size_bytes, chunk_bytes, num_chunks, xxh3, role, kind "
-                            "FROM streams WHERE scene_key = ? AND (kind >= 2) = ? ORDER BY role"));
-  s.Bind(1, key).Bind(2, int64_t{factor_half ? 1 : 0});
+      Stmt s, Stmt::Prepare(db, std::string("SELECT id, size_bytes, chunk_bytes, num_chunks, xxh3, "
+                                            "role, kind FROM streams WHERE scene_key = ? AND ") +
+                                    KindsOf(half) + " ORDER BY role"));
+  s.Bind(1, key);
   std::vector<StreamInfo> out;
   for (;;) {
     RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list streams"));
@@ -290,19 +303,21 @@ Status DeleteStreams(sqlite3* db, std::string_view key, std::string_view role_pr
   return s.Run("delete streams");
 }
 
-Status DeleteFactorStreams(sqlite3* db, std::string_view key) {
+Status DeleteHalfStreams(sqlite3* db, std::string_view key, Half half) {
   {
     RELIGHT_ASSIGN_OR_RETURN(
-        Stmt s, Stmt::Prepare(db,
-                              "DELETE FROM chunks WHERE stream_id IN (SELECT id FROM streams "
-                              "WHERE scene_key = ? AND kind >= 2)"));
+        Stmt s,
+        Stmt::Prepare(db, std::string("DELETE FROM chunks WHERE stream_id IN (SELECT id FROM "
+                                      "streams WHERE scene_key = ? AND ") +
+                              KindsOf(half) + ")"));
     s.Bind(1, key);
-    RELIGHT_RETURN_IF_ERROR(s.Run("delete factor chunks"));
+    RELIGHT_RETURN_IF_ERROR(s.Run("delete half chunks"));
   }
   RELIGHT_ASSIGN_OR_RETURN(
-      Stmt s, Stmt::Prepare(db, "DELETE FROM streams WHERE scene_key = ? AND kind >= 2"));
+      Stmt s, Stmt::Prepare(
+                  db, std::string("DELETE FROM streams WHERE scene_key = ? AND ") + KindsOf(half)));
   s.Bind(1, key);
-  return s.Run("delete factor streams");
+  return s.Run("delete half streams");
 }
 
 }  // namespace relight::storage::internal

@@ -36,6 +36,13 @@ struct StreamInfo {
 
 using ChunkObserver = std::function<void(int64_t seq)>;
 
+// The halves of a record, by the stream kinds (StreamKind) they hold.
+enum class Half : int {
+  kScene = 0,   // kinds 0-1
+  kFactor = 1,  // kinds 2-3
+  kLayout = 2,  // kind 4
+};
+
 // The stream checksum of chunk rows whose checksums are `chunk_sums`, in seq
 // order: XXH3-64 of those 64-bit values as little-endian bytes.
 uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums);
@@ -50,9 +57,9 @@ StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_vi
                                const void* data, std::size_t bytes, int64_t chunk_bytes,
                                const ChunkObserver& after_chunk, int kind = -1);
 
-// The stream rows of `key` of one half (kinds 0-1: the scene half; 2-3: the
-// factor half), in role order. REQUIRES: schema 4.
-StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, bool factor_half);
+// The stream rows of `key` of one half, in role order. REQUIRES: schema 4 or
+// later.
+StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, Half half);
 
 // The manifest checksum of a half whose streams are `streams` in role order:
 // XXH3-64 over, per stream, its role and a NUL, its kind (u32), size (u64)
@@ -60,7 +67,8 @@ StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key,
 // and what each holds, so none can be swapped, dropped, added or truncated.
 uint64_t ManifestChecksum(std::span<const StreamInfo> streams);
 
-// The stream row of (key, role), or nullopt if there is none.
+// The stream row of (key, role) of the scene or factor half, or nullopt if
+// there is none.
 StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key,
                                                std::string_view role);
 
@@ -94,8 +102,8 @@ StatusOr<std::string> ReadStreamToString(sqlite3* db, std::string_view key, std:
 // all) and their chunks.
 Status DeleteStreams(sqlite3* db, std::string_view key, std::string_view role_prefix);
 
-// Deletes the factor half's streams of `key` (kinds 2-3) and their chunks.
-// REQUIRES: schema 4.
-Status DeleteFactorStreams(sqlite3* db, std::string_view key);
+// Deletes the streams of one half of `key` and their chunks.
+// REQUIRES: schema 4 or later.
+Status DeleteHalfStreams(sqlite3* db, std::string_view key, Half half);
 
 }  // namespace relight::storage::internal

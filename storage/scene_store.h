@@ -4,10 +4,15 @@
 // record codec, server/record/, gives them their meaning).
 //
 // A record has two halves that are written separately, because a scene is
-// known (QUEUED) long before its factor exists:
+// known (QUEUED) long before its factor exists, and an optional third:
 //   - the scene half (PutScene): a display name and a few small streams;
 //   - the factor half (PutFactor): a FactorSummary (kept in the row, so
-//     List() and Stat() need no blob) and streams, some of them large.
+//     List() and Stat() need no blob) and streams, some of them large;
+//   - the layout half (PutLayout): a LayoutSummary (kept in the row) and the
+//     streams of a versioned resource that is replaced independently of the
+//     factor (the scene's luminaire layout and its precomputed responses).
+//     It depends on the scene half only: replacing or dropping the factor
+//     keeps it.
 // A stream is a role (its name inside the record) and bytes. Every byte read
 // back is verified against the checksums written with it, and the set of
 // streams of a half (roles, kinds, sizes, stream checksums) against a
@@ -39,17 +44,21 @@ namespace relight::storage {
 
 // What a stream's bytes count as in SceneInfo; it also names the half the
 // stream belongs to (kScene and kPatches: the scene half; kFactor and
-// kResponses: the factor half).
+// kResponses: the factor half; kLayout: the layout half).
 enum class StreamKind : int {
   kScene = 0,      // the source needed to recompute everything (scene_bytes)
   kPatches = 1,    // derived, cheap data kept with the source (patch_bytes)
   kFactor = 2,     // the factor and its description (factor_bytes)
   kResponses = 3,  // precomputed responses (response_bytes)
+  kLayout = 4,     // the layout half: a layout and its responses (layout_bytes)
 };
 
 // One stream to write. The bytes are read in place (never copied) and must
 // stay valid for the duration of the Put call. Roles are 1 to 128 characters
-// from [0-9A-Za-z._/-], unique within the record (both halves together).
+// from [0-9A-Za-z._/-]. The scene and factor halves share one namespace: a
+// role is unique within the two together. The layout half has its own (a
+// role is unique within it and may also name a stream of the other halves),
+// because it is always replaced as a whole and never read with them.
 struct StreamRef {
   std::string role;
   StreamKind kind = StreamKind::kScene;
@@ -72,28 +81,49 @@ struct FactorSummary {
   int kind = 0;                 // an opaque label reported in SceneInfo (the codec's scalar type)
 };
 
+// What the row of a layout half says about it; storage keeps it without
+// interpreting it.
+struct LayoutSummary {
+  uint32_t format_version = 0;  // the codec's format of the streams
+  uint64_t version = 0;         // the caller's version of the layout (e.g. a revision counter)
+};
+
 // What List() and Stat() report about a record; read without touching blobs.
 struct SceneInfo {
   std::string key;
   std::string name;
   int64_t created_unix_ms = 0;
-  int64_t last_used_unix_ms = 0;  // PutScene, PutFactor, GetScene, GetFactor
+  int64_t last_used_unix_ms = 0;  // every Put and Get
   int64_t scene_bytes = 0;        // StreamKind::kScene streams
   int64_t patch_bytes = 0;        // StreamKind::kPatches streams
   int64_t factor_bytes = 0;       // StreamKind::kFactor streams (0 without a factor)
   int64_t response_bytes = 0;     // StreamKind::kResponses streams (0 if none)
-  int64_t total_bytes() const { return scene_bytes + patch_bytes + factor_bytes + response_bytes; }
+  int64_t layout_bytes = 0;       // StreamKind::kLayout streams (0 without a layout)
+  int64_t total_bytes() const {
+    return scene_bytes + patch_bytes + factor_bytes + response_bytes + layout_bytes;
+  }
   bool has_factor = false;
   // The FactorSummary of the factor half; zeros without one.
   uint32_t factor_format = 0;
   int num_patches = 0;
   int factor_kind = 0;
+  bool has_layout = false;
+  // The LayoutSummary of the layout half; zeros without one.
+  uint64_t layout_version = 0;
+  uint32_t layout_format = 0;
   std::string ToString() const;
 };
 
 // The scene half as read back: every stream, by role.
 struct StoredScene {
   SceneInfo info;
+  std::map<std::string, std::string, std::less<>> streams;
+};
+
+// The layout half as read back: its summary and every stream, by role.
+struct StoredLayout {
+  SceneInfo info;
+  LayoutSummary summary;
   std::map<std::string, std::string, std::less<>> streams;
 };
 
@@ -130,7 +160,7 @@ class SceneStore {
   // untouched. May evict least-recently-used unpinned records to stay under
   // the size budget (never this key). Errors (nothing is written):
   //   INVALID_ARGUMENT for a malformed key or role, a repeated role, or a
-  //     stream of a factor-half kind;
+  //     stream of another half's kind;
   //   RESOURCE_EXHAUSTED when the disk (or the configured file limit) is full
   //     or the record alone exceeds the budget;
   //   UNAVAILABLE when another writer holds the database past the timeout.
@@ -144,9 +174,22 @@ class SceneStore {
   // Errors (the previously stored factor, if any, stays):
   //   NOT_FOUND if the scene half of `key` is absent;
   //   INVALID_ARGUMENT for a malformed key or role, a repeated role (also one
-  //     of the scene half), or a stream of a scene-half kind;
+  //     of the scene half), or a stream of another half's kind;
   //   RESOURCE_EXHAUSTED / UNAVAILABLE as PutScene.
   virtual Status PutFactor(std::string_view key, const FactorSummary& summary,
+                           std::span<const StreamRef> streams) = 0;
+
+  // Writes the layout half of `key` (summary and streams), replacing any
+  // stored layout half as a whole, in one transaction: after a crash or a
+  // failure it is either the new one or the previous one (or absent if there
+  // was none). Returns once it is durable, as PutFactor. The factor half is
+  // untouched. May evict other records as PutScene (never this key).
+  // Errors (the previously stored layout, if any, stays):
+  //   NOT_FOUND if the scene half of `key` is absent;
+  //   INVALID_ARGUMENT for a malformed key or role, a role repeated within
+  //     `streams`, or a stream whose kind is not StreamKind::kLayout;
+  //   RESOURCE_EXHAUSTED / UNAVAILABLE as PutScene.
+  virtual Status PutLayout(std::string_view key, const LayoutSummary& summary,
                            std::span<const StreamRef> streams) = 0;
 
   // Reads the scene half. NOT_FOUND if absent. DATA_LOSS if a checksum or
@@ -167,12 +210,24 @@ class SceneStore {
   //     as it is and nothing is dropped.
   virtual Status GetFactor(std::string_view key, FactorSink& sink) = 0;
 
+  // Reads the layout half, verifying every byte and the manifest before
+  // returning it. The record is pinned while it is read. Errors:
+  //   NOT_FOUND if the record or its layout half is absent;
+  //   DATA_LOSS if a checksum or the manifest does not match or a row is
+  //     unreadable: the layout half alone is dropped (quarantined); the scene
+  //     and factor halves stay.
+  virtual StatusOr<StoredLayout> GetLayout(std::string_view key) = 0;
+
   // Drops the factor half of `key` that storage read back intact but the
   // caller found unusable (inconsistent parts, a format it does not read),
   // logging `reason` in the quarantine log, so it is recomputed rather than
   // served. OK if there was no factor half. NOT_FOUND if the record is absent.
+  // The layout half stays (it does not depend on the factor's bytes).
   virtual Status DropFactor(std::string_view key, const Status& reason) = 0;
-  // Likewise for the whole record (a scene half the caller cannot parse).
+  // Likewise for the layout half (the scene and factor halves stay).
+  virtual Status DropLayout(std::string_view key, const Status& reason) = 0;
+  // Likewise for the whole record, all its halves (a scene half the caller
+  // cannot parse).
   virtual Status DropRecord(std::string_view key, const Status& reason) = 0;
 
   // Metadata of one record / of every record, most recently used first.
@@ -180,7 +235,7 @@ class SceneStore {
   virtual StatusOr<SceneInfo> Stat(std::string_view key) = 0;
   virtual StatusOr<std::vector<SceneInfo>> List() = 0;
 
-  // Removes a record (both halves). NOT_FOUND if absent.
+  // Removes a record (every half). NOT_FOUND if absent.
   virtual Status Delete(std::string_view key) = 0;
 
   // Sum of total_bytes() over all records (what the budget is compared with).

@@ -12,8 +12,9 @@ namespace relight::storage::internal {
 namespace {
 
 // The tables of versions 2 and 3 (3 changed what streams.xxh3 holds, not the
-// tables); version 4 is made from them by MigrateV3ToV4, also for a new file,
-// so that a new and a migrated file have the same tables.
+// tables); versions 4 and 5 are made from them by MigrateV3ToV4 and
+// MigrateV4ToV5, also for a new file, so that a new and a migrated file have
+// the same tables.
 // Column order matters for speed: in `chunks` the blob is last so
 // that seq and xxh3 sit in the leaf cell and listing a stream's chunks never
 // touches overflow pages; `scenes` rows hold no blob at all, so List() reads
@@ -179,8 +180,10 @@ UPDATE streams SET kind = CASE
                              "UPDATE scenes SET scene_manifest = ?, factor_manifest = ? "
                              "WHERE key = ?"));
   for (const std::string& key : keys) {
-    RELIGHT_ASSIGN_OR_RETURN(const std::vector<StreamInfo> scene, ListStreams(db, key, false));
-    RELIGHT_ASSIGN_OR_RETURN(const std::vector<StreamInfo> factor, ListStreams(db, key, true));
+    RELIGHT_ASSIGN_OR_RETURN(const std::vector<StreamInfo> scene,
+                             ListStreams(db, key, Half::kScene));
+    RELIGHT_ASSIGN_OR_RETURN(const std::vector<StreamInfo> factor,
+                             ListStreams(db, key, Half::kFactor));
     up.Bind(1, std::bit_cast<int64_t>(ManifestChecksum(scene)));
     up.Bind(2, std::bit_cast<int64_t>(ManifestChecksum(factor)));
     up.Bind(3, key);
@@ -188,6 +191,37 @@ UPDATE streams SET kind = CASE
     up.Reset();
   }
   return OkStatus();
+}
+
+// v4 -> v5: the optional layout half. Its streams (kind 4) get a role
+// namespace of their own, so the streams table is rebuilt (SQLite cannot drop
+// the UNIQUE(scene_key, role) constraint in place) with a unique index on
+// (scene_key, role, kind = 4) instead; the rebuild copies the small stream
+// rows only, keeping their ids, so the chunk rows that refer to them are not
+// touched. Every record starts without a layout half.
+Status MigrateV4ToV5(sqlite3* db) {
+  return Exec(db, R"sql(
+CREATE TABLE streams_v5(
+  id INTEGER PRIMARY KEY,
+  scene_key TEXT NOT NULL,
+  role TEXT NOT NULL,
+  size_bytes INTEGER NOT NULL,
+  chunk_bytes INTEGER NOT NULL,
+  num_chunks INTEGER NOT NULL,
+  xxh3 INTEGER NOT NULL,
+  kind INTEGER NOT NULL DEFAULT 0
+);
+INSERT INTO streams_v5(id, scene_key, role, size_bytes, chunk_bytes, num_chunks, xxh3, kind)
+  SELECT id, scene_key, role, size_bytes, chunk_bytes, num_chunks, xxh3, kind FROM streams;
+DROP TABLE streams;
+ALTER TABLE streams_v5 RENAME TO streams;
+CREATE UNIQUE INDEX streams_by_role ON streams(scene_key, role, kind = 4);
+ALTER TABLE scenes ADD COLUMN layout_bytes INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE scenes ADD COLUMN has_layout INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE scenes ADD COLUMN layout_format INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE scenes ADD COLUMN layout_version INTEGER NOT NULL DEFAULT 0;
+ALTER TABLE scenes ADD COLUMN layout_manifest INTEGER NOT NULL DEFAULT 0;
+)sql");
 }
 
 }  // namespace
@@ -210,10 +244,12 @@ Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes) {
       }
       RELIGHT_RETURN_IF_ERROR(Exec(db, kSchemaV3));
       RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
+      RELIGHT_RETURN_IF_ERROR(MigrateV4ToV5(db));
     } else {
       if (version == 1) RELIGHT_RETURN_IF_ERROR(MigrateV1ToV2(db, chunk_bytes));
       if (version <= 2) RELIGHT_RETURN_IF_ERROR(MigrateV2ToV3(db));
-      RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
+      if (version <= 3) RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
+      RELIGHT_RETURN_IF_ERROR(MigrateV4ToV5(db));
     }
     return Exec(db, "PRAGMA user_version = " + std::to_string(kCurrentSchemaVersion));
   };

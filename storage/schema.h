@@ -8,10 +8,15 @@
 //                   checksum is the XXH3-64 of the whole blob.
 //   user_version 3: the same tables; a stream's checksum is the XXH3-64 of
 //                   its chunks' checksums (chunked_stream.h).
-//   user_version 4: current: storage is generic. Each stream row has a kind
+//   user_version 4: storage is generic. Each stream row has a kind
 //                   (StreamKind, which also names its half); each scenes row
 //                   has a manifest checksum per half and the factor half's
 //                   summary (codec format version, patch count, kind label).
+//   user_version 5: current: the optional layout half. Stream rows of kind 4
+//                   (kLayout) have a role namespace of their own (a unique
+//                   index on scene_key, role, kind = 4 replaces
+//                   UNIQUE(scene_key, role)); each scenes row has the layout
+//                   half's byte count, summary and manifest.
 #pragma once
 
 #include <sqlite3.h>
@@ -22,7 +27,7 @@
 
 namespace relight::storage::internal {
 
-inline constexpr int kCurrentSchemaVersion = 4;
+inline constexpr int kCurrentSchemaVersion = 5;
 
 // The factor format the v3 -> v4 migration records for factor halves
 // written before schema 4 (SqliteSceneStore::kLegacyFactorFormat).

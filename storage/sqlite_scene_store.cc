@@ -24,6 +24,7 @@
 namespace relight::storage {
 
 using internal::Exec;
+using internal::Half;
 using internal::QueryInt;
 using internal::SqlStatus;
 using internal::Stmt;
@@ -36,7 +37,11 @@ std::string SceneInfo::ToString() const {
          (has_factor
               ? ", factored (" + std::to_string(num_patches) + " patches, format " +
                     std::to_string(factor_format) + ", kind " + std::to_string(factor_kind) + ")"
-              : ", no factor");
+              : ", no factor") +
+         (has_layout
+              ? ", layout version " + std::to_string(layout_version) + " (format " +
+                    std::to_string(layout_format) + ", " + std::to_string(layout_bytes) + " bytes)"
+              : ", no layout");
 }
 
 namespace {
@@ -60,8 +65,27 @@ Status ValidateKey(std::string_view key) {
   return OkStatus();
 }
 
+Half HalfOf(StreamKind kind) {
+  switch (kind) {
+    case StreamKind::kScene:
+    case StreamKind::kPatches:
+      return Half::kScene;
+    case StreamKind::kFactor:
+    case StreamKind::kResponses:
+      return Half::kFactor;
+    case StreamKind::kLayout:
+      return Half::kLayout;
+  }
+  return Half::kScene;  // unreachable for a valid kind; ValidateStreams checks
+}
+
+bool ValidKind(StreamKind kind) {
+  const int k = static_cast<int>(kind);
+  return k >= 0 && k <= static_cast<int>(StreamKind::kLayout);
+}
+
 // Roles, kinds and uniqueness of the streams of one half.
-Status ValidateStreams(std::span<const StreamRef> streams, bool factor_half) {
+Status ValidateStreams(std::span<const StreamRef> streams, Half half) {
   std::set<std::string_view> roles;
   for (const StreamRef& s : streams) {
     if (s.role.empty() || s.role.size() > 128) {
@@ -73,9 +97,12 @@ Status ValidateStreams(std::span<const StreamRef> streams, bool factor_half) {
                       c == '.' || c == '_' || c == '-' || c == '/';
       if (!ok) return InvalidArgumentError("stream role " + s.role + " has a bad character");
     }
-    const bool factor_kind = s.kind == StreamKind::kFactor || s.kind == StreamKind::kResponses;
-    if (factor_kind != factor_half) {
-      return InvalidArgumentError("stream " + s.role + " is of the other half's kind");
+    if (!ValidKind(s.kind)) {
+      return InvalidArgumentError("stream " + s.role + " has an unknown kind " +
+                                  std::to_string(static_cast<int>(s.kind)));
+    }
+    if (HalfOf(s.kind) != half) {
+      return InvalidArgumentError("stream " + s.role + " is of another half's kind");
     }
     if (!roles.insert(s.role).second) {
       return InvalidArgumentError("stream role " + s.role + " is repeated");
@@ -95,12 +122,17 @@ int64_t BytesOfKind(std::span<const StreamRef> streams, StreamKind kind) {
 constexpr const char* kInfoColumns =
     "key, name, created_unix_ms, last_used_unix_ms, scene_bytes, patch_bytes, factor_bytes, "
     "response_bytes, has_factor, num_patches, factor_kind, lru_seq, factor_format, "
-    "scene_manifest, factor_manifest";
+    "scene_manifest, factor_manifest, layout_bytes, has_layout, layout_format, layout_version, "
+    "layout_manifest";
+
+// The SQL sum of a record's byte counts (SceneInfo::total_bytes()).
+constexpr const char* kTotalBytes =
+    "scene_bytes + patch_bytes + factor_bytes + response_bytes + layout_bytes";
 
 // A scenes row, with the manifests that SceneInfo does not report.
 struct Row {
   SceneInfo info;
-  uint64_t scene_manifest = 0, factor_manifest = 0;
+  uint64_t scene_manifest = 0, factor_manifest = 0, layout_manifest = 0;
 };
 
 SceneInfo InfoFromRow(const Stmt& s) {
@@ -117,6 +149,10 @@ SceneInfo InfoFromRow(const Stmt& s) {
   i.num_patches = static_cast<int>(s.Int(9));
   i.factor_kind = static_cast<int>(s.Int(10));
   i.factor_format = static_cast<uint32_t>(s.Int(12));
+  i.layout_bytes = s.Int(15);
+  i.has_layout = s.Int(16) != 0;
+  i.layout_format = static_cast<uint32_t>(s.Int(17));
+  i.layout_version = std::bit_cast<uint64_t>(s.Int(18));
   return i;
 }
 
@@ -334,10 +370,10 @@ Status SqliteSceneStore::ApplyTouchesLocked() {
   return st;
 }
 
-Status SqliteSceneStore::DeleteLocked(const std::string& key, bool factor_only) {
+Status SqliteSceneStore::DeleteLocked(const std::string& key, Half half) {
   sqlite3* db = writer_->db();
-  if (factor_only) {
-    RELIGHT_RETURN_IF_ERROR(internal::DeleteFactorStreams(db, key));
+  if (half == Half::kFactor) {
+    RELIGHT_RETURN_IF_ERROR(internal::DeleteHalfStreams(db, key, Half::kFactor));
     RELIGHT_ASSIGN_OR_RETURN(Stmt s,
                              Stmt::Prepare(db,
                                            "UPDATE scenes SET has_factor = 0, factor_bytes = 0, "
@@ -345,6 +381,16 @@ Status SqliteSceneStore::DeleteLocked(const std::string& key, bool factor_only) 
                                            "factor_format = 0, factor_manifest = 0 WHERE key = ?"));
     s.Bind(1, key);
     return s.Run("drop factor");
+  }
+  if (half == Half::kLayout) {
+    RELIGHT_RETURN_IF_ERROR(internal::DeleteHalfStreams(db, key, Half::kLayout));
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
+                             Stmt::Prepare(db,
+                                           "UPDATE scenes SET has_layout = 0, layout_bytes = 0, "
+                                           "layout_format = 0, layout_version = 0, "
+                                           "layout_manifest = 0 WHERE key = ?"));
+    s.Bind(1, key);
+    return s.Run("drop layout");
   }
   RELIGHT_RETURN_IF_ERROR(internal::DeleteStreams(db, key, ""));
   RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, "DELETE FROM scenes WHERE key = ?"));
@@ -362,9 +408,8 @@ Status SqliteSceneStore::EvictForLocked(const std::string& keep, int64_t keep_by
   std::vector<std::pair<std::string, int64_t>> others;  // least recently used first
   {
     RELIGHT_ASSIGN_OR_RETURN(
-        Stmt s, Stmt::Prepare(writer_->db(),
-                              "SELECT key, scene_bytes + patch_bytes + factor_bytes + "
-                              "response_bytes FROM scenes WHERE key != ? ORDER BY lru_seq"));
+        Stmt s, Stmt::Prepare(writer_->db(), std::string("SELECT key, ") + kTotalBytes +
+                                                 " FROM scenes WHERE key != ? ORDER BY lru_seq"));
     s.Bind(1, keep);
     for (;;) {
       RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list for eviction"));
@@ -380,7 +425,7 @@ Status SqliteSceneStore::EvictForLocked(const std::string& keep, int64_t keep_by
       MutexLock l(&mu_);
       if (pins_.count(key) != 0) continue;  // being read: not evicted under its reader
     }
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/false));
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kScene));
     total -= bytes;
   }
   if (total > options_.budget_bytes) {
@@ -439,7 +484,7 @@ StatusOr<uint64_t> SqliteSceneStore::WriteHalfLocked(const std::string& key,
 Status SqliteSceneStore::PutScene(std::string_view key_view, std::string_view name,
                                   std::span<const StreamRef> streams) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
-  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, /*factor_half=*/false));
+  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, Half::kScene));
   const std::string key(key_view);
   MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
@@ -485,7 +530,7 @@ Status SqliteSceneStore::PutScene(std::string_view key_view, std::string_view na
 Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummary& summary,
                                    std::span<const StreamRef> streams) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
-  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, /*factor_half=*/true));
+  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, Half::kFactor));
   const std::string key(key_view);
   const int64_t factor_bytes = BytesOfKind(streams, StreamKind::kFactor);
   const int64_t response_bytes = BytesOfKind(streams, StreamKind::kResponses);
@@ -501,18 +546,20 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
     write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
-    int64_t scene_part = 0;
+    int64_t other_halves = 0;  // what the record keeps besides its factor
     {
       RELIGHT_ASSIGN_OR_RETURN(
-          Stmt s, Stmt::Prepare(db, "SELECT scene_bytes + patch_bytes FROM scenes WHERE key = ?"));
+          Stmt s, Stmt::Prepare(db,
+                                "SELECT scene_bytes + patch_bytes + layout_bytes FROM scenes "
+                                "WHERE key = ?"));
       s.Bind(1, key);
       RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
       if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
-      scene_part = s.Int(0);
+      other_halves = s.Int(0);
     }
     {
       RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> scene_half,
-                               internal::ListStreams(db, key, /*factor_half=*/false));
+                               internal::ListStreams(db, key, Half::kScene));
       for (const internal::StreamInfo& s : scene_half) {
         for (const StreamRef& f : streams) {
           if (f.role == s.role) {
@@ -521,8 +568,8 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
         }
       }
     }
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/true));
-    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, scene_part + factor_bytes + response_bytes));
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kFactor));
+    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, other_halves + factor_bytes + response_bytes));
     RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt up, Stmt::Prepare(db,
@@ -537,7 +584,51 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
   });
 }
 
-Status SqliteSceneStore::Quarantine(const std::string& key, bool factor_only, const Status& why) {
+Status SqliteSceneStore::PutLayout(std::string_view key_view, const LayoutSummary& summary,
+                                   std::span<const StreamRef> streams) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
+  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, Half::kLayout));
+  const std::string key(key_view);
+  const int64_t layout_bytes = BytesOfKind(streams, StreamKind::kLayout);
+
+  MutexLock w(&write_mu_);
+  sqlite3* db = writer_->db();
+  int64_t seq;
+  {
+    MutexLock l(&mu_);
+    seq = next_seq_++;
+  }
+  const int64_t now = NowUnixMs();
+  return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
+    RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
+    int64_t other_halves = 0;  // what the record keeps besides its layout
+    {
+      RELIGHT_ASSIGN_OR_RETURN(
+          Stmt s, Stmt::Prepare(db,
+                                "SELECT scene_bytes + patch_bytes + factor_bytes + response_bytes "
+                                "FROM scenes WHERE key = ?"));
+      s.Bind(1, key);
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
+      if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
+      other_halves = s.Int(0);
+    }
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kLayout));
+    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, other_halves + layout_bytes));
+    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt up, Stmt::Prepare(db,
+                               "UPDATE scenes SET has_layout = 1, layout_bytes = ?, "
+                               "layout_format = ?, layout_version = ?, layout_manifest = ?, "
+                               "last_used_unix_ms = ?, lru_seq = ? WHERE key = ?"));
+    up.Bind(1, layout_bytes).Bind(2, int64_t{summary.format_version});
+    up.Bind(3, std::bit_cast<int64_t>(summary.version));
+    up.Bind(4, std::bit_cast<int64_t>(manifest)).Bind(5, now).Bind(6, seq).Bind(7, key);
+    return up.Run("mark layout");
+  });
+}
+
+Status SqliteSceneStore::Quarantine(const std::string& key, Half half, const Status& why) {
   MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
   return InWriteTxn(db, nullptr, key, [&]() -> Status {
@@ -548,23 +639,31 @@ Status SqliteSceneStore::Quarantine(const std::string& key, bool factor_only, co
       RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
       if (!row) return NotFoundError("scene " + key + " is not stored");
     }
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, factor_only));
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, half));
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt s, Stmt::Prepare(db, "INSERT INTO quarantine(key, unix_ms, reason) VALUES(?, ?, ?)"));
     s.Bind(1, key).Bind(2, NowUnixMs());
-    s.Bind(3, std::string(factor_only ? "factor dropped: " : "record dropped: ") + why.ToString());
+    const char* what = half == Half::kFactor   ? "factor dropped: "
+                       : half == Half::kLayout ? "layout dropped: "
+                                               : "record dropped: ";
+    s.Bind(3, what + why.ToString());
     return s.Run("log quarantine");
   });
 }
 
 Status SqliteSceneStore::DropFactor(std::string_view key, const Status& reason) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
-  return Quarantine(std::string(key), /*factor_only=*/true, reason);
+  return Quarantine(std::string(key), Half::kFactor, reason);
+}
+
+Status SqliteSceneStore::DropLayout(std::string_view key, const Status& reason) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
+  return Quarantine(std::string(key), Half::kLayout, reason);
 }
 
 Status SqliteSceneStore::DropRecord(std::string_view key, const Status& reason) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
-  return Quarantine(std::string(key), /*factor_only=*/false, reason);
+  return Quarantine(std::string(key), Half::kScene, reason);
 }
 
 namespace {
@@ -575,31 +674,54 @@ StatusOr<std::optional<Row>> ReadRow(sqlite3* db, std::string_view key) {
   s.Bind(1, key);
   RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("read scene row"));
   if (!row) return std::optional<Row>();
-  return std::optional<Row>(
-      Row{InfoFromRow(s), std::bit_cast<uint64_t>(s.Int(13)), std::bit_cast<uint64_t>(s.Int(14))});
+  return std::optional<Row>(Row{InfoFromRow(s), std::bit_cast<uint64_t>(s.Int(13)),
+                                std::bit_cast<uint64_t>(s.Int(14)),
+                                std::bit_cast<uint64_t>(s.Int(19))});
 }
 
 // The stream rows of a half, checked against the row's manifest and byte
 // counts before any chunk is read.
-StatusOr<std::vector<internal::StreamInfo>> ListHalf(sqlite3* db, const Row& row,
-                                                     bool factor_half) {
+StatusOr<std::vector<internal::StreamInfo>> ListHalf(sqlite3* db, const Row& row, Half half) {
   RELIGHT_ASSIGN_OR_RETURN(std::vector<internal::StreamInfo> streams,
-                           internal::ListStreams(db, row.info.key, factor_half));
-  const uint64_t want = factor_half ? row.factor_manifest : row.scene_manifest;
+                           internal::ListStreams(db, row.info.key, half));
+  const uint64_t want = half == Half::kFactor   ? row.factor_manifest
+                        : half == Half::kLayout ? row.layout_manifest
+                                                : row.scene_manifest;
   if (internal::ManifestChecksum(streams) != want) {
-    return DataLossError(std::string(factor_half ? "factor" : "scene") +
-                         " streams do not match the record's manifest");
+    const char* name = half == Half::kFactor   ? "factor"
+                       : half == Half::kLayout ? "layout"
+                                               : "scene";
+    return DataLossError(std::string(name) + " streams do not match the record's manifest");
   }
-  int64_t bytes[4] = {0, 0, 0, 0};
+  int64_t bytes[5] = {0, 0, 0, 0, 0};
   for (const internal::StreamInfo& s : streams) {
-    if (s.kind < 0 || s.kind > 3) return DataLossError("stream " + s.role + " has a bad kind");
+    if (s.kind < 0 || s.kind > 4) return DataLossError("stream " + s.role + " has a bad kind");
     bytes[s.kind] += s.size_bytes;
   }
   const SceneInfo& i = row.info;
-  const bool sizes_ok = factor_half ? bytes[2] == i.factor_bytes && bytes[3] == i.response_bytes
-                                    : bytes[0] == i.scene_bytes && bytes[1] == i.patch_bytes;
+  const bool sizes_ok =
+      half == Half::kFactor   ? bytes[2] == i.factor_bytes && bytes[3] == i.response_bytes
+      : half == Half::kLayout ? bytes[4] == i.layout_bytes
+                              : bytes[0] == i.scene_bytes && bytes[1] == i.patch_bytes;
   if (!sizes_ok) return DataLossError("stream sizes disagree with the scene row");
   return streams;
+}
+
+// Reads every stream of `streams` into a string, by role.
+StatusOr<std::map<std::string, std::string, std::less<>>> ReadStreamsToStrings(
+    sqlite3* db, std::span<const internal::StreamInfo> streams, StoreHooks* hooks,
+    const std::string& key) {
+  std::map<std::string, std::string, std::less<>> out;
+  for (const internal::StreamInfo& s : streams) {
+    internal::ChunkObserver obs;
+    if (hooks != nullptr) {
+      obs = [hooks, &key, &s](int64_t seq) { hooks->AfterChunkRead(key, s.role, seq); };
+    }
+    std::string bytes(static_cast<std::size_t>(s.size_bytes), '\0');
+    RELIGHT_RETURN_IF_ERROR(internal::ReadStream(db, s, bytes.data(), obs));
+    out.emplace(s.role, std::move(bytes));
+  }
+  return out;
 }
 
 }  // namespace
@@ -627,24 +749,15 @@ StatusOr<StoredScene> SqliteSceneStore::GetScene(std::string_view key_view) {
       ReadPinned<StoredScene>(key, [&](Conn& conn, const Row& row) -> StatusOr<StoredScene> {
         sqlite3* db = conn.db();
         RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
-                                 ListHalf(db, row, /*factor_half=*/false));
+                                 ListHalf(db, row, Half::kScene));
         StoredScene out;
         out.info = row.info;
-        for (const internal::StreamInfo& s : streams) {
-          internal::ChunkObserver obs;
-          if (options_.hooks != nullptr) {
-            obs = [this, &key, &s](int64_t seq) {
-              options_.hooks->AfterChunkRead(key, s.role, seq);
-            };
-          }
-          std::string bytes(static_cast<std::size_t>(s.size_bytes), '\0');
-          RELIGHT_RETURN_IF_ERROR(internal::ReadStream(db, s, bytes.data(), obs));
-          out.streams.emplace(s.role, std::move(bytes));
-        }
+        RELIGHT_ASSIGN_OR_RETURN(out.streams,
+                                 ReadStreamsToStrings(db, streams, options_.hooks, key));
         return out;
       });
   if (!result.ok() && result.status().code() == StatusCode::kDataLoss) {
-    (void)Quarantine(key, /*factor_only=*/false, result.status());  // best effort
+    (void)Quarantine(key, Half::kScene, result.status());  // best effort
     return result.status().WithContext("scene " + key + " (dropped; upload it again)");
   }
   return result;
@@ -658,7 +771,7 @@ Status SqliteSceneStore::GetFactor(std::string_view key_view, FactorSink& sink) 
     if (!row.info.has_factor) return NotFoundError("scene " + key + " has no stored factor");
     sqlite3* db = conn.db();
     RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
-                             ListHalf(db, row, /*factor_half=*/true));
+                             ListHalf(db, row, Half::kFactor));
     RELIGHT_RETURN_IF_ERROR(sink.Begin(row.info));
     // Helpers for the large streams: idle pooled connections, each with a
     // snapshot taken now, just after this one's (ReadStream falls back to
@@ -691,10 +804,34 @@ Status SqliteSceneStore::GetFactor(std::string_view key_view, FactorSink& sink) 
   });
   if (result.ok()) return OkStatus();
   if (result.status().code() == StatusCode::kDataLoss) {
-    (void)Quarantine(key, /*factor_only=*/true, result.status());  // best effort
+    (void)Quarantine(key, Half::kFactor, result.status());  // best effort
     return result.status().WithContext("factor of scene " + key + " (dropped; refactor it)");
   }
   return result.status();
+}
+
+StatusOr<StoredLayout> SqliteSceneStore::GetLayout(std::string_view key_view) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
+  const std::string key(key_view);
+  StatusOr<StoredLayout> result =
+      ReadPinned<StoredLayout>(key, [&](Conn& conn, const Row& row) -> StatusOr<StoredLayout> {
+        if (!row.info.has_layout) return NotFoundError("scene " + key + " has no stored layout");
+        sqlite3* db = conn.db();
+        RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
+                                 ListHalf(db, row, Half::kLayout));
+        StoredLayout out;
+        out.info = row.info;
+        out.summary.format_version = row.info.layout_format;
+        out.summary.version = row.info.layout_version;
+        RELIGHT_ASSIGN_OR_RETURN(out.streams,
+                                 ReadStreamsToStrings(db, streams, options_.hooks, key));
+        return out;
+      });
+  if (!result.ok() && result.status().code() == StatusCode::kDataLoss) {
+    (void)Quarantine(key, Half::kLayout, result.status());  // best effort
+    return result.status().WithContext("layout of scene " + key + " (dropped; put it again)");
+  }
+  return result;
 }
 
 StatusOr<SceneInfo> SqliteSceneStore::Stat(std::string_view key) {
@@ -749,7 +886,7 @@ Status SqliteSceneStore::Delete(std::string_view key_view) {
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
     write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, /*factor_only=*/false));
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kScene));
     if (sqlite3_changes(db) == 0) return NotFoundError("scene " + key + " is not stored");
     return OkStatus();
   });
@@ -759,8 +896,7 @@ StatusOr<int64_t> SqliteSceneStore::TotalBytes() {
   RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
   ReadLease lease(this, conn);
   return QueryInt(conn->db(),
-                  "SELECT coalesce(sum(scene_bytes + patch_bytes + factor_bytes + "
-                  "response_bytes), 0) FROM scenes");
+                  std::string("SELECT coalesce(sum(") + kTotalBytes + "), 0) FROM scenes");
 }
 
 Status SqliteSceneStore::Flush() {

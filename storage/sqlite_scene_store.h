@@ -3,7 +3,8 @@
 // Layout and guarantees (docs/storage.md): WAL mode, 64 KiB pages; every
 // stream is split into chunk rows of about 1 MiB, each with an XXH3-64
 // checksum, and every stream carries a checksum over its chunks' checksums;
-// each half of a record carries a manifest checksum over its streams; a half
+// each half of a record (scene, factor, layout) carries a manifest checksum
+// over its streams; a half
 // is written in one BEGIN IMMEDIATE transaction, so after a crash it is whole
 // or absent. Reads stream chunk rows straight into the destinations the
 // caller's FactorSink allocates (sqlite3_blob_read into a HugeBuffer; no
@@ -38,6 +39,9 @@
 struct sqlite3;
 
 namespace relight::storage {
+namespace internal {
+enum class Half : int;  // storage/chunked_stream.h
+}  // namespace internal
 
 // Observation points inside the store, for tests and benchmarks (crash
 // injection, readers racing writers, timing). Called on the thread doing the
@@ -104,7 +108,7 @@ class SqliteSceneStore final : public SceneStore {
   int read_threads() const { return read_threads_; }
 
   // The schema version this binary writes (PRAGMA user_version).
-  static constexpr int kSchemaVersion = 4;
+  static constexpr int kSchemaVersion = 5;
 
   // The FactorSummary::format_version the schema 4 migration gives factor
   // halves written before it (schemas 2 and 3), whose streams were laid out
@@ -115,9 +119,13 @@ class SqliteSceneStore final : public SceneStore {
                   std::span<const StreamRef> streams) override;
   Status PutFactor(std::string_view key, const FactorSummary& summary,
                    std::span<const StreamRef> streams) override;
+  Status PutLayout(std::string_view key, const LayoutSummary& summary,
+                   std::span<const StreamRef> streams) override;
   StatusOr<StoredScene> GetScene(std::string_view key) override;
   Status GetFactor(std::string_view key, FactorSink& sink) override;
+  StatusOr<StoredLayout> GetLayout(std::string_view key) override;
   Status DropFactor(std::string_view key, const Status& reason) override;
+  Status DropLayout(std::string_view key, const Status& reason) override;
   Status DropRecord(std::string_view key, const Status& reason) override;
   StatusOr<SceneInfo> Stat(std::string_view key) override;
   StatusOr<std::vector<SceneInfo>> List() override;
@@ -164,10 +172,13 @@ class SqliteSceneStore final : public SceneStore {
   Status ApplyTouchesLocked() REQUIRES(write_mu_) EXCLUDES(mu_);
   Status EvictForLocked(const std::string& keep, int64_t incoming_bytes) REQUIRES(write_mu_)
       EXCLUDES(mu_);
-  Status DeleteLocked(const std::string& key, bool factor_only) REQUIRES(write_mu_);
-  // Drops a damaged record or factor after a failed read, logging why
-  // (takes write_mu_). NOT_FOUND if the record is absent.
-  Status Quarantine(const std::string& key, bool factor_only, const Status& why)
+  // Deletes one half of `key`: the factor or layout half (the row stays,
+  // without it), or with Half::kScene the whole record (a record without its
+  // scene half does not exist).
+  Status DeleteLocked(const std::string& key, internal::Half half) REQUIRES(write_mu_);
+  // Drops a damaged half (kScene: the record) after a failed read, logging
+  // why (takes write_mu_). NOT_FOUND if the record is absent.
+  Status Quarantine(const std::string& key, internal::Half half, const Status& why)
       EXCLUDES(write_mu_);
   // Writes the streams of one half and returns its manifest checksum.
   // REQUIRES: inside a transaction.

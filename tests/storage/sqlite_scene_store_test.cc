@@ -116,7 +116,7 @@ void SetMetaVersion(std::string* record, uint32_t version) {
 // Sets the factor manifest of `key` to what its stream rows now say, as a
 // binary that wrote them would have.
 void SetFactorManifest(RawDb& raw, const std::string& key) {
-  auto streams = internal::ListStreams(raw.get(), key, /*factor_half=*/true);
+  auto streams = internal::ListStreams(raw.get(), key, internal::Half::kFactor);
   ASSERT_TRUE(streams.ok()) << streams.status().ToString();
   raw.Exec("UPDATE scenes SET factor_manifest = " +
            std::to_string(std::bit_cast<int64_t>(internal::ManifestChecksum(*streams))) +
@@ -366,11 +366,35 @@ TEST(SqliteSceneStore, MigratesSchemaVersion1) {
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
 }
 
+// Rewrites a current file the way schema version 4 stored it: no layout
+// columns, and one role namespace per record (UNIQUE(scene_key, role)).
+// REQUIRES: no record has a layout half.
+void DowngradeToSchema4(const std::string& path) {
+  RawDb raw(path);
+  ASSERT_EQ(raw.Int("SELECT count(*) FROM streams WHERE kind = 4"), 0);
+  raw.Exec(
+      "ALTER TABLE scenes DROP COLUMN layout_bytes; "
+      "ALTER TABLE scenes DROP COLUMN has_layout; "
+      "ALTER TABLE scenes DROP COLUMN layout_format; "
+      "ALTER TABLE scenes DROP COLUMN layout_version; "
+      "ALTER TABLE scenes DROP COLUMN layout_manifest; "
+      "CREATE TABLE streams_v4(id INTEGER PRIMARY KEY, scene_key TEXT NOT NULL, "
+      "role TEXT NOT NULL, size_bytes INTEGER NOT NULL, chunk_bytes INTEGER NOT NULL, "
+      "num_chunks INTEGER NOT NULL, xxh3 INTEGER NOT NULL, kind INTEGER NOT NULL DEFAULT 0, "
+      "UNIQUE(scene_key, role)); "
+      "INSERT INTO streams_v4 SELECT id, scene_key, role, size_bytes, chunk_bytes, num_chunks, "
+      "xxh3, kind FROM streams; "
+      "DROP TABLE streams; "
+      "ALTER TABLE streams_v4 RENAME TO streams; "
+      "PRAGMA user_version = 4;");
+}
+
 // Rewrites a current file the way schema version 3 stored it: the same
 // streams, without stream kinds, manifests or factor summaries.
 // REQUIRES: its factors were written by record::PutLegacyFactorForTesting
 // (the layout of schema 3).
 void DowngradeToSchema3(const std::string& path) {
+  DowngradeToSchema4(path);
   RawDb raw(path);
   raw.Exec(
       "ALTER TABLE scenes DROP COLUMN factor_format; "
@@ -558,6 +582,56 @@ TEST(SqliteSceneStore, MigratesSchemaVersion3KeepingItsFactorsBitIdentical) {
   }
   RawDb raw(db);
   EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
+  EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+}
+
+// Schema 4 -> 5 adds the layout half: every scene, factor and response of a
+// schema-4 file reads back as it was, no record has a layout, and a layout
+// can then be stored, in its own role namespace.
+TEST(SqliteSceneStore, MigratesSchemaVersion4KeepingEverythingThenAcceptsALayout) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const RadiositySystem sys = FabricatedSystem<float>(900, 30, 2, 45);
+  const std::vector<EmitterResponse> resp = Responses(900, 2);
+  const SceneRecord scene = MakeRecord("four", 3 << 16, 5000, 45);
+  {
+    auto store = OpenOrDie(db, Opt(0, 64 << 10));
+    ASSERT_TRUE(PutRecord(*store, scene).ok());
+    ASSERT_TRUE(PutFactor(*store, "four", sys, resp).ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("queued", 10, 10, 46)).ok());
+  }
+  DowngradeToSchema4(db);
+  EXPECT_EQ(RawDb(db).Int("PRAGMA user_version"), 4);
+  {
+    auto store = OpenOrDie(db);
+    auto got = GetFactor(*store, "four");
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    ExpectSame(sys, got->system);
+    ASSERT_EQ(got->responses.size(), 2u);
+    EXPECT_EQ(got->responses[1].radiosity, resp[1].radiosity);
+    auto s = GetRecord(*store, "four");
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    EXPECT_EQ(s->scene_blob, scene.scene_blob);
+    EXPECT_EQ(s->patch_blob, scene.patch_blob);
+    EXPECT_FALSE(s->info.has_layout);
+    EXPECT_EQ(s->info.layout_bytes, 0);
+    EXPECT_TRUE(GetRecord(*store, "queued").ok());
+    EXPECT_EQ(store->GetLayout("four").status().code(), StatusCode::kNotFound);
+    // "scene" is also a role of the scene half: the layout half has its own.
+    const std::string layout(70'000, 'L');
+    const StreamRef streams[] = {StreamOf("scene", StreamKind::kLayout, layout)};
+    ASSERT_TRUE(store->PutLayout("four", {1, 7}, streams).ok());
+    auto l = store->GetLayout("four");
+    ASSERT_TRUE(l.ok()) << l.status().ToString();
+    EXPECT_EQ(l->streams.at("scene"), layout);
+    EXPECT_EQ(l->summary.version, 7u);
+    EXPECT_EQ(GetRecord(*store, "four")->scene_blob, scene.scene_blob);
+    EXPECT_TRUE(GetFactor(*store, "four").ok());
+    EXPECT_TRUE(store->QuarantineLog()->empty());
+  }
+  RawDb raw(db);
+  EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM sqlite_schema WHERE name = 'streams_by_role'"), 1);
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
 }
 
@@ -888,6 +962,346 @@ TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
   EXPECT_EQ(mid, f1);
   EXPECT_EQ(bad.load(), 0);
   EXPECT_EQ(SystemFingerprint(GetFactor(*store, "k")->system), f2);
+}
+
+// --- The layout half ------------------------------------------------------
+
+// Deterministic bytes of `size` for a layout stream.
+std::string LayoutBytes(std::size_t size, uint64_t seed) {
+  std::string out(size, '\0');
+  uint64_t x = seed * 0x9e3779b97f4a7c15ull + 1;
+  for (char& c : out) {
+    x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+    c = static_cast<char>(x);
+  }
+  return out;
+}
+
+// A layout half: "layout" and one "response/<k>" per response, each `size`
+// bytes.
+struct Layout {
+  LayoutSummary summary;
+  std::map<std::string, std::string, std::less<>> streams;
+  Status Put(SceneStore& store, std::string_view key) const {
+    std::vector<StreamRef> refs;
+    for (const auto& [role, bytes] : streams)
+      refs.push_back(StreamOf(role, StreamKind::kLayout, bytes));
+    return store.PutLayout(key, summary, refs);
+  }
+  int64_t bytes() const {
+    int64_t n = 0;
+    for (const auto& [role, b] : streams) n += static_cast<int64_t>(b.size());
+    return n;
+  }
+};
+
+Layout MakeLayout(uint64_t version, int responses, std::size_t size, uint64_t seed) {
+  Layout l;
+  l.summary = {3, version};
+  l.streams["layout"] = LayoutBytes(size, seed);
+  for (int k = 0; k < responses; ++k) {
+    l.streams["response/" + std::to_string(k)] = LayoutBytes(size, seed * 31 + uint64_t(k));
+  }
+  return l;
+}
+
+void ExpectLayout(SceneStore& store, std::string_view key, const Layout& want) {
+  auto got = store.GetLayout(key);
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_EQ(got->summary.version, want.summary.version);
+  EXPECT_EQ(got->summary.format_version, want.summary.format_version);
+  EXPECT_EQ(got->info.layout_version, want.summary.version);
+  EXPECT_EQ(got->info.layout_bytes, want.bytes());
+  EXPECT_TRUE(got->streams == want.streams) << "layout streams of " << key << " differ";
+}
+
+TEST(SqliteSceneStore, LayoutRoundTripsAndIsReplacedAsAWhole) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  const SceneRecord scene = MakeRecord("lit", 5000, 7000, 60);
+  ASSERT_TRUE(PutRecord(*store, scene).ok());
+  const Layout v1 = MakeLayout(1, 3, 200'000, 60);  // 4 streams of 4 chunks each
+  ASSERT_TRUE(v1.Put(*store, "lit").ok());
+  ExpectLayout(*store, "lit", v1);
+  auto info = store->Stat("lit");
+  ASSERT_TRUE(info.ok());
+  EXPECT_TRUE(info->has_layout);
+  EXPECT_EQ(info->layout_version, 1u);
+  EXPECT_EQ(info->layout_format, 3u);
+  EXPECT_EQ(info->layout_bytes, v1.bytes());
+  EXPECT_EQ(info->total_bytes(), 12'000 + v1.bytes());
+  EXPECT_EQ(*store->TotalBytes(), info->total_bytes());
+  EXPECT_NE(info->ToString().find("layout version 1"), std::string::npos) << info->ToString();
+
+  // Replaced as a whole: a stream of v1 that v2 lacks is gone with its chunks.
+  Layout v2 = MakeLayout(0xfedcba9876543210ull, 1, 90'000, 61);  // all 64 bits kept
+  v2.streams["scene"] = "a role of the scene half too";
+  ASSERT_TRUE(v2.Put(*store, "lit").ok());
+  ExpectLayout(*store, "lit", v2);
+  auto list = store->List();
+  ASSERT_TRUE(list.ok());
+  ASSERT_EQ(list->size(), 1u);
+  EXPECT_EQ((*list)[0].layout_version, 0xfedcba9876543210ull);
+  EXPECT_EQ((*list)[0].layout_bytes, v2.bytes());
+  {
+    RawDb raw(db);
+    EXPECT_EQ(raw.Int("SELECT count(*) FROM streams WHERE kind = 4"), 3);
+    EXPECT_EQ(raw.Int("SELECT count(*) FROM chunks WHERE stream_id NOT IN "
+                      "(SELECT id FROM streams)"),
+              0);
+  }
+  auto s = GetRecord(*store, "lit");  // the scene half is untouched
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  EXPECT_EQ(s->scene_blob, scene.scene_blob);
+  EXPECT_EQ(s->patch_blob, scene.patch_blob);
+
+  // Survives a reopen; an empty layout half is a layout half.
+  store.reset();
+  store = OpenOrDie(db);
+  ExpectLayout(*store, "lit", v2);
+  Layout empty;
+  empty.summary = {3, 9};
+  ASSERT_TRUE(empty.Put(*store, "lit").ok());
+  ExpectLayout(*store, "lit", empty);
+  EXPECT_TRUE(store->Stat("lit")->has_layout);
+  EXPECT_EQ(*store->TotalBytes(), 12'000);
+}
+
+TEST(SqliteSceneStore, LayoutNotFoundAndInvalidArguments) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"));
+  const Layout l = MakeLayout(1, 1, 100, 62);
+  EXPECT_EQ(l.Put(*store, "nobody").code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->GetLayout("nobody").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->DropLayout("nobody", DataLossError("x")).code(), StatusCode::kNotFound);
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 10, 10, 62)).ok());
+  EXPECT_EQ(store->GetLayout("k").status().code(), StatusCode::kNotFound);  // no layout half
+  EXPECT_TRUE(store->DropLayout("k", DataLossError("x")).ok());             // none to drop
+  EXPECT_TRUE(store->Stat("k").ok());
+
+  auto put = [&](std::initializer_list<StreamRef> streams) {
+    return store->PutLayout("k", {1, 1}, std::span(streams.begin(), streams.size()));
+  };
+  EXPECT_EQ(put({StreamOf("layout", StreamKind::kScene, "x")}).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(put({StreamOf("layout", StreamKind::kResponses, "x")}).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(put({StreamOf("layout", StreamKind::kLayout, "x"),
+                 StreamOf("layout", StreamKind::kLayout, "y")})
+                .code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(put({StreamOf("bad role", StreamKind::kLayout, "x")}).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(put({StreamOf("", StreamKind::kLayout, "x")}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(put({StreamOf("x", static_cast<StreamKind>(5), "x")}).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->PutLayout("bad key", {}, {}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->GetLayout("bad key").status().code(), StatusCode::kInvalidArgument);
+  // Layout streams belong to no other half.
+  const StreamRef layout_stream[] = {StreamOf("x", StreamKind::kLayout, "x")};
+  EXPECT_EQ(store->PutScene("k2", "", layout_stream).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->PutFactor("k", {}, layout_stream).code(), StatusCode::kInvalidArgument);
+  EXPECT_FALSE(store->Stat("k")->has_layout);
+  EXPECT_EQ(store->QuarantineLog()->size(), 1u);  // the DropLayout above
+}
+
+// A record with all three halves, for the tests below.
+struct Lit {
+  RadiositySystem sys = FabricatedSystem<float>(400, 10, 1, 63);
+  std::vector<EmitterResponse> resp = Responses(400, 1);
+  SceneRecord scene = MakeRecord("lit", 3000, 3000, 63);
+  Layout layout = MakeLayout(5, 2, 150'000, 63);
+  void Put(SceneStore& store) const {
+    ASSERT_TRUE(PutRecord(store, scene).ok());
+    ASSERT_TRUE(PutFactor(store, "lit", sys, resp).ok());
+    ASSERT_TRUE(layout.Put(store, "lit").ok());
+  }
+  // The scene and factor halves read back intact.
+  void ExpectSceneAndFactor(SceneStore& store) const {
+    auto s = GetRecord(store, "lit");
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    EXPECT_EQ(s->scene_blob, scene.scene_blob);
+    auto f = GetFactor(store, "lit");
+    ASSERT_TRUE(f.ok()) << f.status().ToString();
+    ExpectSame(sys, f->system);
+    ASSERT_EQ(f->responses.size(), 1u);
+    EXPECT_EQ(f->responses[0].radiosity, resp[0].radiosity);
+  }
+};
+
+// Expects the layout half of "lit" dropped by a read that found damage, and
+// only it.
+void ExpectOnlyLayoutDropped(SqliteSceneStore& store, const Lit& lit, const std::string& why) {
+  auto got = store.GetLayout("lit");
+  EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
+  EXPECT_EQ(store.GetLayout("lit").status().code(), StatusCode::kNotFound);
+  auto info = store.Stat("lit");
+  ASSERT_TRUE(info.ok());
+  EXPECT_FALSE(info->has_layout);
+  EXPECT_EQ(info->layout_bytes, 0);
+  EXPECT_EQ(info->layout_version, 0u);
+  EXPECT_TRUE(info->has_factor);
+  EXPECT_EQ(*store.TotalBytes(), info->total_bytes());
+  lit.ExpectSceneAndFactor(store);
+  auto log = store.QuarantineLog();
+  ASSERT_TRUE(log.ok());
+  ASSERT_EQ(log->size(), 1u);
+  EXPECT_EQ((*log)[0].key, "lit");
+  EXPECT_EQ((*log)[0].reason.rfind("layout dropped: ", 0), 0u) << (*log)[0].reason;
+  EXPECT_NE((*log)[0].reason.find(why), std::string::npos) << (*log)[0].reason;
+  // A layout can be stored again.
+  ASSERT_TRUE(lit.layout.Put(store, "lit").ok());
+  ExpectLayout(store, "lit", lit.layout);
+}
+
+TEST(SqliteSceneStore, DamagedLayoutChunkIsDataLossAndDropsOnlyTheLayout) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const Lit lit;
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  lit.Put(*store);
+  {
+    RawDb raw(db);  // one byte of chunk 1 of a layout stream, its checksums left as they were
+    raw.Exec(
+        "UPDATE chunks SET data = substr(data, 1, 99) || x'00' || substr(data, 101) "
+        "WHERE seq = 1 AND stream_id = (SELECT id FROM streams WHERE kind = 4 AND "
+        "role = 'response/1')");
+  }
+  ExpectOnlyLayoutDropped(*store, lit, "checksum");
+}
+
+TEST(SqliteSceneStore, DroppedLayoutStreamIsDataLossAndDropsOnlyTheLayout) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const Lit lit;
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  lit.Put(*store);
+  {
+    RawDb raw(db);  // a whole stream gone, consistently: only the manifest notices
+    raw.Exec(
+        "DELETE FROM chunks WHERE stream_id = (SELECT id FROM streams WHERE kind = 4 AND "
+        "role = 'response/0'); "
+        "DELETE FROM streams WHERE kind = 4 AND role = 'response/0';");
+  }
+  ExpectOnlyLayoutDropped(*store, lit, "manifest");
+}
+
+TEST(SqliteSceneStore, LayoutManifestMismatchIsDataLossAndDropsOnlyTheLayout) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const Lit lit;
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  lit.Put(*store);
+  RawDb(db).Exec(  // its lowest bit flipped
+      "UPDATE scenes SET layout_manifest = CASE WHEN layout_manifest & 1 "
+      "THEN layout_manifest - 1 ELSE layout_manifest + 1 END");
+  ExpectOnlyLayoutDropped(*store, lit, "manifest");
+}
+
+TEST(SqliteSceneStore, FactorChangesKeepTheLayoutAndDeleteRemovesIt) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const Lit lit;
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  lit.Put(*store);
+  // Replacing the factor keeps the layout.
+  ASSERT_TRUE(PutFactor(*store, "lit", lit.sys, {}).ok());
+  ExpectLayout(*store, "lit", lit.layout);
+  // Dropping the factor keeps the layout.
+  ASSERT_TRUE(store->DropFactor("lit", DataLossError("inconsistent")).ok());
+  EXPECT_FALSE(store->Stat("lit")->has_factor);
+  ExpectLayout(*store, "lit", lit.layout);
+  EXPECT_EQ(*store->TotalBytes(), 6000 + lit.layout.bytes());
+  // Dropping the layout keeps the factor.
+  ASSERT_TRUE(PutFactor(*store, "lit", lit.sys, lit.resp).ok());
+  ASSERT_TRUE(
+      store->DropLayout("lit", FailedPreconditionError("layout format 3 is not read")).ok());
+  EXPECT_EQ(store->GetLayout("lit").status().code(), StatusCode::kNotFound);
+  lit.ExpectSceneAndFactor(*store);
+  auto log = store->QuarantineLog();
+  ASSERT_TRUE(log.ok());
+  ASSERT_EQ(log->size(), 2u);
+  EXPECT_NE((*log)[1].reason.find("layout dropped: "), std::string::npos) << (*log)[1].reason;
+  // Delete and DropRecord remove every half, layout included.
+  ASSERT_TRUE(lit.layout.Put(*store, "lit").ok());
+  ASSERT_TRUE(store->Delete("lit").ok());
+  EXPECT_EQ(store->GetLayout("lit").status().code(), StatusCode::kNotFound);
+  lit.Put(*store);
+  ASSERT_TRUE(store->DropRecord("lit", DataLossError("unparsable")).ok());
+  EXPECT_EQ(store->Stat("lit").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(*store->TotalBytes(), 0);
+  RawDb raw(db);
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM streams"), 0);
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM chunks"), 0);
+}
+
+TEST(SqliteSceneStore, LayoutBytesCountAgainstTheBudget) {
+  TempDir dir;
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(300'000, 64 << 10));
+  for (const char* k : {"a", "b"}) {
+    ASSERT_TRUE(PutRecord(*store, MakeRecord(k, 25'000, 25'000, 64)).ok());
+  }
+  const Layout big = MakeLayout(1, 1, 80'000, 64);  // 160 KB
+  ASSERT_TRUE(big.Put(*store, "a").ok());           // 210 + 50 KB
+  EXPECT_EQ(*store->TotalBytes(), 260'000);
+  // b's layout pushes past the budget: a, least recently used, is evicted
+  // with its layout; never b itself.
+  ASSERT_TRUE(big.Put(*store, "b").ok());
+  EXPECT_EQ(store->Stat("a").status().code(), StatusCode::kNotFound);
+  ExpectLayout(*store, "b", big);
+  EXPECT_EQ(*store->TotalBytes(), 210'000);
+  // Other halves' writes count the layout too: a factor that does not fit
+  // beside it, and a record that alone exceeds the budget, are refused.
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("c", 25'000, 25'000, 65)).ok());
+  ASSERT_TRUE(GetRecord(*store, "b").ok());  // c is now the least recently used
+  ASSERT_TRUE(PutFactor(*store, "b", FabricatedSystem<float>(200, 0, 1, 64), {}).ok());  // ~80 KB
+  EXPECT_EQ(store->Stat("c").status().code(), StatusCode::kNotFound);
+  EXPECT_LE(*store->TotalBytes(), 300'000);
+  const Layout huge = MakeLayout(2, 0, 260'000, 66);
+  EXPECT_EQ(huge.Put(*store, "b").code(), StatusCode::kResourceExhausted);
+  ExpectLayout(*store, "b", big);  // the previous layout stays
+  EXPECT_TRUE(store->Stat("b")->has_factor);
+}
+
+TEST(SqliteSceneStore, FailedLayoutWriteKeepsThePreviousLayout) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db, Opt(0, 1 << 20, 12 << 20));
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 1000, 1000, 67)).ok());
+  const Layout v1 = MakeLayout(1, 1, 1 << 20, 67);
+  ASSERT_TRUE(v1.Put(*store, "k").ok());
+  // Disk full half way through v2 (16 MB against a 12 MB file cap).
+  const Layout v2 = MakeLayout(2, 3, 4 << 20, 68);
+  const Status full = v2.Put(*store, "k");
+  EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
+  ExpectLayout(*store, "k", v1);
+  EXPECT_EQ(store->Stat("k")->layout_version, 1u);
+  EXPECT_EQ(RawDb(db).Text("PRAGMA integrity_check"), "ok");
+  // A smaller v2 fits.
+  const Layout small = MakeLayout(2, 1, 2 << 20, 69);
+  ASSERT_TRUE(small.Put(*store, "k").ok());
+  ExpectLayout(*store, "k", small);
+}
+
+// Readers of the layout during a PutLayout see the old or the new layout,
+// never a mix.
+TEST(SqliteSceneStore, ReaderDuringALayoutWriteSeesTheOldLayout) {
+  TempDir dir;
+  OnceHooks hooks;
+  hooks.role = "response/0";
+  auto store = OpenOrDie(dir.File("cache.db"), Opt(0, 16 << 10, 0, &hooks));
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 10, 10, 70)).ok());
+  const Layout v1 = MakeLayout(1, 2, 100'000, 70), v2 = MakeLayout(2, 2, 100'000, 71);
+  ASSERT_TRUE(v1.Put(*store, "k").ok());
+  bool checked = false;
+  hooks.on_write = [&] {  // inside the write transaction of v2
+    ExpectLayout(*store, "k", v1);
+    checked = true;
+  };
+  ASSERT_TRUE(v2.Put(*store, "k").ok());
+  EXPECT_TRUE(checked);
+  ExpectLayout(*store, "k", v2);
 }
 
 }  // namespace
