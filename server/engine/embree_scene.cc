@@ -1,7 +1,7 @@
 #include "server/engine/embree_scene.h"
 
+#include <string>
 #include <utility>
-#include <vector>
 
 namespace relight::engine {
 
@@ -58,12 +58,15 @@ Status EmbreeDevice::TakeError() const {
   return code == RTC_ERROR_OUT_OF_MEMORY ? ResourceExhaustedError(msg) : InternalError(msg);
 }
 
-StatusOr<EmbreeScene> EmbreeScene::Build(const EmbreeDevice& device, const Scene& scene) {
+// Builds and commits one triangle geometry of `num_vertices` vertices and
+// `num_triangles` triangles; fill(vb, ib) writes the float3 vertices and the
+// uint3 indices into Embree's buffers.
+template <typename Fill>
+StatusOr<EmbreeScene> EmbreeScene::BuildTriangles(const EmbreeDevice& device,
+                                                  std::size_t num_vertices,
+                                                  std::size_t num_triangles, Fill&& fill) {
   RELIGHT_RETURN_IF_ERROR(device.TakeError());
   RTCDevice dev = device.get();
-  std::size_t num_triangles = 0;
-  for (const Face& f : scene.faces) num_triangles += f.num_vertices == 4 ? 2 : 1;
-
   RTCScene rs = rtcNewScene(dev);
   if (rs == nullptr) {
     Status s = device.TakeError();
@@ -81,9 +84,8 @@ StatusOr<EmbreeScene> EmbreeScene::Build(const EmbreeDevice& device, const Scene
     Status s = device.TakeError();
     return s.ok() ? InternalError("embree: rtcNewGeometry failed") : s;
   }
-  auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0,
-                                                         RTC_FORMAT_FLOAT3, 3 * sizeof(float),
-                                                         scene.vertices_m.size()));
+  auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(
+      geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), num_vertices));
   auto* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
       geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), num_triangles));
   if (vb == nullptr || ib == nullptr) {
@@ -91,31 +93,87 @@ StatusOr<EmbreeScene> EmbreeScene::Build(const EmbreeDevice& device, const Scene
     Status s = device.TakeError();
     return s.ok() ? ResourceExhaustedError("embree: cannot allocate geometry buffers") : s;
   }
-  for (std::size_t v = 0; v < scene.vertices_m.size(); ++v) {
-    vb[3 * v + 0] = static_cast<float>(scene.vertices_m[v].x);
-    vb[3 * v + 1] = static_cast<float>(scene.vertices_m[v].y);
-    vb[3 * v + 2] = static_cast<float>(scene.vertices_m[v].z);
-  }
-  std::size_t t = 0;
-  for (const Face& f : scene.faces) {
-    auto id = [&](int k) { return static_cast<unsigned>(f.vertex[static_cast<std::size_t>(k)]); };
-    ib[3 * t + 0] = id(0);
-    ib[3 * t + 1] = id(1);
-    ib[3 * t + 2] = id(2);
-    ++t;
-    if (f.num_vertices == 4) {
-      ib[3 * t + 0] = id(0);
-      ib[3 * t + 1] = id(2);
-      ib[3 * t + 2] = id(3);
-      ++t;
-    }
-  }
+  fill(vb, ib);
   rtcCommitGeometry(geom);
   rtcAttachGeometry(rs, geom);
   rtcReleaseGeometry(geom);  // the scene holds it now
   rtcCommitScene(rs);
   RELIGHT_RETURN_IF_ERROR(device.TakeError());
   return owner;
+}
+
+StatusOr<EmbreeScene> EmbreeScene::Build(const EmbreeDevice& device, const Scene& scene) {
+  std::size_t num_triangles = 0;
+  for (const Face& f : scene.faces) num_triangles += f.num_vertices == 4 ? 2 : 1;
+  return BuildTriangles(device, scene.vertices_m.size(), num_triangles,
+                        [&](float* vb, unsigned* ib) {
+                          for (std::size_t v = 0; v < scene.vertices_m.size(); ++v) {
+                            vb[3 * v + 0] = static_cast<float>(scene.vertices_m[v].x);
+                            vb[3 * v + 1] = static_cast<float>(scene.vertices_m[v].y);
+                            vb[3 * v + 2] = static_cast<float>(scene.vertices_m[v].z);
+                          }
+                          std::size_t t = 0;
+                          for (const Face& f : scene.faces) {
+                            auto id = [&](int k) {
+                              return static_cast<unsigned>(f.vertex[static_cast<std::size_t>(k)]);
+                            };
+                            ib[3 * t + 0] = id(0);
+                            ib[3 * t + 1] = id(1);
+                            ib[3 * t + 2] = id(2);
+                            ++t;
+                            if (f.num_vertices == 4) {
+                              ib[3 * t + 0] = id(0);
+                              ib[3 * t + 1] = id(2);
+                              ib[3 * t + 2] = id(3);
+                              ++t;
+                            }
+                          }
+                        });
+}
+
+StatusOr<EmbreeScene> EmbreeScene::BuildFromMesh(const EmbreeDevice& device, const Mesh& mesh) {
+  const std::size_t num_vertices = mesh.vertices_m.size();
+  std::size_t num_triangles = 0;
+  for (std::size_t i = 0; i < mesh.patches.size(); ++i) {
+    const Patch& p = mesh.patches[i];
+    if (p.num_corners != 3 && p.num_corners != 4) {
+      return InvalidArgumentError("embree: patch " + std::to_string(i) + " has " +
+                                  std::to_string(p.num_corners) + " corners");
+    }
+    for (int k = 0; k < p.num_corners; ++k) {
+      const int32_t v = p.vertex[static_cast<std::size_t>(k)];
+      if (v < 0 || static_cast<std::size_t>(v) >= num_vertices) {
+        return InvalidArgumentError("embree: patch " + std::to_string(i) + " corner " +
+                                    std::to_string(k) + ": vertex " + std::to_string(v) +
+                                    " is not in the mesh's " + std::to_string(num_vertices) +
+                                    " vertices");
+      }
+    }
+    num_triangles += p.num_corners == 4 ? 2 : 1;
+  }
+  return BuildTriangles(device, num_vertices, num_triangles, [&](float* vb, unsigned* ib) {
+    // The vertex map's shared corners: neighbouring patches of a surface then
+    // share bit-identical edges, which Embree's robust mode keeps watertight.
+    for (std::size_t v = 0; v < num_vertices; ++v) {
+      vb[3 * v + 0] = static_cast<float>(mesh.vertices_m[v].x);
+      vb[3 * v + 1] = static_cast<float>(mesh.vertices_m[v].y);
+      vb[3 * v + 2] = static_cast<float>(mesh.vertices_m[v].z);
+    }
+    std::size_t t = 0;
+    for (const Patch& p : mesh.patches) {
+      auto id = [&](int k) { return static_cast<unsigned>(p.vertex[static_cast<std::size_t>(k)]); };
+      ib[3 * t + 0] = id(0);
+      ib[3 * t + 1] = id(1);
+      ib[3 * t + 2] = id(2);
+      ++t;
+      if (p.num_corners == 4) {
+        ib[3 * t + 0] = id(0);
+        ib[3 * t + 1] = id(2);
+        ib[3 * t + 2] = id(3);
+        ++t;
+      }
+    }
+  });
 }
 
 void EmbreeScene::Reset() {

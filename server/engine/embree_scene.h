@@ -1,5 +1,6 @@
 // Move-only RAII owners of an Embree 3 device and of a committed triangle
-// scene built from a validated relight Scene, for occlusion queries.
+// scene built from a validated relight Scene or from a Mesh, for occlusion
+// queries.
 //
 // Errors: the device registers an error callback once; Embree's errors
 // (out of memory, invalid arguments, unsupported CPU) are recorded there and
@@ -19,6 +20,7 @@
 
 #include "server/common/mutex.h"
 #include "server/common/status.h"
+#include "server/engine/mesher.h"
 #include "server/engine/scene.h"
 
 namespace relight::engine {
@@ -65,6 +67,16 @@ class EmbreeScene {
   // REQUIRES: ValidateScene(scene) is OK.
   // On failure returns the device's error (see EmbreeDevice::TakeError).
   static StatusOr<EmbreeScene> Build(const EmbreeDevice& device, const Scene& scene);
+  // Builds and commits one triangle geometry holding every patch of `mesh`:
+  // two triangles per quad patch (split along the diagonal 0-2), one per
+  // triangular patch, in patch order, on the vertex map's shared vertices (so
+  // the patches of a surface stay watertight). Triangle ids therefore map to
+  // patches as for Build on faces. This is what a served scene, which keeps
+  // only its Mesh, traces against.
+  // REQUIRES: mesh came from MeshScene. INVALID_ARGUMENT when a patch has
+  // other than 3 or 4 corners or names a vertex outside mesh.vertices_m;
+  // otherwise errors as Build.
+  static StatusOr<EmbreeScene> BuildFromMesh(const EmbreeDevice& device, const Mesh& mesh);
 
   EmbreeScene(EmbreeScene&& other) noexcept;
   EmbreeScene& operator=(EmbreeScene&& other) noexcept;
@@ -76,6 +88,9 @@ class EmbreeScene {
 
  private:
   EmbreeScene(RTCDevice device, RTCScene scene) : device_(device), scene_(scene) {}
+  template <typename Fill>
+  static StatusOr<EmbreeScene> BuildTriangles(const EmbreeDevice& device, std::size_t num_vertices,
+                                              std::size_t num_triangles, Fill&& fill);
   void Reset();
 
   RTCDevice device_ = nullptr;  // retained
