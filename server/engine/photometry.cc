@@ -141,7 +141,9 @@ double Photometry::IntensityAt(double plane_deg, double angle_deg) const {
   const std::vector<double>& angles = table_.angles_deg;
   const std::size_t na = angles.size();
   constexpr double kEps = 1e-9;
-  if (angle_deg < angles.front() - kEps || angle_deg > angles.back() + kEps) return 0;
+  // One angle: constant along the plane (as Integrate takes it), not a
+  // spike at that one angle.
+  if (na > 1 && (angle_deg < angles.front() - kEps || angle_deg > angles.back() + kEps)) return 0;
   // Along one plane p: linear in the angle.
   auto along = [&](std::size_t p) {
     if (na == 1) return table_.cd[p];
