@@ -11,6 +11,8 @@ add_library(relight_engine
   multi_rhs.cc
   parallel.cc
   photometry.cc
+  photometry_eulumdat.cc
+  photometry_ies.cc
   radiosity_system.cc
   rfp_cholesky.cc
   scene.cc
