@@ -7,3 +7,7 @@ relight_test(engine_mesher_test mesher_test.cc)
 relight_test(engine_scene_file_test scene_file_test.cc)
 relight_test(engine_parallel_test parallel_test.cc)
 relight_test(engine_multi_rhs_test multi_rhs_test.cc)
+relight_test(engine_photometry_test photometry_test.cc)
+# The hand-written IES and EULUMDAT files, read from the source tree.
+target_compile_definitions(engine_photometry_test PRIVATE
+  RELIGHT_PHOTOMETRY_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/photometry")
