@@ -120,7 +120,13 @@ StatusOr<Photometry> Photometry::FromTable(PhotometricTable t) {
                                   " is negative or not finite");
     }
   }
-  return Photometry(std::move(t));
+  // Finite candela can still integrate to an infinite flux (values near
+  // DBL_MAX), which would turn every illuminance into inf or NaN.
+  Photometry p(std::move(t));
+  if (!std::isfinite(p.flux_lm_)) {
+    return InvalidArgumentError(where + ": the candela values are too large (the flux overflows)");
+  }
+  return p;
 }
 
 Photometry Photometry::Isotropic(double lumens) {

@@ -125,6 +125,18 @@ TEST(PhotometryTest, OneAngleTableIsConstantEverywhere) {
   EXPECT_EQ(p->Intensity({0, 0, -1}), 10);
 }
 
+// Regression: finite candela near DBL_MAX made an infinite flux.
+TEST(PhotometryTest, FluxOverflowIsRefused) {
+  PhotometricTable t;
+  t.planes_deg = {0};
+  t.angles_deg = {0, 180};
+  t.cd = {1e308, 1e308};
+  const StatusOr<Photometry> p = Photometry::FromTable(t);
+  ASSERT_FALSE(p.ok());
+  EXPECT_EQ(p.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(p.status().message().find("flux overflows"), std::string::npos);
+}
+
 TEST(PhotometryTest, LambertianFluxIsPiI0) {
   // I = I0 cos(gamma) at 5 degree steps: the exact integral of the
   // interpolant differs from pi I0 only by the chord error of cos between
