@@ -6,15 +6,15 @@
 #
 #   tests/fuzz/run-fuzz.sh [SECONDS_TOTAL (default 600)] [TARGET...]
 #
-# Targets: relight_fuzz_upload relight_fuzz_request (default: both, the time
-# split evenly). Each run prints libFuzzer's final stats
+# Targets: relight_fuzz_upload relight_fuzz_request relight_fuzz_photometry
+# (default: all three, the time split evenly). Each run prints libFuzzer's final stats
 # (stat::number_of_executed_units, ...); a summary line per target follows.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 total="${1:-600}"
 shift || true
 targets=("$@")
-[[ ${#targets[@]} -gt 0 ]] || targets=(relight_fuzz_upload relight_fuzz_request)
+[[ ${#targets[@]} -gt 0 ]] || targets=(relight_fuzz_upload relight_fuzz_request relight_fuzz_photometry)
 build="$root/build-fuzz"
 jobs="${RELIGHT_FUZZ_BUILD_JOBS:-2}"
 
