@@ -120,7 +120,13 @@ StatusOr<Photometry> Photometry::FromTable(PhotometricTable t) {
                                   " is negative or not finite");
     }
   }
-  return Photometry(std::move(t));
+  // Finite candela can still integrate to an infinite flux (values near
+  // DBL_MAX), which would turn every illuminance into inf or NaN.
+  Photometry p(std::move(t));
+  if (!std::isfinite(p.flux_lm_)) {
+    return InvalidArgumentError(where + ": the candela values are too large (the flux overflows)");
+  }
+  return p;
 }
 
 Photometry Photometry::Isotropic(double lumens) {
@@ -141,7 +147,9 @@ double Photometry::IntensityAt(double plane_deg, double angle_deg) const {
   const std::vector<double>& angles = table_.angles_deg;
   const std::size_t na = angles.size();
   constexpr double kEps = 1e-9;
-  if (angle_deg < angles.front() - kEps || angle_deg > angles.back() + kEps) return 0;
+  // One angle: constant along the plane (as Integrate takes it), not a
+  // spike at that one angle.
+  if (na > 1 && (angle_deg < angles.front() - kEps || angle_deg > angles.back() + kEps)) return 0;
   // Along one plane p: linear in the angle.
   auto along = [&](std::size_t p) {
     if (na == 1) return table_.cd[p];
