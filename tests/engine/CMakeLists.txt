@@ -11,3 +11,4 @@ relight_test(engine_photometry_test photometry_test.cc)
 # The hand-written IES and EULUMDAT files, read from the source tree.
 target_compile_definitions(engine_photometry_test PRIVATE
   RELIGHT_PHOTOMETRY_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/photometry")
+relight_test(engine_direct_lighting_test direct_lighting_test.cc)
