@@ -76,6 +76,7 @@ Status DataLossError(std::string m) { return {StatusCode::kDataLoss, std::move(m
 Status UnavailableError(std::string m) { return {StatusCode::kUnavailable, std::move(m)}; }
 Status AlreadyExistsError(std::string m) { return {StatusCode::kAlreadyExists, std::move(m)}; }
 Status OutOfRangeError(std::string m) { return {StatusCode::kOutOfRange, std::move(m)}; }
+Status AbortedError(std::string m) { return {StatusCode::kAborted, std::move(m)}; }
 
 namespace internal {
 void DieOnBadStatusAccess(const Status& status) {

@@ -76,6 +76,7 @@ Status DataLossError(std::string message);
 Status UnavailableError(std::string message);
 Status AlreadyExistsError(std::string message);
 Status OutOfRangeError(std::string message);
+Status AbortedError(std::string message);
 
 namespace internal {
 [[noreturn]] void DieOnBadStatusAccess(const Status& status);

@@ -184,6 +184,9 @@ double Photometry::Intensity(Vec3 d) const {
     return IntensityAt(h, v);
   }
   const double gamma = std::acos(w) / kDeg;
+  // A rotationally symmetric table (one plane) needs no C angle; the direct
+  // pass spends most of its time in these lookups.
+  if (table_.planes_deg.size() == 1) return IntensityAt(0, gamma);
   const double c = (d.x == 0 && d.y == 0) ? 0.0 : std::atan2(d.y, d.x) / kDeg;
   return IntensityAt(c, gamma);
 }

@@ -167,11 +167,13 @@ StatusOr<Photometry> Photometry::ParseEulumdat(std::string_view text,
     const std::string field = "total luminous flux (set " + std::to_string(k) + ")";
     RELIGHT_ASSIGN_OR_RETURN(const double f, in.Number(field));
     if (f < 0) return in.Error(field, Num(f) + " is negative");
-    flux_lm += f;
+    // Further sets are alternative lampings of the same luminaire (the
+    // spec's "standard sets"); the intensities are for the first.
+    if (k == 1) flux_lm = f;
   }
   if (!(flux_lm > 0)) {
-    return in.Error("total luminous flux",
-                    "the lamp sets add up to 0 lm, so intensities in cd/klm mean nothing");
+    return in.Error("total luminous flux (set 1)",
+                    "0 lm, so intensities in cd/klm mean nothing");
   }
   for (const char* field : {"colour appearance", "colour rendering"}) {
     for (int k = 1; k <= n; ++k) {

@@ -30,7 +30,6 @@ std::string Num(double v) {
 }
 
 Status ValidatePatches(const RadiosityInput& in) {
-  if (in.coupling == nullptr) return InvalidArgumentError("coupling matrix is missing");
   const std::size_t n = in.area_m2.size();
   if (n > static_cast<std::size_t>(std::numeric_limits<int>::max() / 2)) {
     return InvalidArgumentError("too many patches: " + std::to_string(n));
@@ -39,7 +38,7 @@ Status ValidatePatches(const RadiosityInput& in) {
     return InvalidArgumentError("reflectance has " + std::to_string(in.reflectance.size()) +
                                 " patches, area has " + std::to_string(n));
   }
-  if (static_cast<std::size_t>(in.coupling->n()) != n) {
+  if (in.coupling != nullptr && static_cast<std::size_t>(in.coupling->n()) != n) {
     return InvalidArgumentError("coupling is " + std::to_string(in.coupling->n()) + " x " +
                                 std::to_string(in.coupling->n()) + ", expected " +
                                 std::to_string(n) + " patches");
@@ -57,6 +56,10 @@ Status ValidatePatches(const RadiosityInput& in) {
         return InvalidArgumentError("patch " + std::to_string(i) + ": reflectance " +
                                     kChannelNames[c] + " = " + Num(rho) + " is not in [0, 1)");
       }
+      if (rho > 0 && in.coupling == nullptr) {
+        return InvalidArgumentError("coupling matrix is missing (patch " + std::to_string(i) +
+                                    " reflects, so the scene is not black everywhere)");
+      }
     }
   }
   return OkStatus();
@@ -65,7 +68,8 @@ Status ValidatePatches(const RadiosityInput& in) {
 // One pass over packed G: checks every entry and returns the symmetric
 // rescale s_i = min(1, A_i / rowsum_i) that keeps every row sum <= A_i.
 StatusOr<std::vector<double>> RowRescale(const RadiosityInput& in, AssemblyReport& report) {
-  const int n = in.coupling->n();
+  const int n = static_cast<int>(in.area_m2.size());
+  if (in.coupling == nullptr) return std::vector<double>(static_cast<std::size_t>(n), 1.0);
   std::vector<double> rowsum(static_cast<std::size_t>(n), 0.0);
   for (int i = 0; i < n; ++i) {
     const std::span<const float> row = in.coupling->row(i);
@@ -129,7 +133,7 @@ template <typename T>
 class SystemBuilder {
  public:
   SystemBuilder(const RadiosityInput& in, const std::vector<double>& scale)
-      : in_(in), scale_(scale), n_(in.coupling->n()) {}
+      : in_(in), scale_(scale), n_(static_cast<int>(in.area_m2.size())) {}
 
   // Assembles S = I - K and C for channel c (see the header) into a new
   // ChannelSystem; does not factor it.
@@ -158,6 +162,7 @@ class SystemBuilder {
     sys.passive_coupling = HugeBuffer<T>(static_cast<std::size_t>(na) * np);
     T* cp = sys.passive_coupling.data();
     RfpCholesky<T>& s = sys.factor;
+    if (na == 0) return sys;  // black everywhere: B = E, nothing couples (coupling may be null)
     // Each (i, j) pair is visited once, by row max(i, j); every S and C entry
     // is written by exactly one row, so rows run in parallel without locks.
     ParallelFor(0, n_, 64, [&](int i0, int i1) {
@@ -199,7 +204,7 @@ StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
                                                  const JobHooks& hooks) {
   RELIGHT_RETURN_IF_ERROR(ValidatePatches(input));
   RadiositySystem out;
-  out.num_patches_ = input.coupling->n();
+  out.num_patches_ = static_cast<int>(input.area_m2.size());
   out.scalar_ = options.scalar;
   AssemblyReport& report = out.report_;
   RELIGHT_ASSIGN_OR_RETURN(std::vector<double> scale, RowRescale(input, report));
@@ -544,5 +549,59 @@ template Status RadiositySystem::SolveBatchImpl<float>(int, std::span<const floa
                                                        std::span<float>) const;
 template Status RadiositySystem::SolveBatchImpl<double>(int, std::span<const double>,
                                                         std::span<double>) const;
+
+namespace {
+
+template <typename T>
+void IncidentImpl(const std::vector<ChannelSystem<T>>& systems, const AssemblyReport& report,
+                  std::span<const double> area, std::span<const Rgb> rho,
+                  std::span<const float> e, std::span<const float> b, std::span<float> h) {
+  const std::size_t n = area.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t c = 0; c < kNumChannels; ++c) {
+      const std::size_t k = i * kNumChannels + c;
+      h[k] = rho[i][c] > 0 ? (b[k] - e[k]) / rho[i][c] : 0.0f;
+    }
+  }
+  for (std::size_t c = 0; c < kNumChannels; ++c) {
+    const ChannelSystem<T>& sys = systems[static_cast<std::size_t>(report.channel_factor[c])];
+    const std::size_t na = sys.active.size();
+    if (na == 0) continue;
+    // G(a, p) = C(a, p) sqrt_d(a): the gather is C^T (sqrt_d .* B_active).
+    std::vector<T> w(na);
+    for (std::size_t a = 0; a < na; ++a) {
+      w[a] = sys.sqrt_d[a] * static_cast<T>(b[static_cast<std::size_t>(sys.active[a]) * 3 + c]);
+    }
+    ParallelFor(0, static_cast<int>(sys.passive.size()), 64, [&](int p0, int p1) {
+      for (int p = p0; p < p1; ++p) {
+        const T* col = sys.passive_coupling.data() + static_cast<std::size_t>(p) * na;
+        double sum = 0;
+        for (std::size_t a = 0; a < na; ++a) sum += static_cast<double>(col[a]) * w[a];
+        const auto i = static_cast<std::size_t>(sys.passive[static_cast<std::size_t>(p)]);
+        h[i * kNumChannels + c] = static_cast<float>(sum / area[i]);
+      }
+    });
+  }
+}
+
+}  // namespace
+
+void RadiositySystem::IncidentFromPatches(std::span<const double> area_m2,
+                                          std::span<const Rgb> reflectance,
+                                          std::span<const float> emission,
+                                          std::span<const float> radiosity,
+                                          std::span<float> incident) const {
+  const std::size_t n = static_cast<std::size_t>(num_patches_);
+  CHECK_EQ(area_m2.size(), n);
+  CHECK_EQ(reflectance.size(), n);
+  CHECK_EQ(emission.size(), n * kNumChannels);
+  CHECK_EQ(radiosity.size(), n * kNumChannels);
+  CHECK_EQ(incident.size(), n * kNumChannels);
+  if (const auto* f = float_systems()) {
+    IncidentImpl(*f, report_, area_m2, reflectance, emission, radiosity, incident);
+  } else {
+    IncidentImpl(*double_systems(), report_, area_m2, reflectance, emission, radiosity, incident);
+  }
+}
 
 }  // namespace relight::engine

@@ -39,9 +39,13 @@ enum class Scalar { kFloat, kDouble };
 std::string_view ScalarName(Scalar s);  // "float" / "double"
 
 struct RadiosityInput {
-  std::span<const double> area_m2;              // n patch areas, > 0 and finite
-  std::span<const Rgb> reflectance;             // n reflectances, each channel in [0, 1)
-  const SymmetricCoupling* coupling = nullptr;  // G = A F, n x n, entries >= 0
+  std::span<const double> area_m2;   // n patch areas, > 0 and finite
+  std::span<const Rgb> reflectance;  // n reflectances, each channel in [0, 1)
+  // G = A F, n x n, entries >= 0. May be null only when every reflectance is
+  // 0 (a scene black everywhere, as the direct-only validation rooms of
+  // lighting standards are): then nothing couples, B = E, and the system
+  // has no factor to compute.
+  const SymmetricCoupling* coupling = nullptr;
 };
 
 struct SolverOptions {
@@ -138,6 +142,21 @@ class RadiositySystem {
   // Errors: RESOURCE_EXHAUSTED when scratch memory runs out.
   Status SolveColumns(std::span<const std::span<const float>> emissions,
                       std::span<const std::span<float>> radiosity) const;
+
+  // The illuminance each patch receives from the other patches (n x 3,
+  // lux): everything but a luminaire's direct light, given the radiosity
+  // `radiosity` that `emission` produced (both n x 3, patch-major, as Solve
+  // takes them). For a patch that reflects in a channel it is recovered
+  // from B = E + rho H as (B - E) / rho; for a black patch (rho = 0, whose B
+  // says nothing about what arrives) it is gathered from the passive
+  // coupling, (1 / A_p) sum_a G(a, p) B_a over the reflecting patches a.
+  // Light from one black patch onto another is not included: that coupling
+  // is not kept (a black emitter lighting a black receiver). `area_m2` and
+  // `reflectance` are the n values the system was built from.
+  // REQUIRES: every span has its n or n x 3 values (CHECKed).
+  void IncidentFromPatches(std::span<const double> area_m2, std::span<const Rgb> reflectance,
+                           std::span<const float> emission, std::span<const float> radiosity,
+                           std::span<float> incident) const;
 
   // Resident bytes of factor k's Cholesky factor (the RFP array).
   std::size_t factor_bytes(int k) const;

@@ -472,4 +472,88 @@ uint64_t ResidentFactorBytes(const engine::RadiositySystem& system) {
   return bytes;
 }
 
+namespace {
+constexpr std::string_view kLayoutMetaRole = "layout/meta";
+constexpr std::string_view kLayoutResponsesRole = "layout/responses";
+}  // namespace
+
+Status PutLayout(storage::SceneStore& store, std::string_view key, uint64_t version,
+                 int num_patches, std::span<const LuminaireRecordRef> luminaires) {
+  const std::size_t n = static_cast<std::size_t>(num_patches);
+  internal::StoredLayout meta;
+  meta.set_format_version(kLayoutFormat);
+  meta.set_version(version);
+  meta.set_num_patches(num_patches);
+  std::vector<float> responses;
+  responses.reserve(luminaires.size() * 4 * n);
+  for (std::size_t k = 0; k < luminaires.size(); ++k) {
+    const LuminaireRecordRef& l = luminaires[k];
+    if (l.direct.size() != n || l.radiosity.size() != 3 * n) {
+      return InvalidArgumentError("luminaire " + std::to_string(k) + " has " +
+                                  std::to_string(l.direct.size()) + " direct and " +
+                                  std::to_string(l.radiosity.size()) + " radiosity values for " +
+                                  std::to_string(n) + " patches");
+    }
+    *meta.add_luminaires() = *l.spec;
+    responses.insert(responses.end(), l.direct.begin(), l.direct.end());
+    responses.insert(responses.end(), l.radiosity.begin(), l.radiosity.end());
+  }
+  const std::string meta_bytes = meta.SerializeAsString();
+  const StreamRef streams[] = {
+      StreamOf(std::string(kLayoutMetaRole), StreamKind::kLayout, meta_bytes),
+      StreamOf(std::string(kLayoutResponsesRole), StreamKind::kLayout, responses.data(),
+               responses.size() * sizeof(float))};
+  return store.PutLayout(key, storage::LayoutSummary{kLayoutFormat, version}, streams);
+}
+
+StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key,
+                                 int num_patches) {
+  RELIGHT_ASSIGN_OR_RETURN(storage::StoredLayout stored, store.GetLayout(key));
+  auto drop = [&](const Status& why) {
+    (void)store.DropLayout(key, why);  // best effort: the caller gets the error either way
+    return why;
+  };
+  if (stored.summary.format_version != kLayoutFormat) {
+    return drop(NotFoundError("stored layout of " + std::string(key) + " has format " +
+                              std::to_string(stored.summary.format_version) +
+                              ", this binary reads " + std::to_string(kLayoutFormat)));
+  }
+  auto unusable = [&](const std::string& what) {
+    return drop(DataLossError("stored layout of " + std::string(key) + " " + what));
+  };
+  auto meta_it = stored.streams.find(kLayoutMetaRole);
+  auto resp_it = stored.streams.find(kLayoutResponsesRole);
+  if (meta_it == stored.streams.end() || resp_it == stored.streams.end()) {
+    return unusable("lacks its meta or responses stream");
+  }
+  internal::StoredLayout meta;
+  if (!meta.ParseFromString(meta_it->second)) return unusable("does not parse");
+  if (meta.version() != stored.summary.version || meta.num_patches() != num_patches) {
+    return unusable("is version " + std::to_string(meta.version()) + " of " +
+                    std::to_string(meta.num_patches()) + " patches; the row says version " +
+                    std::to_string(stored.summary.version) + ", the scene has " +
+                    std::to_string(num_patches));
+  }
+  const std::size_t n = static_cast<std::size_t>(num_patches);
+  const std::size_t per = 4 * n;
+  const std::string& bytes = resp_it->second;
+  if (bytes.size() != per * sizeof(float) * static_cast<std::size_t>(meta.luminaires_size())) {
+    return unusable("has " + std::to_string(bytes.size()) + " response bytes for " +
+                    std::to_string(meta.luminaires_size()) + " luminaires");
+  }
+  StoredLayout out;
+  out.version = meta.version();
+  for (int k = 0; k < meta.luminaires_size(); ++k) {
+    StoredLuminaire l;
+    l.spec = std::move(*meta.mutable_luminaires(k));
+    const char* at = bytes.data() + static_cast<std::size_t>(k) * per * sizeof(float);
+    l.direct.resize(n);
+    l.radiosity.resize(3 * n);
+    std::memcpy(l.direct.data(), at, n * sizeof(float));
+    std::memcpy(l.radiosity.data(), at + n * sizeof(float), 3 * n * sizeof(float));
+    out.luminaires.push_back(std::move(l));
+  }
+  return out;
+}
+
 }  // namespace relight::record

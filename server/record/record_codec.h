@@ -28,6 +28,7 @@
 #include <string_view>
 #include <vector>
 
+#include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
 #include "server/engine/mesher.h"
 #include "server/engine/radiosity_system.h"
@@ -94,6 +95,45 @@ Status PutFactor(storage::SceneStore& store, std::string_view key,
 //     refactored without a new upload);
 //   RESOURCE_EXHAUSTED when the destination buffers cannot be allocated.
 StatusOr<StoredFactor> GetFactor(storage::SceneStore& store, std::string_view key);
+
+// LayoutSummary::format_version of the layout half this binary writes and
+// reads (docs/storage.md, "The layout half"); any other reads as absent.
+inline constexpr uint32_t kLayoutFormat = 1;
+
+// One luminaire of a layout and its unit responses (n direct illuminances,
+// n x 3 radiosities), as written: views into the caller's memory.
+struct LuminaireRecordRef {
+  const v1::Luminaire* spec = nullptr;
+  std::span<const float> direct;
+  std::span<const float> radiosity;
+};
+
+// One luminaire as read back.
+struct StoredLuminaire {
+  v1::Luminaire spec;
+  std::vector<float> direct;     // n
+  std::vector<float> radiosity;  // n x 3
+};
+
+struct StoredLayout {
+  uint64_t version = 0;
+  std::vector<StoredLuminaire> luminaires;  // in the order written
+};
+
+// Writes the layout half of `key` (version and luminaires with their
+// responses), replacing any stored layout, durably. Errors: INVALID_ARGUMENT
+// if a response does not have num_patches (x 3) values; those of
+// SceneStore::PutLayout.
+Status PutLayout(storage::SceneStore& store, std::string_view key, uint64_t version,
+                 int num_patches, std::span<const LuminaireRecordRef> luminaires);
+
+// Reads the layout half of `key` for a scene of `num_patches` patches.
+// Errors: NOT_FOUND if there is none (or it is of a format this binary does
+// not read: dropped, like a factor of an unknown format); DATA_LOSS if
+// storage found damage or the streams are inconsistent (the layout half is
+// dropped; the scene and its factor stay).
+StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key,
+                                 int num_patches);
 
 // The scalar type of a stored factor, from its row (kFloat without one).
 engine::Scalar ScalarOf(const storage::SceneInfo& info);

@@ -81,15 +81,61 @@ Status PlanSparse(const ServedScene& s, const v1::SparseEmission& sp, RelightPla
   return OkStatus();
 }
 
-Status PlanGroups(const ServedScene& s, const v1::GroupEmission& ge, RelightPlan* plan) {
+// Index of `name` in the sorted `names`, or -1.
+int IndexOf(const std::vector<std::string>& names, const std::string& name) {
+  auto it = std::lower_bound(names.begin(), names.end(), name);
+  return it != names.end() && *it == name ? static_cast<int>(it - names.begin()) : -1;
+}
+
+engine::Rgb Times(const engine::Rgb& a, const engine::Rgb& b) {
+  return {a[0] * b[0], a[1] * b[1], a[2] * b[2]};
+}
+
+// Every luminaire at its nominal output.
+void AllLuminairesOn(const ServedLayout* layout, RelightPlan* plan) {
+  if (layout == nullptr) return;
+  for (const ServedLuminaire& l : layout->luminaires) plan->luminaire_scales.push_back(l.nominal());
+}
+
+Status PlanGroups(const ServedScene& s, const ServedLayout* layout, const v1::GroupEmission& ge,
+                  RelightPlan* plan) {
   std::vector<engine::Rgb> scales(s.group_names.size(), engine::Rgb{0, 0, 0});
+  const std::size_t num_circuits = layout != nullptr ? layout->circuits.size() : 0;
+  std::vector<engine::Rgb> circuit(num_circuits, engine::Rgb{0, 0, 0});
   for (const auto& [name, rgb] : ge.scales()) {
-    auto it = std::lower_bound(s.group_names.begin(), s.group_names.end(), name);
-    if (it == s.group_names.end() || *it != name) {
-      return NotFoundError("emitter group \"" + name + "\" is not in scene " + s.id);
+    const int g = IndexOf(s.group_names, name);
+    const int c = layout != nullptr ? IndexOf(layout->circuits, name) : -1;
+    if (g < 0 && c < 0) {
+      return NotFoundError("emitter group or circuit \"" + name + "\" is not in scene " + s.id);
     }
     RELIGHT_RETURN_IF_ERROR(CheckRgb(rgb, "scale of group \"" + name + "\""));
-    scales[static_cast<std::size_t>(it - s.group_names.begin())] = {rgb.r(), rgb.g(), rgb.b()};
+    const engine::Rgb k{rgb.r(), rgb.g(), rgb.b()};
+    if (g >= 0) scales[static_cast<std::size_t>(g)] = k;
+    if (c >= 0) circuit[static_cast<std::size_t>(c)] = k;
+  }
+  if (layout != nullptr && (!ge.scales().empty() || !ge.luminaires().empty())) {
+    std::vector<engine::Rgb> level(layout->luminaires.size());
+    for (std::size_t l = 0; l < level.size(); ++l) {
+      level[l] = circuit[static_cast<std::size_t>(layout->circuit_of[l])];
+    }
+    for (const auto& [name, rgb] : ge.luminaires()) {
+      const int l = layout->Find(name);
+      if (l < 0) {
+        return NotFoundError("luminaire \"" + name + "\" is not in the layout of scene " + s.id +
+                             " (version " + std::to_string(layout->version) + ")");
+      }
+      RELIGHT_RETURN_IF_ERROR(CheckRgb(rgb, "level of luminaire \"" + name + "\""));
+      level[static_cast<std::size_t>(l)] = {rgb.r(), rgb.g(), rgb.b()};
+    }
+    bool any = false;
+    for (std::size_t l = 0; l < level.size(); ++l) {
+      level[l] = Times(level[l], layout->luminaires[l].nominal());
+      any = any || level[l][0] > 0 || level[l][1] > 0 || level[l][2] > 0;
+    }
+    if (any) plan->luminaire_scales = std::move(level);
+  } else if (!ge.luminaires().empty()) {
+    return NotFoundError("luminaire \"" + ge.luminaires().begin()->first +
+                         "\" is not in scene " + s.id + " (it has no luminaire layout)");
   }
   if (ge.surface_overrides().empty()) {
     plan->path = RelightPlan::Path::kGroupResponses;
@@ -130,10 +176,12 @@ Status PlanGroups(const ServedScene& s, const v1::GroupEmission& ge, RelightPlan
   return OkStatus();
 }
 
-void PlanOwn(const ServedScene& s, RelightPlan* plan) {
+void PlanOwn(const ServedScene& s, const ServedLayout* layout, RelightPlan* plan) {
+  AllLuminairesOn(layout, plan);
   // Every group at scale 1 is the scene's own emission exactly when no
-  // surface emits outside a group; then the group responses answer it.
-  bool all_grouped = !s.group_names.empty();
+  // surface emits outside a group; then the group responses answer it (with
+  // no group at all when nothing emits: a scene lit by luminaires only).
+  bool all_grouped = true;
   for (std::size_t i = 0; i < s.surfaces.size(); ++i) {
     const engine::Rgb& e = s.surfaces[i].emission_w_m2;
     if (s.surface_group[i] < 0 && (e[0] > 0 || e[1] > 0 || e[2] > 0)) all_grouped = false;
@@ -148,8 +196,10 @@ void PlanOwn(const ServedScene& s, RelightPlan* plan) {
 
 }  // namespace
 
-StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const v1::RelightRequest& req) {
+StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const ServedLayout* layout,
+                                  const v1::RelightRequest& req) {
   RelightPlan plan;
+  plan.layout = layout;
   switch (req.emission_case()) {
     case v1::RelightRequest::kDense:
       RELIGHT_RETURN_IF_ERROR(PlanDense(s, req.dense(), &plan));
@@ -158,10 +208,10 @@ StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const v1::RelightRequest
       RELIGHT_RETURN_IF_ERROR(PlanSparse(s, req.sparse(), &plan));
       break;
     case v1::RelightRequest::kGroups:
-      RELIGHT_RETURN_IF_ERROR(PlanGroups(s, req.groups(), &plan));
+      RELIGHT_RETURN_IF_ERROR(PlanGroups(s, layout, req.groups(), &plan));
       break;
     case v1::RelightRequest::kOwn:
-      PlanOwn(s, &plan);
+      PlanOwn(s, layout, &plan);
       break;
     case v1::RelightRequest::EMISSION_NOT_SET:
       return InvalidArgumentError("request " + std::to_string(req.request_id()) +
@@ -177,6 +227,7 @@ StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const v1::RelightRequest
                                                 static_cast<std::size_t>(req.patch_subset_size()));
   plan.float_le_bytes = req.encoding() == v1::FLOAT_LE_BYTES;
   plan.per_vertex = req.per_vertex();
+  plan.incident = req.incident();
   return plan;
 }
 
@@ -200,27 +251,113 @@ std::span<float> RadiosityOutput(const RelightPlan& plan, const ServedScene& s,
   return std::span<float>(floats->mutable_data(), values);
 }
 
+namespace {
+
+bool IsZero(const engine::Rgb& k) { return k[0] == 0 && k[1] == 0 && k[2] == 0; }
+
+// out += k .* r over n RGB triples.
+void AddScaled(std::span<float> out, const std::vector<float>& r, const engine::Rgb& k) {
+  CHECK_EQ(r.size(), out.size());
+  float* o = out.data();
+  const float* x = r.data();
+  const float k0 = k[0], k1 = k[1], k2 = k[2];
+  for (std::size_t v = 0; v < out.size(); v += 3) {
+    o[v] += k0 * x[v];
+    o[v + 1] += k1 * x[v + 1];
+    o[v + 2] += k2 * x[v + 2];
+  }
+}
+
+// out += k * d (one value per patch, to every channel) over n RGB triples.
+void AddScaledScalar(std::span<float> out, const std::vector<float>& d, const engine::Rgb& k) {
+  CHECK_EQ(3 * d.size(), out.size());
+  float* o = out.data();
+  const float k0 = k[0], k1 = k[1], k2 = k[2];
+  for (std::size_t p = 0; p < d.size(); ++p) {
+    o[3 * p] += k0 * d[p];
+    o[3 * p + 1] += k1 * d[p];
+    o[3 * p + 2] += k2 * d[p];
+  }
+}
+
+void AddLuminaireRadiosity(const RelightPlan& plan, std::span<float> b) {
+  for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
+    if (IsZero(plan.luminaire_scales[l])) continue;
+    AddScaled(b, plan.layout->luminaires[l].response->radiosity, plan.luminaire_scales[l]);
+  }
+}
+
+// The incident illuminance, total and direct (n x 3 each), of the plan's
+// answer; `radiosity` as FinishRadiosity receives it.
+void Incident(const RelightPlan& plan, const ServedScene& s, std::span<const float> radiosity,
+              std::vector<float>* total, std::vector<float>* direct) {
+  const std::size_t values = 3 * Index(s.num_patches());
+  total->assign(values, 0.0f);
+  direct->assign(values, 0.0f);
+  if (plan.path == RelightPlan::Path::kTriangularSolve) {
+    s.system->IncidentFromPatches(s.patch_area, s.patch_rho, plan.emission, radiosity, *total);
+  } else {
+    for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
+      if (!IsZero(plan.group_scales[g])) AddScaled(*total, s.group_incident[g], plan.group_scales[g]);
+    }
+  }
+  for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
+    const engine::Rgb& k = plan.luminaire_scales[l];
+    if (IsZero(k)) continue;
+    const LuminaireResponse& r = *plan.layout->luminaires[l].response;
+    AddScaledScalar(*direct, r.direct, k);
+    AddScaled(*total, r.incident_indirect, k);
+  }
+  for (std::size_t v = 0; v < values; ++v) (*total)[v] += (*direct)[v];
+}
+
+// Appends `values` (n x 3) to the response as RGB triples and their Y, in
+// the plan's patch order.
+void AppendIncident(const RelightPlan& plan, const std::vector<float>& values,
+                    google::protobuf::RepeatedField<float>* rgb,
+                    google::protobuf::RepeatedField<float>* y) {
+  auto add = [&](std::size_t p) {
+    const float* v = values.data() + 3 * p;
+    rgb->Add(v[0]);
+    rgb->Add(v[1]);
+    rgb->Add(v[2]);
+    y->Add(0.2126f * v[0] + 0.7152f * v[1] + 0.0722f * v[2]);
+  };
+  if (plan.patch_subset.empty()) {
+    rgb->Reserve(static_cast<int>(values.size()));
+    y->Reserve(static_cast<int>(values.size() / 3));
+    for (std::size_t p = 0; p < values.size() / 3; ++p) add(p);
+  } else {
+    for (uint32_t p : plan.patch_subset) add(p);
+  }
+}
+
+}  // namespace
+
 void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s, std::span<float> b) {
   CHECK(plan.path == RelightPlan::Path::kGroupResponses);
   CHECK_EQ(plan.group_scales.size(), s.group_responses.size());
   CHECK_EQ(b.size(), 3 * Index(s.num_patches()));
   std::fill(b.begin(), b.end(), 0.0f);
   for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
-    const engine::Rgb& k = plan.group_scales[g];
-    if (k[0] == 0 && k[1] == 0 && k[2] == 0) continue;
-    const float* r = s.group_responses[g].data();
-    CHECK_EQ(s.group_responses[g].size(), b.size());
-    for (std::size_t v = 0; v < b.size(); v += 3) {
-      b[v] += k[0] * r[v];
-      b[v + 1] += k[1] * r[v + 1];
-      b[v + 2] += k[2] * r[v + 2];
-    }
+    if (IsZero(plan.group_scales[g])) continue;
+    AddScaled(b, s.group_responses[g], plan.group_scales[g]);
   }
+  AddLuminaireRadiosity(plan, b);
 }
 
-void FinishRadiosity(const RelightPlan& plan, const ServedScene& s,
-                     std::span<const float> radiosity, v1::RelightResponse* response) {
+void FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<float> radiosity,
+                     v1::RelightResponse* response) {
   CHECK_EQ(radiosity.size(), 3 * Index(s.num_patches()));
+  if (plan.layout != nullptr) response->set_layout_version(plan.layout->version);
+  if (plan.incident) {
+    std::vector<float> total, direct;
+    Incident(plan, s, radiosity, &total, &direct);
+    AppendIncident(plan, total, response->mutable_incident(), response->mutable_incident_lux());
+    AppendIncident(plan, direct, response->mutable_incident_direct(),
+                   response->mutable_incident_lux_direct());
+  }
+  if (plan.path == RelightPlan::Path::kTriangularSolve) AddLuminaireRadiosity(plan, radiosity);
   if (plan.patch_subset.empty()) {
     response->set_num_patches(static_cast<uint32_t>(s.num_patches()));
   } else {

@@ -14,8 +14,13 @@
 // the response's buffer (RadiosityOutput) unless the request asks for a patch
 // subset, which is taken from a scratch buffer afterwards.
 //
-// Lifetime: a plan points into its request and its scene; both must outlive
-// it. A plan is a value; moving it keeps those views valid.
+// Luminaires: a request that turns luminaires on (group scales naming their
+// circuits, per-luminaire levels, or the scene's own emission) adds each
+// luminaire's unit response times its level on either path, and the
+// incident illuminance (RelightRequest.incident) is combined the same way.
+//
+// Lifetime: a plan points into its request, its scene and its layout; all
+// must outlive it. A plan is a value; moving it keeps those views valid.
 #pragma once
 
 #include <cstdint>
@@ -25,6 +30,7 @@
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
 #include "server/engine/radiosity_system.h"
+#include "server/service/served_layout.h"
 #include "server/service/served_scene.h"
 
 namespace relight::service {
@@ -46,13 +52,21 @@ struct RelightPlan {
   std::span<const uint32_t> patch_subset;
   bool float_le_bytes = false;  // radiosity_le rather than repeated radiosity
   bool per_vertex = false;      // also vertex_radiosity
+  bool incident = false;        // also the incident illuminance
+  // The luminaire layout answered with (nullptr: the scene has none).
+  const ServedLayout* layout = nullptr;
+  // Empty when no luminaire is on; else one per luminaire of `layout`: the
+  // per-channel factor of its unit response (level x multiplier x colour).
+  std::vector<engine::Rgb> luminaire_scales;
 };
 
-// Plans `request` for `scene`. Errors name the element: INVALID_ARGUMENT for
-// wrong lengths, patch indices out of range (emission or patch_subset),
-// negative or non-finite values, no emission at all; NOT_FOUND for an unknown
-// group or surface name.
-StatusOr<RelightPlan> PlanRelight(const ServedScene& scene, const v1::RelightRequest& request);
+// Plans `request` for `scene` with its luminaire `layout` (nullptr: none).
+// Errors name the element: INVALID_ARGUMENT for wrong lengths, patch indices
+// out of range (emission or patch_subset), negative or non-finite values, no
+// emission at all; NOT_FOUND for an unknown group, circuit, luminaire or
+// surface name.
+StatusOr<RelightPlan> PlanRelight(const ServedScene& scene, const ServedLayout* layout,
+                                  const v1::RelightRequest& request);
 
 // Where the radiosity of all n patches (n x 3, patch-major) is to be written:
 // the response's own radiosity buffer (sized here) when the plan has no patch
@@ -60,15 +74,19 @@ StatusOr<RelightPlan> PlanRelight(const ServedScene& scene, const v1::RelightReq
 std::span<float> RadiosityOutput(const RelightPlan& plan, const ServedScene& scene,
                                  v1::RelightResponse* response, std::vector<float>* scratch);
 
-// Writes B = sum_g scale_g * R_g into `radiosity` (n x 3).
+// Writes B = sum_g scale_g * R_g + sum_l scale_l * R_l (groups, luminaires)
+// into `radiosity` (n x 3).
 // REQUIRES: plan.path == kGroupResponses, and the scene has a response for
 // every group (CHECKed).
 void CombineGroupResponses(const RelightPlan& plan, const ServedScene& scene,
                            std::span<float> radiosity);
 
 // Completes the response once `radiosity` (what RadiosityOutput returned)
-// holds the answer: the patch subset, per-vertex values, num_patches.
-void FinishRadiosity(const RelightPlan& plan, const ServedScene& scene,
-                     std::span<const float> radiosity, v1::RelightResponse* response);
+// holds the answer of the plan's path (on kTriangularSolve: the solve of
+// plan.emission alone, to which the luminaires are added here): incident
+// illuminance, the patch subset, per-vertex values, num_patches,
+// layout_version.
+void FinishRadiosity(const RelightPlan& plan, const ServedScene& scene, std::span<float> radiosity,
+                     v1::RelightResponse* response);
 
 }  // namespace relight::service

@@ -179,6 +179,35 @@ grpc::ServerUnaryReactor* RelightService::DeleteScene(grpc::CallbackServerContex
   return reactor;
 }
 
+// Layout edits run a direct pass and solves, and both RPCs may load a
+// factor: on the control pool, never on gRPC's threads.
+grpc::ServerUnaryReactor* RelightService::UpdateLayout(grpc::CallbackServerContext* ctx,
+                                                       const v1::UpdateLayoutRequest* request,
+                                                       v1::LayoutStatus* response) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
+  boost::asio::post(control_, [this, request, reactor, response] {
+    StatusOr<v1::LayoutStatus> status = manager_->UpdateLayout(*request);
+    if (status.ok()) *response = std::move(*status);
+    reactor->Finish(ToGrpcStatus(status.status()));
+  });
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* RelightService::GetLayout(grpc::CallbackServerContext* ctx,
+                                                    const v1::GetLayoutRequest* request,
+                                                    v1::LayoutStatus* response) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
+  boost::asio::post(control_, [this, request, reactor, response] {
+    StatusOr<v1::LayoutStatus> status =
+        manager_->GetLayout(request->scene_id(), request->include_photometry());
+    if (status.ok()) *response = std::move(*status);
+    reactor->Finish(ToGrpcStatus(status.status()));
+  });
+  return reactor;
+}
+
 grpc::ServerUnaryReactor* RelightService::GetServerStats(grpc::CallbackServerContext* ctx,
                                                          const v1::GetServerStatsRequest*,
                                                          v1::ServerStats* r) {
@@ -394,7 +423,8 @@ struct RelightService::Call {
   Clock::time_point deadline;
   Clock::time_point received = Clock::now();
   Answered answered;
-  std::shared_ptr<const ServedScene> scene;  // set once acquired
+  std::shared_ptr<const ServedScene> scene;    // set once acquired
+  std::shared_ptr<const ServedLayout> layout;  // the version this call answers with
   RelightPlan plan;
   std::vector<float> scratch;  // the full radiosity when only a subset is sent
 };
@@ -402,8 +432,8 @@ struct RelightService::Call {
 void RelightService::HandleRelight(const v1::RelightRequest* request, v1::RelightResponse* response,
                                    Clock::time_point deadline, Answered answered) {
   relight_requests_.fetch_add(1, std::memory_order_relaxed);
-  auto call = std::make_shared<Call>(
-      Call{request, response, deadline, Clock::now(), std::move(answered), nullptr, {}, {}});
+  auto call = std::make_shared<Call>(Call{request, response, deadline, Clock::now(),
+                                         std::move(answered), nullptr, nullptr, {}, {}});
   call->scene = manager_->TryAcquireResident(request->scene_id());
   if (call->scene) {
     Answer(std::move(call));
@@ -423,7 +453,10 @@ void RelightService::HandleRelight(const v1::RelightRequest* request, v1::Religh
 }
 
 void RelightService::Answer(std::shared_ptr<Call> call) {
-  StatusOr<RelightPlan> plan = PlanRelight(*call->scene, *call->request);
+  // The layout served now: an edit finishing meanwhile is seen by the next
+  // request (RelightResponse.layout_version says which one answered).
+  call->layout = manager_->CurrentLayout(call->scene->id);
+  StatusOr<RelightPlan> plan = PlanRelight(*call->scene, call->layout.get(), *call->request);
   if (!plan.ok()) {
     Complete(*call, plan.status());
     return;

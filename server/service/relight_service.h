@@ -87,6 +87,12 @@ class RelightService final : public v1::Relight::CallbackService {
   grpc::ServerUnaryReactor* GetServerStats(grpc::CallbackServerContext* ctx,
                                            const v1::GetServerStatsRequest* request,
                                            v1::ServerStats* response) override;
+  grpc::ServerUnaryReactor* UpdateLayout(grpc::CallbackServerContext* ctx,
+                                         const v1::UpdateLayoutRequest* request,
+                                         v1::LayoutStatus* response) override;
+  grpc::ServerUnaryReactor* GetLayout(grpc::CallbackServerContext* ctx,
+                                      const v1::GetLayoutRequest* request,
+                                      v1::LayoutStatus* response) override;
 
   // OK when ctx carries the configured bearer token (or none is configured).
   Status Authorize(const grpc::CallbackServerContext* ctx) const;

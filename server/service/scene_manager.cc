@@ -202,6 +202,9 @@ void SceneManager::RunJob(Job job) {
       // Still servable from memory; a restart will recompute it.
       RELIGHT_LOG("scene %s: factor not cached: %s", job.id.c_str(), stored.ToString().c_str());
     }
+    // A scene refactored from the store (its factor was unusable) keeps the
+    // layout stored with it.
+    LoadLayoutIfNeeded(*served);
     const uint64_t bytes = record::ResidentFactorBytes(*served->system);
     // Counters change in the same critical section as the state, so whoever
     // sees READY also sees the factorization counted.
@@ -277,11 +280,20 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
   };
 
   stage(v1::FORM_FACTORS);
+  // A scene black everywhere (the direct-only validation rooms of lighting
+  // standards) reflects nothing: no form factors, no factor; its luminaires
+  // still give every patch its direct illuminance.
+  bool reflects = false;
+  for (const engine::Surface& surf : job.scene.scene.surfaces) {
+    for (float r : surf.reflectance) reflects = reflects || r > 0;
+  }
   engine::FormFactorStats ff_stats;
-  RELIGHT_ASSIGN_OR_RETURN(
-      engine::SymmetricCoupling coupling,
-      engine::ComputeCoupling(job.scene.scene, job.mesh, job.scene.form_factor_options,
-                              progress_hooks(0, kFormFactorShare), &ff_stats));
+  engine::SymmetricCoupling coupling;
+  if (reflects) {
+    RELIGHT_ASSIGN_OR_RETURN(
+        coupling, engine::ComputeCoupling(job.scene.scene, job.mesh, job.scene.form_factor_options,
+                                          progress_hooks(0, kFormFactorShare), &ff_stats));
+  }
   stage(v1::FACTORING);
   const int n = job.mesh.num_patches();
   std::vector<double> area(static_cast<std::size_t>(n));
@@ -295,7 +307,8 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
   const auto t0 = Clock::now();
   RELIGHT_ASSIGN_OR_RETURN(
       engine::RadiositySystem system,
-      engine::RadiositySystem::Build({area, rho, &coupling}, job.scene.solver_options,
+      engine::RadiositySystem::Build({area, rho, reflects ? &coupling : nullptr},
+                                     job.scene.solver_options,
                                      progress_hooks(kFormFactorShare, 1 - kFormFactorShare)));
   coupling = engine::SymmetricCoupling();  // release G before the responses
 
@@ -404,6 +417,7 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
                        std::move(stored->mesh),
                        std::make_shared<const engine::RadiositySystem>(std::move(factor->system)),
                        std::move(factor->responses)));
+  LoadLayoutIfNeeded(*served);
   MutexLock lock(&mu_);
   auto it = entries_.find(id);
   if (it == entries_.end()) return NotFoundError("scene " + id + " was deleted");
@@ -440,6 +454,7 @@ void SceneManager::FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& 
   e.created_unix_ms = info.created_unix_ms;
   e.factor_bytes = static_cast<uint64_t>(info.factor_bytes);
   e.factor_stored = true;
+  e.layout_version = info.layout_version;
 }
 
 void SceneManager::EvictLocked(const std::string& keep) {
@@ -459,6 +474,136 @@ void SceneManager::EvictLocked(const std::string& keep) {
                 static_cast<unsigned long long>(options_.memory_budget_bytes));
     victim->served.reset();
   }
+}
+
+void SceneManager::LoadLayoutIfNeeded(const ServedScene& scene) {
+  {
+    MutexLock lock(&mu_);
+    auto it = entries_.find(scene.id);
+    if (it == entries_.end() || it->second.layout_loaded) return;
+  }
+  std::shared_ptr<ServedLayout> layout;
+  StatusOr<record::StoredLayout> stored = record::GetLayout(*store_, scene.id, scene.num_patches());
+  if (stored.ok()) {
+    layout = std::make_shared<ServedLayout>();
+    layout->version = stored->version;
+    const std::size_t n = static_cast<std::size_t>(scene.num_patches());
+    for (std::size_t k = 0; k < stored->luminaires.size(); ++k) {
+      record::StoredLuminaire& sl = stored->luminaires[k];
+      StatusOr<ServedLuminaire> l =
+          ResolveLuminaire(sl.spec, static_cast<int>(k), options_.layout_limits);
+      if (!l.ok()) {  // written by this codec, so a parser that changed: recompute by hand
+        RELIGHT_LOG("scene %s: stored layout v%llu unusable, not served: %s", scene.id.c_str(),
+                    static_cast<unsigned long long>(stored->version), l.status().ToString().c_str());
+        layout.reset();
+        break;
+      }
+      auto r = std::make_shared<LuminaireResponse>();
+      std::vector<float> emission(3 * n);
+      for (std::size_t i = 0; i < n; ++i) {
+        r->direct_flux_lm += scene.patch_area[i] * sl.direct[i];
+        for (std::size_t c = 0; c < 3; ++c) emission[3 * i + c] = scene.patch_rho[i][c] * sl.direct[i];
+      }
+      r->incident_indirect.resize(3 * n);
+      scene.system->IncidentFromPatches(scene.patch_area, scene.patch_rho, emission, sl.radiosity,
+                                        r->incident_indirect);
+      r->direct = std::move(sl.direct);
+      r->radiosity = std::move(sl.radiosity);
+      l->response = std::move(r);
+      layout->luminaires.push_back(std::move(*l));
+    }
+    if (layout) {
+      std::sort(layout->luminaires.begin(), layout->luminaires.end(),
+                [](const ServedLuminaire& a, const ServedLuminaire& b) {
+                  return a.spec.name() < b.spec.name();
+                });
+      DeriveCircuits(layout.get());
+      RELIGHT_LOG("scene %s: layout v%llu loaded, %zu luminaire(s)", scene.id.c_str(),
+                  static_cast<unsigned long long>(layout->version), layout->luminaires.size());
+    }
+  } else if (stored.status().code() != StatusCode::kNotFound) {
+    RELIGHT_LOG("scene %s: stored layout unusable, served without one: %s", scene.id.c_str(),
+                stored.status().ToString().c_str());
+  }
+  MutexLock lock(&mu_);
+  auto it = entries_.find(scene.id);
+  if (it == entries_.end() || it->second.layout_loaded) return;  // deleted, or an edit won
+  Entry& e = it->second;
+  e.layout_loaded = true;
+  e.layout = std::move(layout);
+  e.layout_version = e.layout ? e.layout->version : 0;
+  e.num_luminaires = e.layout ? static_cast<uint32_t>(e.layout->luminaires.size()) : 0;
+}
+
+std::shared_ptr<const ServedLayout> SceneManager::CurrentLayout(const std::string& id) const {
+  MutexLock lock(&mu_);
+  auto it = entries_.find(id);
+  return it == entries_.end() ? nullptr : it->second.layout;
+}
+
+StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequest& request) {
+  const Clock::time_point t0 = Clock::now();
+  const std::string& id = request.scene_id();
+  MutexLock edit(&layout_mu_);
+  RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
+  const std::shared_ptr<const ServedLayout> current = CurrentLayout(id);
+  LayoutEditReport report;
+  std::vector<std::size_t> todo;
+  RELIGHT_ASSIGN_OR_RETURN(
+      std::shared_ptr<ServedLayout> next,
+      EditLayout(current.get(), request, options_.layout_limits, &todo, &report));
+  if (!todo.empty()) {
+    if (!embree_) {
+      RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeDevice device, engine::EmbreeDevice::Create());
+      embree_.emplace(std::move(device));
+    }
+    RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene occluders,
+                             engine::EmbreeScene::BuildFromMesh(*embree_, scene->mesh));
+    std::vector<ServedLuminaire*> pending;
+    for (std::size_t k : todo) pending.push_back(&next->luminaires[k]);
+    RELIGHT_RETURN_IF_ERROR(ComputeResponses(*scene, occluders, pending, &report));
+  }
+  std::vector<record::LuminaireRecordRef> refs;
+  for (const ServedLuminaire& l : next->luminaires) {
+    refs.push_back({&l.spec, l.response->direct, l.response->radiosity});
+  }
+  if (Status s = record::PutLayout(*store_, id, next->version, scene->num_patches(), refs);
+      !s.ok()) {
+    return s.WithContext("scene " + id + ": cannot store layout version " +
+                         std::to_string(next->version) + "; still serving version " +
+                         std::to_string(current ? current->version : 0));
+  }
+  std::shared_ptr<const ServedLayout> served = next;
+  const bool live = Update(
+      id,
+      [&](Entry& e) {
+        mu_.AssertHeld();  // Update runs this under mu_
+        e.layout = served;
+        e.layout_loaded = true;
+        e.layout_version = served->version;
+        e.num_luminaires = static_cast<uint32_t>(served->luminaires.size());
+      },
+      true);
+  if (!live) return NotFoundError("scene " + id + " was deleted during the layout update");
+  v1::LayoutStatus status = ToLayoutStatus(id, served.get(), false);
+  status.set_recomputed(report.recomputed);
+  status.set_reused(report.reused);
+  status.set_direct_s(report.direct_s);
+  status.set_solve_s(report.solve_s);
+  status.set_direct_pairs(report.shadow_rays);
+  status.set_total_s(Seconds(Clock::now() - t0));
+  RELIGHT_LOG("scene %s: layout v%llu, %zu luminaire(s): %u recomputed (direct %.1f ms, solves "
+              "%.1f ms), %u reused, %.1f ms in all",
+              id.c_str(), static_cast<unsigned long long>(served->version),
+              served->luminaires.size(), report.recomputed, 1e3 * report.direct_s,
+              1e3 * report.solve_s, report.reused, 1e3 * status.total_s());
+  return status;
+}
+
+StatusOr<v1::LayoutStatus> SceneManager::GetLayout(const std::string& id,
+                                                    bool include_photometry) {
+  RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
+  return ToLayoutStatus(id, CurrentLayout(id).get(), include_photometry);
 }
 
 StatusOr<uint64_t> SceneManager::Subscribe(const std::string& id, Watcher fn) {
@@ -524,7 +669,13 @@ v1::SceneStatus SceneManager::ToStatus(const Entry& e) {
   s.set_eta_s(eta);
   s.set_num_patches(e.num_patches);
   s.set_num_surfaces(e.num_surfaces);
-  for (const std::string& g : e.groups) s.add_emitter_groups(g);
+  std::vector<std::string> names = e.groups;
+  if (e.layout) names.insert(names.end(), e.layout->circuits.begin(), e.layout->circuits.end());
+  std::sort(names.begin(), names.end());
+  names.erase(std::unique(names.begin(), names.end()), names.end());
+  for (const std::string& g : names) s.add_emitter_groups(g);
+  s.set_layout_version(e.layout_version);
+  s.set_num_luminaires(e.num_luminaires);
   *s.mutable_timings() = e.timings;
   s.set_resident(e.served != nullptr);
   s.set_factor_bytes(e.factor_bytes);

@@ -15,6 +15,12 @@
 //     stored factor that is missing or corrupt is recomputed from the stored
 //     scene automatically.
 //   Delete: cancels running work and removes the scene and its cached data.
+//   UpdateLayout: a new version of a READY scene's luminaire layout (its own
+//     resource, not part of the id): the new and changed luminaires get a
+//     direct pass and one back-substitution each, the new version is stored
+//     durably and then served; the factor is never recomputed. A layout is
+//     loaded with its scene's factor and stays in memory when the factor is
+//     evicted.
 // On Create, every stored scene is registered: READY (loaded on first use) if
 // its factor is stored, else re-queued from its stored source.
 //
@@ -47,8 +53,10 @@
 #include "relight/v1/relight.pb.h"
 #include "server/common/mutex.h"
 #include "server/common/status.h"
+#include "server/engine/embree_scene.h"
 #include "server/engine/factor_hooks.h"
 #include "server/record/record_codec.h"
+#include "server/service/served_layout.h"
 #include "server/service/served_scene.h"
 #include "server/service/upload_assembler.h"
 #include "storage/scene_store.h"
@@ -60,6 +68,7 @@ struct SceneManagerOptions {
   int factor_workers = 1;    // concurrent factorizations (each uses all BLAS threads)
   int max_queued_jobs = 16;  // QUEUED + running; more is RESOURCE_EXHAUSTED
   uint64_t memory_budget_bytes = uint64_t{8} << 30;  // resident factors and responses
+  LayoutLimits layout_limits;
 };
 
 class SceneManager {
@@ -105,6 +114,19 @@ class SceneManager {
   // stored factor was bad and is being recomputed).
   StatusOr<std::shared_ptr<const ServedScene>> Acquire(const std::string& id) EXCLUDES(mu_);
 
+  // The scene's luminaire layout as served now: nullptr if it has none or
+  // it is not loaded (it is loaded with the factor, by Acquire). No I/O.
+  std::shared_ptr<const ServedLayout> CurrentLayout(const std::string& id) const EXCLUDES(mu_);
+  // Edits the layout of a READY scene (served_layout.h, EditLayout) and
+  // returns once the new version is durable and served; edits of one server
+  // are serialized. Errors: those of Acquire and EditLayout, the direct
+  // pass's and the solve's, the store's (then nothing changed).
+  StatusOr<v1::LayoutStatus> UpdateLayout(const v1::UpdateLayoutRequest& request)
+      EXCLUDES(mu_, layout_mu_);
+  // The layout of a READY scene (loading the scene if needed).
+  StatusOr<v1::LayoutStatus> GetLayout(const std::string& id, bool include_photometry)
+      EXCLUDES(mu_);
+
   // Calls `fn` with the current status and after every change (progress at
   // most every 100 ms). Returns a token for Unsubscribe; NOT_FOUND if unknown.
   using Watcher = std::function<void(const v1::SceneStatus&)>;
@@ -131,6 +153,10 @@ class SceneManager {
     uint64_t factor_bytes = 0;
     std::shared_ptr<engine::CancellationToken> cancel;
     std::shared_ptr<const ServedScene> served;  // resident factor, if any
+    std::shared_ptr<const ServedLayout> layout;  // the luminaire layout, if any and loaded
+    bool layout_loaded = false;                  // `layout` says what the store has
+    uint64_t layout_version = 0;                 // as stored (known before loading)
+    uint32_t num_luminaires = 0;
     bool factor_stored = false;                 // loadable from the store
     uint64_t last_used = 0;                     // LRU tick
     Clock::time_point last_notified;
@@ -150,6 +176,10 @@ class SceneManager {
   void RunJob(Job job) EXCLUDES(mu_);
   Status RunPipeline(Job& job, std::shared_ptr<const ServedScene>* served);
   StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id) EXCLUDES(mu_);
+  // Reads the stored layout of `scene` into its entry unless one is loaded
+  // already. A stored layout that is unusable is logged and dropped; the
+  // scene is served without one.
+  void LoadLayoutIfNeeded(const ServedScene& scene) EXCLUDES(mu_);
   // Re-queues a READY-on-disk scene whose stored factor is unusable.
   Status RequeueFromStore(const std::string& id) EXCLUDES(mu_);
   // Makes `e` (an entry of entries_, so the caller holds mu_) the READY, not
@@ -168,6 +198,11 @@ class SceneManager {
   const SceneManagerOptions options_;
   storage::SceneStore* const store_;
   boost::asio::thread_pool pool_;
+
+  // Serializes layout edits (held across the direct pass, the solves and the
+  // store write; never taken under mu_).
+  Mutex layout_mu_ ACQUIRED_BEFORE(mu_);
+  std::optional<engine::EmbreeDevice> embree_ GUARDED_BY(layout_mu_);  // made on first use
 
   mutable Mutex mu_;
   std::map<std::string, Entry> entries_ GUARDED_BY(mu_);

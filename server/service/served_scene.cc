@@ -8,6 +8,8 @@ namespace relight::service {
 std::size_t ServedScene::resident_bytes() const {
   std::size_t bytes = system ? static_cast<std::size_t>(record::ResidentFactorBytes(*system)) : 0;
   for (const auto& r : group_responses) bytes += r.size() * sizeof(float);
+  for (const auto& r : group_incident) bytes += r.size() * sizeof(float);
+  bytes += patch_area.size() * sizeof(double) + patch_rho.size() * sizeof(engine::Rgb);
   bytes += mesh.patches.size() * sizeof(engine::Patch) + own_emission.size() * sizeof(float);
   return bytes;
 }
@@ -29,13 +31,35 @@ void DeriveEmitters(ServedScene* s) {
   }
   const int n = s->num_patches();
   s->own_emission.assign(static_cast<std::size_t>(n) * 3, 0.0f);
+  s->patch_area.resize(static_cast<std::size_t>(n));
+  s->patch_rho.resize(static_cast<std::size_t>(n));
   for (int p = 0; p < n; ++p) {
-    const engine::Rgb& e =
-        s->surfaces[static_cast<std::size_t>(s->mesh.patches[static_cast<std::size_t>(p)].surface)]
-            .emission_w_m2;
-    std::copy(e.begin(), e.end(), s->own_emission.begin() + 3 * p);
+    const engine::Patch& patch = s->mesh.patches[static_cast<std::size_t>(p)];
+    const engine::Surface& surf = s->surfaces[static_cast<std::size_t>(patch.surface)];
+    std::copy(surf.emission_w_m2.begin(), surf.emission_w_m2.end(),
+              s->own_emission.begin() + 3 * p);
+    s->patch_area[static_cast<std::size_t>(p)] = patch.area_m2;
+    s->patch_rho[static_cast<std::size_t>(p)] = surf.reflectance;
   }
 }
+
+namespace {
+
+// Fills group_incident from the group responses (see ServedScene).
+void DeriveGroupIncident(ServedScene* s) {
+  const std::vector<float> e = GroupEmissions(*s);
+  const std::size_t stride = s->own_emission.size();
+  s->group_incident.clear();
+  for (std::size_t g = 0; g < s->group_responses.size(); ++g) {
+    std::vector<float> h(stride);
+    s->system->IncidentFromPatches(
+        s->patch_area, s->patch_rho,
+        std::span<const float>(e.data() + g * stride, stride), s->group_responses[g], h);
+    s->group_incident.push_back(std::move(h));
+  }
+}
+
+}  // namespace
 
 StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
     std::string id, std::string name, std::vector<engine::Surface> surfaces, engine::Mesh mesh,
@@ -64,6 +88,7 @@ StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
         served->group_responses.emplace_back(first, first + static_cast<std::ptrdiff_t>(stride));
       }
     }
+    DeriveGroupIncident(served.get());
     return std::shared_ptr<const ServedScene>(std::move(served));
   }
   served->group_responses.resize(served->group_names.size());
@@ -80,6 +105,7 @@ StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
                            served->group_names[g] + " is missing or of the wrong size");
     }
   }
+  DeriveGroupIncident(served.get());
   return std::shared_ptr<const ServedScene>(std::move(served));
 }
 

@@ -37,6 +37,12 @@ struct ServedScene {
   std::vector<int> surface_group;                   // per surface: index into group_names, or -1
   std::vector<std::vector<float>> group_responses;  // per group: n x 3 radiosity
   std::vector<float> own_emission;                  // n x 3: each patch's surface emission
+  std::vector<double> patch_area;                   // n: m^2 (the system's input)
+  std::vector<engine::Rgb> patch_rho;               // n: reflectance (the system's input)
+  // Per group: the illuminance its response puts on every patch (n x 3,
+  // lux; RadiositySystem::IncidentFromPatches of the group's emission and
+  // response), so a group relight answers incident light by combination.
+  std::vector<std::vector<float>> group_incident;
 
   int num_patches() const { return mesh.num_patches(); }
   // Resident bytes (factors as record::ResidentFactorBytes counts them,
@@ -44,8 +50,8 @@ struct ServedScene {
   std::size_t resident_bytes() const;
 };
 
-// Fills the derived fields (groups, surface_group, own_emission) from
-// surfaces and mesh. REQUIRES: mesh patches' surface ids index `surfaces`.
+// Fills the derived fields (groups, surface_group, own_emission, patch_area,
+// patch_rho) from surfaces and mesh. REQUIRES: mesh patches' surface ids index `surfaces`.
 void DeriveEmitters(ServedScene* scene);
 
 // The one way a ServedScene is made from a record's parts, after the

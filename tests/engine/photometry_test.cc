@@ -386,9 +386,11 @@ TEST(PhotometryEulumdatTest, Isym3StoresC270ThroughC90AndIsAbsolute) {
 
 TEST(PhotometryEulumdatTest, Isym4QuadrantWithTwoLampSetsAndConversionFactor) {
   const Photometry p = Ldt("isym4.ldt");
-  // 600 + 400 lm of lamps, conversion factor 0.5: cd/klm x 1 x 0.5.
-  ExpectPlanes(p, {0, 45, 90}, {0, 30, 60, 90}, 0.5, {Mirror90, HalfTurn, Mirror0});
-  EXPECT_EQ(p.table().stated_lumens, 1000);
+  // Lamp sets of 600 and 400 lm: the second is an alternative lamping, so
+  // the intensities are for the first; conversion factor 0.5:
+  // cd/klm x 0.6 x 0.5.
+  ExpectPlanes(p, {0, 45, 90}, {0, 30, 60, 90}, 0.3, {Mirror90, HalfTurn, Mirror0});
+  EXPECT_EQ(p.table().stated_lumens, 600);
 }
 
 TEST(PhotometryEulumdatTest, LambertianMatchesStatedLumensTimesLorl) {

@@ -24,7 +24,7 @@ void Run(const uint8_t* data, size_t size) {
   if (!request.ParseFromArray(data, static_cast<int>(size))) return;
   const service::ServedScene& scene = FuzzServedScene();
   const std::size_t stride = 3 * static_cast<std::size_t>(scene.num_patches());
-  StatusOr<service::RelightPlan> plan = service::PlanRelight(scene, request);
+  StatusOr<service::RelightPlan> plan = service::PlanRelight(scene, nullptr, request);
   CheckError(plan.status(), "PlanRelight", StatusCode::kNotFound);
   if (!plan.ok()) return;
   v1::RelightResponse response;

@@ -36,3 +36,4 @@ add_test(NAME service_python_client
 set_tests_properties(service_python_client PROPERTIES TIMEOUT 120)
 
 relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)
+relight_test(service_lighting_test lighting_test.cc LIBS relight_service_testing)

@@ -114,7 +114,7 @@ std::vector<float> DirectSolver::Solve(const std::vector<float>& emission) const
 }
 
 std::vector<float> DirectSolver::EmissionOf(const v1::RelightRequest& request) const {
-  StatusOr<service::RelightPlan> plan = service::PlanRelight(served_, request);
+  StatusOr<service::RelightPlan> plan = service::PlanRelight(served_, nullptr, request);
   EXPECT_TRUE(plan.ok()) << plan.status().ToString();
   if (plan->path == service::RelightPlan::Path::kTriangularSolve) {
     return std::vector<float>(plan->emission.begin(), plan->emission.end());
