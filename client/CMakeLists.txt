@@ -2,8 +2,9 @@
 # link only gRPC and the generated API). scene_import.cc: OBJ + MTL import
 # through tinyobjloader (the double-precision build, linked privately: its
 # header and TINYOBJLOADER_USE_DOUBLE stay out of our public headers).
+# layout_file.cc: luminaire layout CSVs (photometric files read as text).
 find_package(tinyobjloader CONFIG REQUIRED)
-add_library(relight_client client.cc scene_import.cc)
+add_library(relight_client client.cc layout_file.cc scene_import.cc)
 target_include_directories(relight_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_client PUBLIC relight_proto relight_common gRPC::grpc++
                       PRIVATE relight_grpc_status tinyobjloader::tinyobjloader_double

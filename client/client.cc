@@ -216,6 +216,17 @@ StatusOr<v1::ServerStats> Client::GetServerStats() {
   return Call(&v1::Relight::Stub::GetServerStats, v1::GetServerStatsRequest());
 }
 
+StatusOr<v1::LayoutStatus> Client::UpdateLayout(const v1::UpdateLayoutRequest& request) {
+  return Call(&v1::Relight::Stub::UpdateLayout, request);
+}
+
+StatusOr<v1::LayoutStatus> Client::GetLayout(const std::string& id, bool include_photometry) {
+  v1::GetLayoutRequest req;
+  req.set_scene_id(id);
+  req.set_include_photometry(include_photometry);
+  return Call(&v1::Relight::Stub::GetLayout, req);
+}
+
 std::unique_ptr<RelightStream> Client::OpenRelightStream() {
   auto stream = std::unique_ptr<RelightStream>(new RelightStream());
   stream->ctx_ = std::make_unique<grpc::ClientContext>();

@@ -2,8 +2,9 @@
 //
 // Connects (address, optional bearer token, optional TLS), uploads a scene
 // from memory in chunks, watches its progress, lists/gets/deletes scenes,
-// relights (unary and streaming) and fetches patches. Errors are
-// relight::Status values carrying the server's code and message.
+// relights (unary and streaming), fetches patches, and reads and edits a
+// scene's luminaire layout. Errors are relight::Status values carrying the
+// server's code and message.
 //
 // Thread safety: a Client may be used from many threads at once (gRPC
 // channels and stubs are thread-safe). A RelightStream is not: one thread
@@ -98,6 +99,15 @@ class Client {
       const v1::RelightRequest& request,
       std::chrono::milliseconds timeout = std::chrono::milliseconds(0));
   StatusOr<v1::ServerStats> GetServerStats();
+  // Edits a READY scene's luminaire layout; returns the new layout once the
+  // server serves it (the server's error otherwise: see UpdateLayout in
+  // relight.proto). No deadline: a large new layout takes as long as its
+  // direct-lighting passes.
+  StatusOr<v1::LayoutStatus> UpdateLayout(const v1::UpdateLayoutRequest& request);
+  // The scene's current layout (version 0 and no luminaires if it has none);
+  // with include_photometry, each luminaire's file text too.
+  StatusOr<v1::LayoutStatus> GetLayout(const std::string& scene_id,
+                                       bool include_photometry = false);
   std::unique_ptr<RelightStream> OpenRelightStream();
 
   v1::Relight::Stub* stub() { return stub_.get(); }

@@ -1,6 +1,7 @@
 relight_test(client_scene_import_test scene_import_test.cc LIBS relight_client GTest::gmock)
 target_compile_definitions(client_scene_import_test PRIVATE
   RELIGHT_CLIENT_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+relight_test(client_layout_file_test layout_file_test.cc LIBS relight_client)
 
 # The relight CLI end to end against a relightd process on loopback.
 add_test(NAME client_cli_e2e
