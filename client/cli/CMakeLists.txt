@@ -9,6 +9,7 @@ add_library(relight_cli_core
   args.cc
   commands.cc
   emission.cc
+  luminaires.cc
   progress.cc
   results.cc
   scene_source.cc
