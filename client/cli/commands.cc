@@ -17,10 +17,12 @@
 
 #include "client/cli/args.h"
 #include "client/cli/emission.h"
+#include "client/cli/luminaires.h"
 #include "client/cli/progress.h"
 #include "client/cli/results.h"
 #include "client/cli/scene_source.h"
 #include "client/client.h"
+#include "client/layout_file.h"
 #include "client/render.h"
 #include "server/common/vec3.h"
 
@@ -49,8 +51,13 @@ const std::vector<FlagSpec>& GlobalFlags() {
 
 const std::vector<FlagSpec>& EmissionFlags() {
   static const std::vector<FlagSpec> kFlags = {
-      {"group", "NAME=SCALE|NAME=R,G,B", "scale an emitter group (others are off)", 0, true},
-      {"emission", "FILE.csv", "dense emission: lines patch,r,g,b in W/m^2 (others emit 0)"},
+      {"group", "NAME=SCALE|NAME=R,G,B",
+       "scale an emitter group or luminaire circuit (names not given are off)", 0, true},
+      {"circuit", "NAME=LEVEL|NAME=R,G,B",
+       "dim a luminaire circuit (or emitter group: one namespace; names not given are off)", 0,
+       true},
+      {"emission", "FILE.csv",
+       "dense emission: lines patch,r,g,b in lm/m^2 (others emit 0, luminaires off)"},
   };
   return kFlags;
 }
@@ -193,26 +200,40 @@ struct Relit {
   client::Patches patches;
   std::vector<float> radiosity;
   std::vector<float> vertex_radiosity;
+  // With incident: RelightResponse.incident, incident_lux, incident_lux_direct.
+  std::vector<float> incident, incident_lux, incident_lux_direct;
 };
 
-// What to emit: --group flags, an --emission file, or neither (the scene's
-// own emission).
-struct EmissionChoice {
-  std::vector<std::string> groups;
-  std::string csv;
-};
-
+// What to emit: --group and --circuit levels, an --emission file, or none
+// (the scene's own emission and every luminaire at nominal).
 EmissionChoice EmissionFromFlags(const Args& args) {
-  return {args.GetAll("group"), args.Get("emission")};
+  return {args.GetAll("group"), args.GetAll("circuit"), args.Get("emission")};
 }
 
-// One relight of a READY scene. A bad --group is a usage error, a bad
-// --emission file a local one, the rest the server's.
+// The server's array of `per_patch` values per patch, checked: a short or
+// missing array is a server bug (or a server older than the field), never
+// padded.
+StatusOr<std::vector<float>> PerPatch(const google::protobuf::RepeatedField<float>& values,
+                                      int per_patch, int num_patches, const char* what) {
+  const auto want = static_cast<std::size_t>(per_patch) * static_cast<std::size_t>(num_patches);
+  if (static_cast<std::size_t>(values.size()) != want) {
+    return DataLossError("the server sent " + std::to_string(values.size()) + " " + what +
+                         " values for " + std::to_string(num_patches) + " patches" +
+                         (values.empty() ? " (is relightd older than the luminaire API?)" : ""));
+  }
+  return std::vector<float>(values.begin(), values.end());
+}
+
+// One relight of a READY scene. A bad --group or --circuit is a usage error,
+// a bad --emission file a local one, the rest the server's. With `incident`,
+// each patch's incident illuminance comes back too.
 std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
-                                   const EmissionChoice& emission, bool per_vertex, Relit* r) {
-  if (!emission.groups.empty() && !emission.csv.empty()) {
+                                   const EmissionChoice& emission, bool per_vertex, bool incident,
+                                   Relit* r) {
+  if ((!emission.groups.empty() || !emission.circuits.empty()) && !emission.csv.empty()) {
     return Failure{
-        InvalidArgumentError("--group and --emission cannot be combined (use one or the other)"),
+        InvalidArgumentError(std::string(emission.groups.empty() ? "--circuit" : "--group") +
+                             " and --emission cannot be combined (use one or the other)"),
         kExitUsage};
   }
   StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
@@ -225,15 +246,17 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
   req.set_scene_id(id);
   req.set_encoding(v1::FLOAT_LE_BYTES);
   req.set_per_vertex(per_vertex);
-  if (Status s = SetEmission(emission.groups, emission.csv, r->patches.num_patches, &req);
-      !s.ok()) {
+  req.set_incident(incident);
+  if (Status s = SetEmission(emission, r->patches.num_patches, &req); !s.ok()) {
     return Failure{s, emission.csv.empty() ? kExitUsage : kExitLocalFile};
   }
   const auto t0 = Clock::now();
   StatusOr<v1::RelightResponse> resp = ctx.client->Solve(req, std::chrono::seconds(120));
   if (!resp.ok()) return ServerFailure(resp.status());
-  std::fprintf(stderr, "relit %s (%d patches) in %.1f ms (server %.2f ms, %s)\n", id.c_str(),
-               r->patches.num_patches, MsSince(t0), resp->server_ms(),
+  const std::string layout =
+      resp->layout_version() == 0 ? "" : ", layout v" + std::to_string(resp->layout_version());
+  std::fprintf(stderr, "relit %s (%d patches%s) in %.1f ms (server %.2f ms, %s)\n", id.c_str(),
+               r->patches.num_patches, layout.c_str(), MsSince(t0), resp->server_ms(),
                v1::SolvePath_Name(resp->path()).c_str());
   r->radiosity = client::Radiosity(*resp);
   r->vertex_radiosity.assign(resp->vertex_radiosity().begin(), resp->vertex_radiosity().end());
@@ -242,6 +265,34 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
                                        " radiosity values for " +
                                        std::to_string(r->patches.num_patches) + " patches"));
   }
+  if (incident) {
+    const int n = r->patches.num_patches;
+    StatusOr<std::vector<float>> h = PerPatch(resp->incident(), 3, n, "incident");
+    if (!h.ok()) return ServerFailure(h.status());
+    StatusOr<std::vector<float>> lux = PerPatch(resp->incident_lux(), 1, n, "incident_lux");
+    if (!lux.ok()) return ServerFailure(lux.status());
+    StatusOr<std::vector<float>> direct =
+        PerPatch(resp->incident_lux_direct(), 1, n, "incident_lux_direct");
+    if (!direct.ok()) return ServerFailure(direct.status());
+    r->incident = std::move(*h);
+    r->incident_lux = std::move(*lux);
+    r->incident_lux_direct = std::move(*direct);
+  }
+  return std::nullopt;
+}
+
+// Replaces the scene's whole layout with `luminaires` and reports the
+// update on standard error.
+std::optional<Failure> ApplyLayout(Context& ctx, const std::string& id,
+                                   const std::vector<v1::Luminaire>& luminaires) {
+  v1::UpdateLayoutRequest req;
+  req.set_scene_id(id);
+  req.set_replace(true);
+  for (const v1::Luminaire& l : luminaires) *req.add_luminaires() = l;
+  const auto t0 = Clock::now();
+  StatusOr<v1::LayoutStatus> layout = ctx.client->UpdateLayout(req);
+  if (!layout.ok()) return ServerFailure(layout.status());
+  std::fprintf(stderr, "%s\n", LayoutUpdateLine(*layout, MsSince(t0)).c_str());
   return std::nullopt;
 }
 
@@ -387,6 +438,13 @@ int Upload(Context& ctx) {
   }
   StatusOr<LoadedScene> loaded = LoadScene(path, obj);
   if (!loaded.ok()) return Report(ctx, LocalFailure(loaded.status()));
+  // The layout is read before anything is sent: a typo in it costs no upload.
+  std::optional<std::vector<v1::Luminaire>> luminaires;
+  if (ctx.args.Has("luminaires")) {
+    StatusOr<std::vector<v1::Luminaire>> read = client::ReadLayoutFile(ctx.args.Get("luminaires"));
+    if (!read.ok()) return Report(ctx, LocalFailure(read.status()));
+    luminaires = std::move(*read);
+  }
   for (const std::string& note : loaded->notes) std::fprintf(stderr, "%s\n", note.c_str());
 
   client::UploadOptions o;
@@ -427,8 +485,15 @@ int Upload(Context& ctx) {
   if (!up.ok()) return Report(ctx, ServerFailure(up.status()));
   std::fprintf(stderr, "scene %s: %u patches, %s%s\n", up->scene_id().c_str(), up->num_patches(),
                v1::SceneState_Name(up->state()).c_str(), up->cache_hit() ? " (cache hit)" : "");
-  if (ctx.args.Has("wait") && up->state() != v1::READY) {
+  // A layout needs a READY scene, so --luminaires waits too.
+  if ((ctx.args.Has("wait") || luminaires) && up->state() != v1::READY) {
     if (auto f = WatchWithProgress(*ctx.client, up->scene_id())) {
+      std::printf("%s\n", up->scene_id().c_str());
+      return Report(ctx, *f);
+    }
+  }
+  if (luminaires) {
+    if (auto f = ApplyLayout(ctx, up->scene_id(), *luminaires)) {
       std::printf("%s\n", up->scene_id().c_str());
       return Report(ctx, *f);
     }
@@ -464,6 +529,10 @@ int StatusCmd(Context& ctx) {
   }
   std::printf("patches:        %u\nsurfaces:       %u\nemitter groups: %s\n", s.num_patches(),
               s.num_surfaces(), groups.empty() ? "(none)" : groups.c_str());
+  if (s.layout_version() != 0) {
+    std::printf("luminaires:     %u (layout v%llu)\n", s.num_luminaires(),
+                static_cast<unsigned long long>(s.layout_version()));
+  }
   std::printf("factor:         %s%s\n", FormatBytes(s.factor_bytes()).c_str(),
               s.resident() ? " (in memory)" : " (on disk, loaded on demand)");
   std::printf("timings:        form factors %.2f s, factoring %.2f s, total %.2f s\n",
@@ -499,8 +568,8 @@ int Solve(Context& ctx) {
   if (!exposure.ok()) return Report(ctx, {exposure.status(), kExitUsage});
   const std::string& id = ctx.args.positional[0];
   Relit r;
-  if (auto f =
-          RelightOnce(ctx, id, EmissionFromFlags(ctx.args), *format == ResultFormat::kPly, &r)) {
+  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), *format == ResultFormat::kPly,
+                           /*incident=*/true, &r)) {
     return Report(ctx, *f);
   }
   Results results;
@@ -509,6 +578,9 @@ int Solve(Context& ctx) {
   results.radiosity = r.radiosity;
   results.vertex_radiosity = r.vertex_radiosity;
   results.exposure = static_cast<float>(*exposure);
+  results.incident = r.incident;
+  results.incident_lux = r.incident_lux;
+  results.incident_lux_direct = r.incident_lux_direct;
   Status s = WriteResults(out, results);
   if (!s.ok()) return Report(ctx, LocalFailure(s));
   if (out != "-") std::fprintf(stderr, "wrote %s\n", out.c_str());
@@ -530,12 +602,30 @@ int RenderCmd(Context& ctx) {
   }
   const std::string& id = ctx.args.positional[0];
   Relit r;
-  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth, &r))
+  if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth,
+                           /*incident=*/false, &r)) {
     return Report(ctx, *f);
+  }
   StatusOr<client::Camera> camera = CameraFromFlags(ctx.args, r);
   if (!camera.ok()) return Report(ctx, {camera.status(), kExitUsage});
   StatusOr<float> used = RenderPng(r, *camera, *options, static_cast<float>(*exposure), out);
   if (!used.ok()) return Report(ctx, RenderFailure(used.status()));
+  return kExitOk;
+}
+
+int Luminaires(Context& ctx) {
+  const std::string& id = ctx.args.positional[0];
+  if (ctx.args.positional.size() == 1) {
+    StatusOr<v1::LayoutStatus> layout = ctx.client->GetLayout(id);
+    if (!layout.ok()) return Report(ctx, ServerFailure(layout.status()));
+    std::printf("%s", LayoutTable(*layout).c_str());
+    return kExitOk;
+  }
+  StatusOr<std::vector<v1::Luminaire>> luminaires = client::ReadLayoutFile(ctx.args.positional[1]);
+  if (!luminaires.ok()) return Report(ctx, LocalFailure(luminaires.status()));
+  StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
+  if (!scene.ok()) return Report(ctx, ServerFailure(scene.status()));
+  if (auto f = ApplyLayout(ctx, id, *luminaires)) return Report(ctx, *f);
   return kExitOk;
 }
 
@@ -584,7 +674,10 @@ int Demo(Context& ctx) {
   for (const Setting& s : settings) {
     std::fprintf(stderr, "%s:\n", s.what);
     Relit r;
-    if (auto f = RelightOnce(ctx, id, {s.groups, ""}, options->smooth, &r)) return Report(ctx, *f);
+    if (auto f = RelightOnce(ctx, id, EmissionChoice{s.groups, {}, ""}, options->smooth,
+                             /*incident=*/false, &r)) {
+      return Report(ctx, *f);
+    }
     const std::string path = (std::filesystem::path(dir) / s.file).string();
     StatusOr<float> used = RenderPng(r, client::CornellBoxCamera(), *options, exposure, path);
     if (!used.ok()) return Report(ctx, RenderFailure(used.status()));
@@ -628,7 +721,11 @@ const std::vector<Command>& Commands() {
        "its id on the\n"
        "last line of standard output. The server meshes and factors it in the background; --wait "
        "shows a\n"
-       "progress bar until it is READY (exit 0) or FAILED (exit 1).",
+       "progress bar until it is READY (exit 0) or FAILED (exit 1). --luminaires LAYOUT.csv then "
+       "replaces the\n"
+       "scene's luminaire layout with the file's (see `relight help luminaires`); it waits for "
+       "READY too.\n"
+       "Scenes are z up (OBJ files are imported as written: no axis conversion).",
        {{"name", "NAME", "display name (default: the file's stem)"},
         {"max-edge", "METRES", "longest patch edge (server default 0.25 m)"},
         {"patches", "N", "aim for about N patches instead"},
@@ -638,7 +735,9 @@ const std::vector<Command>& Commands() {
         {"groups", "FILE",
          "OBJ emitter-group side file (default: FILE.groups next to the OBJ, if any)"},
         {"surfaces", "MODE", "OBJ surfaces per material (default) or per group"},
-        {"wait", "", "wait for READY with a progress bar"}},
+        {"wait", "", "wait for READY with a progress bar"},
+        {"luminaires", "LAYOUT.csv",
+         "then replace the scene's luminaire layout with this file's (implies --wait)"}},
        1,
        1,
        Upload},
@@ -674,26 +773,61 @@ const std::vector<Command>& Commands() {
        1,
        1,
        Delete},
-      {"solve", "relight: radiosity per patch to CSV, JSON or PLY",
-       "SCENE [--group NAME=SCALE|NAME=R,G,B ...] [--emission FILE.csv] -o OUT",
-       "Relights the scene and writes the radiosity of every patch to OUT: .csv (patch, surface, "
-       "area_m2,\n"
-       "cx cy cz, nx ny nz, b_r b_g b_b), .json, .ply (per-vertex colours for MeshLab or Blender) "
-       "or - (CSV\n"
-       "on standard output). With neither --group nor --emission the scene's own emission is used.",
+      {"solve", "relight: radiosity and illuminance per patch to CSV, JSON or PLY",
+       "SCENE [--group NAME=SCALE|NAME=R,G,B ...] [--circuit NAME=LEVEL|NAME=R,G,B ...] "
+       "[--emission FILE.csv] -o OUT",
+       "Relights the scene and writes every patch's radiosity and incident illuminance to OUT: "
+       ".csv (patch,\n"
+       "surface, area_m2, cx cy cz, nx ny nz, b_r b_g b_b in lm/m^2, h_r h_g h_b lux lux_direct "
+       "in lux), .json,\n"
+       ".ply (per-vertex colours for MeshLab or Blender) or - (CSV on standard output). --group "
+       "and --circuit\n"
+       "set levels by name (emitter groups and luminaire circuits share one namespace; names not "
+       "given are\n"
+       "off); with none of --group, --circuit, --emission every emitting surface and every "
+       "luminaire is on\n"
+       "at its nominal output.",
        Concat({{"output", "OUT", "output file (.csv, .json, .ply, or -)", 'o'},
                {"exposure", "E", "PLY colours: radiance multiplier (default automatic)"}},
               EmissionFlags()),
        1, 1, Solve},
       {"render", "relight and render a PNG",
-       "SCENE [--group ...] [--camera ... | --view NAME] [--exposure E] -o OUT.png",
+       "SCENE [--group ...] [--circuit ...] [--camera ... | --view NAME] [--exposure E] -o OUT.png",
        "Relights the scene and renders it to a PNG on this machine (Embree primary rays, smooth "
        "shading from\n"
-       "the vertex map, tone mapping). A scene named like \"Cornell box\" defaults to the box's "
-       "published\n"
-       "camera, others to a front view that frames the whole scene.",
+       "the vertex map, tone mapping). Emission as for solve: by default every emitting surface "
+       "and every\n"
+       "luminaire is on. A scene named like \"Cornell box\" defaults to the box's published "
+       "camera, others\n"
+       "to a front view that frames the whole scene.",
        Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()),
        1, 1, RenderCmd},
+      {"luminaires",
+       "list a scene's luminaires, or replace them from a layout CSV",
+       "SCENE [LAYOUT.csv]",
+       "Without LAYOUT.csv: lists the scene's luminaire layout (name, circuit, photometry, format, "
+       "position,\n"
+       "aim, spin, multiplier, colour, flux and direct flux in lm), then \"layout vN: K "
+       "luminaires, total flux\n"
+       "F lm\". With it: replaces the layout of the READY scene with the file's and prints the new "
+       "version and\n"
+       "the time taken on standard error. LAYOUT.csv has a header line naming its columns (any "
+       "order):\n"
+       "  name,photometry,x,y,z        required: unique name; FILE.ies, FILE.ldt (relative to "
+       "LAYOUT.csv) or\n"
+       "                               isotropic:LUMENS; the photometric centre in metres (z up)\n"
+       "  circuit                      dimming circuit for --circuit (empty: the luminaire's "
+       "name)\n"
+       "  aim_x,aim_y,aim_z            direction of gamma 0 (empty or 0,0,0: straight down, "
+       "0,0,-1)\n"
+       "  spin_deg                     turn about the aim, degrees (empty: 0)\n"
+       "  multiplier                   intensity scale >= 0 (empty: 1)\n"
+       "  r,g,b                        linear colour scale (empty: white)\n"
+       "Blank lines and lines starting with # are skipped; fields may be quoted.",
+       {},
+       1,
+       2,
+       Luminaires},
       {"demo",
        "Cornell box: upload, wait, relight, write PNGs",
        "[--out-dir DIR]",
@@ -730,16 +864,16 @@ std::string MainHelp() {
       "milliseconds.\n\n"
       "commands:\n";
   for (const Command& c : Commands()) {
-    h += "  " + c.name + std::string(10 - c.name.size(), ' ') + c.summary + "\n";
+    h += "  " + c.name + std::string(12 - c.name.size(), ' ') + c.summary + "\n";
   }
-  h += "  help      relight help COMMAND shows a command's options\n";
+  h += "  help        relight help COMMAND shows a command's options\n";
   h += "\nglobal options (any command):\n" + FlagHelp(GlobalFlags());
   h += "\nexit codes: 0 ok, 1 refused by the server or scene FAILED, 2 usage, 3 local file, 4 not "
        "found,\n"
        "            5 server unreachable or timed out, 6 authentication\n"
        "example:\n"
-       "  id=$(relight upload room.obj --patches 4000 --wait)\n"
-       "  relight render \"$id\" --group downlights=0.5 -o room.png\n";
+       "  id=$(relight upload room.obj --patches 4000 --luminaires layout.csv)\n"
+       "  relight render \"$id\" --circuit downlights=0.5 -o room.png\n";
   return h;
 }
 

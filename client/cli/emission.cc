@@ -32,23 +32,47 @@ StatusOr<v1::Rgb> ParseRgb(const std::string& text, const std::string& what) {
   return rgb;
 }
 
+namespace {
+
+// "NAME=LEVEL" or "NAME=R,G,B" from `flag` (e.g. "--group") into scales.
+Status AddLevel(const std::string& flag, const std::string& text, v1::GroupEmission* g) {
+  const auto eq = text.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    return InvalidArgumentError(flag + " " + text + ": expected NAME=" +
+                                (flag == "--circuit" ? "LEVEL" : "SCALE") + " or NAME=R,G,B");
+  }
+  const std::string name = text.substr(0, eq);
+  if (g->scales().count(name) != 0) {
+    return InvalidArgumentError(
+        flag + " " + name +
+        " given twice (--group and --circuit share one namespace: a level dims both)");
+  }
+  RELIGHT_ASSIGN_OR_RETURN(v1::Rgb rgb, ParseRgb(text.substr(eq + 1), flag + " " + name));
+  (*g->mutable_scales())[name] = rgb;
+  return OkStatus();
+}
+
+}  // namespace
+
 Status SetEmission(const std::vector<std::string>& groups, const std::string& csv, int num_patches,
                    v1::RelightRequest* request) {
-  if (!groups.empty() && !csv.empty()) {
-    return InvalidArgumentError("--group and --emission cannot be combined (use one or the other)");
+  return SetEmission(EmissionChoice{groups, {}, csv}, num_patches, request);
+}
+
+Status SetEmission(const EmissionChoice& choice, int num_patches, v1::RelightRequest* request) {
+  const std::string& csv = choice.csv;
+  const bool levels = !choice.groups.empty() || !choice.circuits.empty();
+  if (levels && !csv.empty()) {
+    return InvalidArgumentError(std::string(choice.groups.empty() ? "--circuit" : "--group") +
+                                " and --emission cannot be combined (use one or the other)");
   }
-  if (!groups.empty()) {
+  if (levels) {
     v1::GroupEmission* g = request->mutable_groups();
-    for (const std::string& flag : groups) {
-      const auto eq = flag.find('=');
-      if (eq == std::string::npos || eq == 0) {
-        return InvalidArgumentError("--group " + flag + ": expected NAME=SCALE or NAME=R,G,B");
-      }
-      const std::string name = flag.substr(0, eq);
-      if (g->scales().count(name) != 0)
-        return InvalidArgumentError("--group " + name + " given twice");
-      RELIGHT_ASSIGN_OR_RETURN(v1::Rgb rgb, ParseRgb(flag.substr(eq + 1), "--group " + name));
-      (*g->mutable_scales())[name] = rgb;
+    for (const std::string& flag : choice.groups) {
+      RELIGHT_RETURN_IF_ERROR(AddLevel("--group", flag, g));
+    }
+    for (const std::string& flag : choice.circuits) {
+      RELIGHT_RETURN_IF_ERROR(AddLevel("--circuit", flag, g));
     }
     return OkStatus();
   }

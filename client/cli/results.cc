@@ -77,27 +77,31 @@ std::string Triple(
 
 void WriteCsv(std::ostream& out, const Results& r) {
   const client::Patches& p = *r.patches;
-  out << "patch,surface,area_m2,cx,cy,cz,nx,ny,nz,b_r,b_g,b_b\n";
+  out << "patch,surface,area_m2,cx,cy,cz,nx,ny,nz,b_r,b_g,b_b,h_r,h_g,h_b,lux,lux_direct\n";
   for (int i = 0; i < p.num_patches; ++i) {
     const auto k = static_cast<std::size_t>(i);
     out << i << ',' << CsvField(p.surface_name(i)) << ',' << Num(p.areas_m2[k]);
     for (int c = 0; c < 3; ++c) out << ',' << Num(p.centroids[3 * k + static_cast<std::size_t>(c)]);
     for (int c = 0; c < 3; ++c) out << ',' << Num(p.normals[3 * k + static_cast<std::size_t>(c)]);
     for (int c = 0; c < 3; ++c) out << ',' << Num(r.radiosity[3 * k + static_cast<std::size_t>(c)]);
-    out << '\n';
+    for (int c = 0; c < 3; ++c) out << ',' << Num(r.incident[3 * k + static_cast<std::size_t>(c)]);
+    out << ',' << Num(r.incident_lux[k]) << ',' << Num(r.incident_lux_direct[k]) << '\n';
   }
 }
 
 void WriteJson(std::ostream& out, const Results& r) {
   const client::Patches& p = *r.patches;
   out << "{\"scene_id\":" << JsonString(r.scene_id) << ",\"num_patches\":" << p.num_patches
-      << ",\"units\":{\"length\":\"m\",\"area\":\"m^2\",\"radiosity\":\"W/m^2\"},\"patches\":[\n";
+      << ",\"units\":{\"length\":\"m\",\"area\":\"m^2\",\"radiosity\":\"lm/m^2\","
+         "\"incident\":\"lux\"},\"patches\":[\n";
   for (int i = 0; i < p.num_patches; ++i) {
     const auto k = static_cast<std::size_t>(i);
     out << "{\"index\":" << i << ",\"surface\":" << JsonString(p.surface_name(i))
         << ",\"area_m2\":" << Num(p.areas_m2[k]) << ",\"centroid\":" << Triple(&p.centroids[3 * k])
         << ",\"normal\":" << Triple(&p.normals[3 * k])
-        << ",\"radiosity\":" << Triple(&r.radiosity[3 * k]) << "}"
+        << ",\"radiosity\":" << Triple(&r.radiosity[3 * k])
+        << ",\"incident\":" << Triple(&r.incident[3 * k]) << ",\"lux\":" << Num(r.incident_lux[k])
+        << ",\"lux_direct\":" << Num(r.incident_lux_direct[k]) << "}"
         << (i + 1 < p.num_patches ? ",\n" : "\n");
   }
   out << "]}\n";
@@ -119,7 +123,7 @@ void WritePly(std::ostream& out, const Results& r) {
   const float exposure = r.exposure > 0 ? r.exposure : client::AutoExposure(radiance);
   out << "ply\nformat binary_little_endian 1.0\n"
       << "comment relight scene " << r.scene_id
-      << "; b_* radiosity W/m^2; colours tone-mapped, exposure " << Num(exposure) << "\n"
+      << "; b_* radiosity lm/m^2; colours tone-mapped, exposure " << Num(exposure) << "\n"
       << "element vertex " << nv << "\n"
       << "property float x\nproperty float y\nproperty float z\n"
       << "property uchar red\nproperty uchar green\nproperty uchar blue\n"
@@ -161,6 +165,15 @@ Status WriteResults(const std::string& path, const Results& r) {
   if (r.patches == nullptr ||
       r.radiosity.size() != 3 * static_cast<std::size_t>(r.patches->num_patches)) {
     return InternalError("results do not match the patches");
+  }
+  const auto n = static_cast<std::size_t>(r.patches->num_patches);
+  if (format != ResultFormat::kPly && (r.incident.size() != 3 * n || r.incident_lux.size() != n ||
+                                       r.incident_lux_direct.size() != n)) {
+    return InternalError("CSV and JSON need incident illuminance: got " +
+                         std::to_string(r.incident.size()) + ", " +
+                         std::to_string(r.incident_lux.size()) + " and " +
+                         std::to_string(r.incident_lux_direct.size()) + " values for " +
+                         std::to_string(n) + " patches");
   }
   if (format == ResultFormat::kPly &&
       r.vertex_radiosity.size() != 3 * static_cast<std::size_t>(r.patches->num_vertices())) {

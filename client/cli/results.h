@@ -1,10 +1,14 @@
 // Writing relight results for other tools: CSV and JSON per patch, PLY with
 // per-vertex colours (MeshLab and Blender read its red/green/blue).
 //
-// CSV columns: patch, surface, area_m2, cx, cy, cz, nx, ny, nz, b_r, b_g, b_b
-// (radiosity B in W/m^2; surface names are quoted when they need it).
+// CSV columns: patch, surface, area_m2, cx, cy, cz, nx, ny, nz, b_r, b_g, b_b,
+// h_r, h_g, h_b, lux, lux_direct (radiosity B in lm/m^2; incident
+// illuminance H in lux, total, per channel; lux = Y of H; lux_direct = Y of
+// the part straight from luminaires; surface names are quoted when they need
+// it). New columns are only ever appended.
 // JSON: {"scene_id", "num_patches", "units", "patches": [{"index", "surface",
-// "area_m2", "centroid": [x,y,z], "normal": [x,y,z], "radiosity": [r,g,b]}]}.
+// "area_m2", "centroid": [x,y,z], "normal": [x,y,z], "radiosity": [r,g,b],
+// "incident": [r,g,b], "lux", "lux_direct"}]}.
 // PLY (binary little-endian): the vertex map with x y z, tone-mapped red
 // green blue (uchar), and the raw radiosity b_r b_g b_b (float); one face per
 // patch (3 or 4 vertices).
@@ -30,8 +34,16 @@ struct Results {
   std::span<const float> radiosity;         // 3 per patch
   std::span<const float> vertex_radiosity;  // 3 per vertex (PLY only)
   float exposure = 0;                       // PLY colours; <= 0: automatic
+  // CSV and JSON only: incident illuminance (RelightResponse.incident*).
+  std::span<const float> incident;             // 3 per patch, lux, total
+  std::span<const float> incident_lux;         // 1 per patch, Y of incident
+  std::span<const float> incident_lux_direct;  // 1 per patch, Y straight from luminaires
 };
 
+// Writes `results` to `path` in the format of its extension ("-": CSV on
+// standard output), through PATH.tmp and a rename. INTERNAL when the arrays
+// do not match the patches (the incident ones for CSV and JSON, the vertex
+// radiosity for PLY); UNAVAILABLE when the file cannot be written.
 Status WriteResults(const std::string& path, const Results& results);
 
 }  // namespace relight::cli

@@ -12,6 +12,7 @@
 
 #include "client/cli/args.h"
 #include "client/cli/emission.h"
+#include "client/cli/luminaires.h"
 #include "client/cli/results.h"
 #include "client/cli/scene_source.h"
 #include "client/render.h"
@@ -94,6 +95,34 @@ TEST(EmissionTest, GroupsScalesAndOwnEmission) {
             std::string::npos);
   EXPECT_EQ(ParseRgb("1,2", "x").status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(ParseRgb("nan", "x").status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(EmissionTest, CircuitsAndGroupsShareOneNamespace) {
+  v1::RelightRequest r;
+  ASSERT_TRUE(
+      SetEmission({{"ceiling=0.5"}, {"downlights=0.25", "desk=1,0.8,0.6"}, ""}, 10, &r).ok());
+  ASSERT_TRUE(r.has_groups());
+  EXPECT_EQ(r.groups().scales().size(), 3u);
+  EXPECT_FLOAT_EQ(r.groups().scales().at("downlights").r(), 0.25f);
+  EXPECT_FLOAT_EQ(r.groups().scales().at("desk").b(), 0.6f);
+  EXPECT_TRUE(r.groups().luminaires().empty());
+  v1::RelightRequest only;
+  ASSERT_TRUE(SetEmission({{}, {"downlights=0"}, ""}, 10, &only).ok());
+  EXPECT_TRUE(only.has_groups());
+
+  v1::RelightRequest bad;
+  const Status twice = SetEmission({{"a=1"}, {"a=2"}, ""}, 10, &bad);
+  EXPECT_EQ(twice.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(twice.message().find("--circuit a given twice"), std::string::npos) << twice.message();
+  EXPECT_NE(
+      SetEmission({{}, {"a"}, ""}, 10, &bad).message().find("--circuit a: expected NAME=LEVEL"),
+      std::string::npos);
+  EXPECT_NE(SetEmission({{}, {"a=-1"}, ""}, 10, &bad).message().find("--circuit a"),
+            std::string::npos);
+  EXPECT_NE(SetEmission({{}, {"a=1"}, "e.csv"}, 10, &bad)
+                .message()
+                .find("--circuit and --emission cannot be combined"),
+            std::string::npos);
 }
 
 TEST(EmissionTest, CsvFileSetsDenseEmissionAndErrorsNameTheLine) {
@@ -202,18 +231,23 @@ TEST(ResultsTest, CsvJsonAndPlyCarryEveryPatch) {
   const std::vector<float> b = {1, 2, 3, 0.25f, 0.5f, 1e-7f};
   std::vector<float> vb(3 * 8);
   for (std::size_t i = 0; i < vb.size(); ++i) vb[i] = float(i);
-  Results r{"scene-1", &p, b, vb, 0};
+  const std::vector<float> h = {10, 20, 30, 0, 0.5f, 0}, lux = {18.8f, 0.36f}, direct = {7, 0};
+  Results r{"scene-1", &p, b, vb, 0, h, lux, direct};
   ASSERT_TRUE(WriteResults(dir.File("r.csv"), r).ok());
+  // The columns up to b_b are the original contract; new ones are appended.
   EXPECT_EQ(ReadAll(dir.File("r.csv")),
-            "patch,surface,area_m2,cx,cy,cz,nx,ny,nz,b_r,b_g,b_b\n"
-            "0,plus_x,1,0.5,0,1,0,0,-1,1,2,3\n"
-            "1,\"minus, x\",1,-0.5,0,1,0,0,-1,0.25,0.5,1.00000001e-07\n");
+            "patch,surface,area_m2,cx,cy,cz,nx,ny,nz,b_r,b_g,b_b,h_r,h_g,h_b,lux,lux_direct\n"
+            "0,plus_x,1,0.5,0,1,0,0,-1,1,2,3,10,20,30,18.7999992,7\n"
+            "1,\"minus, x\",1,-0.5,0,1,0,0,-1,0.25,0.5,1.00000001e-07,0,0.5,0,0.360000014,0\n");
   ASSERT_TRUE(WriteResults(dir.File("r.json"), r).ok());
   const std::string json = ReadAll(dir.File("r.json"));
   EXPECT_NE(json.find("\"scene_id\":\"scene-1\""), std::string::npos);
   EXPECT_NE(
       json.find("{\"index\":1,\"surface\":\"minus, x\",\"area_m2\":1,\"centroid\":[-0.5,0,1]"),
       std::string::npos);
+  EXPECT_NE(json.find("\"radiosity\":[1,2,3],\"incident\":[10,20,30],\"lux\":18.7999992,"
+                      "\"lux_direct\":7}"),
+            std::string::npos);
   ASSERT_TRUE(WriteResults(dir.File("r.ply"), r).ok());
   const std::string ply = ReadAll(dir.File("r.ply"));
   const std::size_t body = ply.find("end_header\n") + 11;
@@ -222,9 +256,71 @@ TEST(ResultsTest, CsvJsonAndPlyCarryEveryPatch) {
   // 8 vertices of (3 floats, 3 bytes, 3 floats), 2 quads of (1 + 4 x 4 bytes).
   EXPECT_EQ(ply.size() - body, 8u * 27u + 2u * 17u);
 
+  // PLY needs no illuminance; CSV and JSON do not write a column they lack.
+  Results no_incident = r;
+  no_incident.incident = {};
+  EXPECT_TRUE(WriteResults(dir.File("n.ply"), no_incident).ok());
+  EXPECT_EQ(WriteResults(dir.File("n.csv"), no_incident).code(), StatusCode::kInternal);
+  EXPECT_FALSE(std::filesystem::exists(dir.File("n.csv")));
+
   EXPECT_EQ(ResultFormatOf("x.txt").status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(WriteResults(dir.File("no/such/dir/r.csv"), r).code(), StatusCode::kUnavailable);
   EXPECT_FALSE(std::filesystem::exists(dir.File("r.csv.tmp")));
+}
+
+// ----------------------------------------------------------- luminaires --
+
+v1::LayoutStatus TwoLuminaires() {
+  v1::LayoutStatus s;
+  s.set_version(3);
+  s.set_recomputed(2);
+  s.set_reused(46);
+  s.set_direct_s(0.0401);
+  s.set_solve_s(0.0203);
+  v1::LuminaireStatus* a = s.add_luminaires();
+  a->mutable_luminaire()->set_name("d1");
+  a->mutable_luminaire()->set_circuit("downlights");
+  a->mutable_luminaire()->mutable_photometry()->set_file_name("ies/down.ies");
+  a->mutable_luminaire()->mutable_position_m()->set_x(1.5);
+  a->mutable_luminaire()->mutable_position_m()->set_z(2.8);
+  a->mutable_luminaire()->set_multiplier(0.5);
+  a->set_format("IES LM-63-2002");
+  a->set_flux_lm(1000.04);
+  a->set_direct_flux_lm(998);
+  v1::LuminaireStatus* b = s.add_luminaires();
+  b->mutable_luminaire()->set_name("wall washer");
+  b->mutable_luminaire()->mutable_photometry()->set_isotropic_lm(1200);
+  b->mutable_luminaire()->mutable_aim()->set_x(1);
+  b->mutable_luminaire()->set_spin_deg(90);
+  b->mutable_luminaire()->mutable_color()->set_r(1);
+  b->mutable_luminaire()->mutable_color()->set_g(0.5f);
+  b->set_format("isotropic");
+  b->set_flux_lm(1200);
+  b->set_direct_flux_lm(600);
+  return s;
+}
+
+TEST(LuminairesTest, UpdateLineSaysVersionCountsAndTimes) {
+  v1::LayoutStatus s = TwoLuminaires();
+  EXPECT_EQ(LayoutUpdateLine(s, 85.24),
+            "layout v3: 2 luminaires (2 recomputed, 46 reused) in 85.2 ms (server: direct 40.1 ms, "
+            "solves 20.3 ms)");
+}
+
+TEST(LuminairesTest, TableIsAlignedShowsDefaultsAndEndsWithTheTotal) {
+  const std::string table = LayoutTable(TwoLuminaires());
+  EXPECT_EQ(table,
+            "NAME         CIRCUIT      PHOTOMETRY      FORMAT          POSITION_M  AIM     "
+            "SPIN_DEG  MULT  COLOR    FLUX_LM  DIRECT_LM\n"
+            "d1           downlights   ies/down.ies    IES LM-63-2002  1.5,0,2.8   0,0,-1         "
+            "0   0.5  1,1,1     1000.0      998.0\n"
+            "wall washer  wall washer  isotropic:1200  isotropic       0,0,0       1,0,0         "
+            "90     1  1,0.5,0   1200.0      600.0\n"
+            "layout v3: 2 luminaires, total flux 2200.0 lm\n");
+  EXPECT_EQ(LayoutTable(v1::LayoutStatus()),
+            "NAME  CIRCUIT  PHOTOMETRY  FORMAT  POSITION_M  AIM  SPIN_DEG  MULT  COLOR  FLUX_LM  "
+            "DIRECT_LM\n"
+            "layout v0: 0 luminaires, total flux 0.0 lm\n");
 }
 
 // --------------------------------------------------------------- render --
