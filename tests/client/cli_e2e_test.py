@@ -169,7 +169,8 @@ def run(cli, args, tmp):
     rows = read_csv(f"{tmp}/full.csv")
     check(1300 < len(rows) < 1700, f"about 1500 patches, got {len(rows)}")
     check(list(rows[0].keys()) == ["patch", "surface", "area_m2", "cx", "cy", "cz", "nx", "ny", "nz",
-                                   "b_r", "b_g", "b_b"], "CSV columns")
+                                   "b_r", "b_g", "b_b", "h_r", "h_g", "h_b", "lux", "lux_direct"],
+          "CSV columns (the original twelve, then incident illuminance appended)")
     light = [r for r in rows if r["surface"] == "light"]
     check(light and all(b(r)[0] > 17 and b(r)[1] > 12 for r in light),
           "light patches radiate at least their emission (17, 12, 4)")
