@@ -134,8 +134,8 @@ Status PlanGroups(const ServedScene& s, const ServedLayout* layout, const v1::Gr
     }
     if (any) plan->luminaire_scales = std::move(level);
   } else if (!ge.luminaires().empty()) {
-    return NotFoundError("luminaire \"" + ge.luminaires().begin()->first +
-                         "\" is not in scene " + s.id + " (it has no luminaire layout)");
+    return NotFoundError("luminaire \"" + ge.luminaires().begin()->first + "\" is not in scene " +
+                         s.id + " (it has no luminaire layout)");
   }
   if (ge.surface_overrides().empty()) {
     plan->path = RelightPlan::Path::kGroupResponses;
@@ -255,29 +255,38 @@ namespace {
 
 bool IsZero(const engine::Rgb& k) { return k[0] == 0 && k[1] == 0 && k[2] == 0; }
 
-// out += k .* r over n RGB triples.
-void AddScaled(std::span<float> out, const std::vector<float>& r, const engine::Rgb& k) {
-  CHECK_EQ(r.size(), out.size());
+// out += k .* in over n RGB triples (k per channel): the hot loop of every
+// combination (a relight with 48 circuit levels reads 48 responses). The
+// build's -O2 leaves it scalar, so it is written in GCC/Clang vector
+// extensions: 4 floats a vector, 3 vectors (4 triples) a step, with the
+// channel pattern k0 k1 k2 k0 | k1 k2 k0 k1 | k2 k0 k1 k2.
+void AddScaled(std::span<float> out, const std::vector<float>& in, const engine::Rgb& k) {
+  CHECK_EQ(in.size(), out.size());
+  using V4 = float __attribute__((vector_size(16)));
   float* o = out.data();
-  const float* x = r.data();
-  const float k0 = k[0], k1 = k[1], k2 = k[2];
-  for (std::size_t v = 0; v < out.size(); v += 3) {
-    o[v] += k0 * x[v];
-    o[v + 1] += k1 * x[v + 1];
-    o[v + 2] += k2 * x[v + 2];
+  const float* r = in.data();
+  const std::size_t m = out.size();
+  const V4 k0 = {k[0], k[1], k[2], k[0]}, k1 = {k[1], k[2], k[0], k[1]},
+           k2 = {k[2], k[0], k[1], k[2]};
+  auto load = [](const float* p) {
+    V4 v;
+    std::memcpy(&v, p, sizeof v);
+    return v;
+  };
+  auto axpy = [&](std::size_t at, const V4& kv) {
+    const V4 v = load(o + at) + kv * load(r + at);
+    std::memcpy(o + at, &v, sizeof v);
+  };
+  std::size_t i = 0;
+  for (; i + 24 <= m; i += 24) {
+    axpy(i, k0);
+    axpy(i + 4, k1);
+    axpy(i + 8, k2);
+    axpy(i + 12, k0);
+    axpy(i + 16, k1);
+    axpy(i + 20, k2);
   }
-}
-
-// out += k * d (one value per patch, to every channel) over n RGB triples.
-void AddScaledScalar(std::span<float> out, const std::vector<float>& d, const engine::Rgb& k) {
-  CHECK_EQ(3 * d.size(), out.size());
-  float* o = out.data();
-  const float k0 = k[0], k1 = k[1], k2 = k[2];
-  for (std::size_t p = 0; p < d.size(); ++p) {
-    o[3 * p] += k0 * d[p];
-    o[3 * p + 1] += k1 * d[p];
-    o[3 * p + 2] += k2 * d[p];
-  }
+  for (; i < m; ++i) o[i] += k[i % 3] * r[i];
 }
 
 void AddLuminaireRadiosity(const RelightPlan& plan, std::span<float> b) {
@@ -298,17 +307,17 @@ void Incident(const RelightPlan& plan, const ServedScene& s, std::span<const flo
     s.system->IncidentFromPatches(s.patch_area, s.patch_rho, plan.emission, radiosity, *total);
   } else {
     for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
-      if (!IsZero(plan.group_scales[g])) AddScaled(*total, s.group_incident[g], plan.group_scales[g]);
+      if (!IsZero(plan.group_scales[g]))
+        AddScaled(*total, s.group_incident[g], plan.group_scales[g]);
     }
   }
   for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
     const engine::Rgb& k = plan.luminaire_scales[l];
     if (IsZero(k)) continue;
     const LuminaireResponse& r = *plan.layout->luminaires[l].response;
-    AddScaledScalar(*direct, r.direct, k);
-    AddScaled(*total, r.incident_indirect, k);
+    AddScaled(*direct, r.direct_rgb, k);
+    AddScaled(*total, r.incident, k);
   }
-  for (std::size_t v = 0; v < values; ++v) (*total)[v] += (*direct)[v];
 }
 
 // Appends `values` (n x 3) to the response as RGB triples and their Y, in
@@ -316,19 +325,19 @@ void Incident(const RelightPlan& plan, const ServedScene& s, std::span<const flo
 void AppendIncident(const RelightPlan& plan, const std::vector<float>& values,
                     google::protobuf::RepeatedField<float>* rgb,
                     google::protobuf::RepeatedField<float>* y) {
-  auto add = [&](std::size_t p) {
+  const std::size_t count =
+      plan.patch_subset.empty() ? values.size() / 3 : plan.patch_subset.size();
+  rgb->Resize(static_cast<int>(3 * count), 0.0f);
+  y->Resize(static_cast<int>(count), 0.0f);
+  float* out = rgb->mutable_data();
+  float* lum = y->mutable_data();
+  for (std::size_t k = 0; k < count; ++k) {
+    const std::size_t p = plan.patch_subset.empty() ? k : plan.patch_subset[k];
     const float* v = values.data() + 3 * p;
-    rgb->Add(v[0]);
-    rgb->Add(v[1]);
-    rgb->Add(v[2]);
-    y->Add(0.2126f * v[0] + 0.7152f * v[1] + 0.0722f * v[2]);
-  };
-  if (plan.patch_subset.empty()) {
-    rgb->Reserve(static_cast<int>(values.size()));
-    y->Reserve(static_cast<int>(values.size() / 3));
-    for (std::size_t p = 0; p < values.size() / 3; ++p) add(p);
-  } else {
-    for (uint32_t p : plan.patch_subset) add(p);
+    out[3 * k] = v[0];
+    out[3 * k + 1] = v[1];
+    out[3 * k + 2] = v[2];
+    lum[k] = 0.2126f * v[0] + 0.7152f * v[1] + 0.0722f * v[2];
   }
 }
 
@@ -351,7 +360,9 @@ void FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<fl
   CHECK_EQ(radiosity.size(), 3 * Index(s.num_patches()));
   if (plan.layout != nullptr) response->set_layout_version(plan.layout->version);
   if (plan.incident) {
-    std::vector<float> total, direct;
+    // Per-thread scratch: a request's incident light is n x 3 twice, and
+    // fresh pages cost more than the combination.
+    thread_local std::vector<float> total, direct;
     Incident(plan, s, radiosity, &total, &direct);
     AppendIncident(plan, total, response->mutable_incident(), response->mutable_incident_lux());
     AppendIncident(plan, direct, response->mutable_incident_direct(),

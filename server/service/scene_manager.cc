@@ -487,29 +487,18 @@ void SceneManager::LoadLayoutIfNeeded(const ServedScene& scene) {
   if (stored.ok()) {
     layout = std::make_shared<ServedLayout>();
     layout->version = stored->version;
-    const std::size_t n = static_cast<std::size_t>(scene.num_patches());
     for (std::size_t k = 0; k < stored->luminaires.size(); ++k) {
       record::StoredLuminaire& sl = stored->luminaires[k];
       StatusOr<ServedLuminaire> l =
           ResolveLuminaire(sl.spec, static_cast<int>(k), options_.layout_limits);
       if (!l.ok()) {  // written by this codec, so a parser that changed: recompute by hand
         RELIGHT_LOG("scene %s: stored layout v%llu unusable, not served: %s", scene.id.c_str(),
-                    static_cast<unsigned long long>(stored->version), l.status().ToString().c_str());
+                    static_cast<unsigned long long>(stored->version),
+                    l.status().ToString().c_str());
         layout.reset();
         break;
       }
-      auto r = std::make_shared<LuminaireResponse>();
-      std::vector<float> emission(3 * n);
-      for (std::size_t i = 0; i < n; ++i) {
-        r->direct_flux_lm += scene.patch_area[i] * sl.direct[i];
-        for (std::size_t c = 0; c < 3; ++c) emission[3 * i + c] = scene.patch_rho[i][c] * sl.direct[i];
-      }
-      r->incident_indirect.resize(3 * n);
-      scene.system->IncidentFromPatches(scene.patch_area, scene.patch_rho, emission, sl.radiosity,
-                                        r->incident_indirect);
-      r->direct = std::move(sl.direct);
-      r->radiosity = std::move(sl.radiosity);
-      l->response = std::move(r);
+      l->response = MakeLuminaireResponse(scene, std::move(sl.direct), std::move(sl.radiosity));
       layout->luminaires.push_back(std::move(*l));
     }
     if (layout) {
@@ -592,16 +581,16 @@ StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequ
   status.set_solve_s(report.solve_s);
   status.set_direct_pairs(report.shadow_rays);
   status.set_total_s(Seconds(Clock::now() - t0));
-  RELIGHT_LOG("scene %s: layout v%llu, %zu luminaire(s): %u recomputed (direct %.1f ms, solves "
-              "%.1f ms), %u reused, %.1f ms in all",
-              id.c_str(), static_cast<unsigned long long>(served->version),
-              served->luminaires.size(), report.recomputed, 1e3 * report.direct_s,
-              1e3 * report.solve_s, report.reused, 1e3 * status.total_s());
+  RELIGHT_LOG(
+      "scene %s: layout v%llu, %zu luminaire(s): %u recomputed (direct %.1f ms, solves "
+      "%.1f ms), %u reused, %.1f ms in all",
+      id.c_str(), static_cast<unsigned long long>(served->version), served->luminaires.size(),
+      report.recomputed, 1e3 * report.direct_s, 1e3 * report.solve_s, report.reused,
+      1e3 * status.total_s());
   return status;
 }
 
-StatusOr<v1::LayoutStatus> SceneManager::GetLayout(const std::string& id,
-                                                    bool include_photometry) {
+StatusOr<v1::LayoutStatus> SceneManager::GetLayout(const std::string& id, bool include_photometry) {
   RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
   return ToLayoutStatus(id, CurrentLayout(id).get(), include_photometry);
 }

@@ -93,8 +93,8 @@ StatusOr<ServedLuminaire> ResolveLuminaire(const v1::Luminaire& spec, int index,
         return InvalidArgumentError(where + ": photometry.isotropic_lm = " +
                                     Num(ph.isotropic_lm()) + " must be non-negative and finite");
       }
-      l.photometry =
-          std::make_shared<const engine::Photometry>(engine::Photometry::Isotropic(ph.isotropic_lm()));
+      l.photometry = std::make_shared<const engine::Photometry>(
+          engine::Photometry::Isotropic(ph.isotropic_lm()));
       break;
     case v1::Photometry::SOURCE_NOT_SET:
       return InvalidArgumentError(where +
@@ -147,45 +147,72 @@ bool SameResponses(const v1::Luminaire& a, const v1::Luminaire& b) {
          a.spin_deg() == b.spin_deg();
 }
 
+namespace {
+
+// rho .* direct, n x 3.
+std::vector<float> FirstBounce(const ServedScene& scene, std::span<const float> direct) {
+  std::vector<float> e(3 * direct.size());
+  for (std::size_t i = 0; i < direct.size(); ++i) {
+    for (std::size_t c = 0; c < 3; ++c) e[3 * i + c] = scene.patch_rho[i][c] * direct[i];
+  }
+  return e;
+}
+
+}  // namespace
+
+std::shared_ptr<const LuminaireResponse> MakeLuminaireResponse(const ServedScene& scene,
+                                                               std::vector<float> direct,
+                                                               std::vector<float> radiosity) {
+  const std::size_t n = static_cast<std::size_t>(scene.num_patches());
+  CHECK_EQ(direct.size(), n);
+  CHECK_EQ(radiosity.size(), 3 * n);
+  auto r = std::make_shared<LuminaireResponse>();
+  const std::vector<float> emission = FirstBounce(scene, direct);
+  r->incident.resize(3 * n);
+  scene.system->IncidentFromPatches(scene.patch_area, scene.patch_rho, emission, radiosity,
+                                    r->incident);
+  r->direct_rgb.resize(3 * n);
+  for (std::size_t i = 0; i < n; ++i) {
+    r->direct_flux_lm += scene.patch_area[i] * direct[i];
+    for (std::size_t c = 0; c < 3; ++c) {
+      r->direct_rgb[3 * i + c] = direct[i];
+      r->incident[3 * i + c] += direct[i];
+    }
+  }
+  r->direct = std::move(direct);
+  r->radiosity = std::move(radiosity);
+  return r;
+}
+
 Status ComputeResponses(const ServedScene& scene, const engine::EmbreeScene& occluders,
                         std::span<ServedLuminaire* const> todo, LayoutEditReport* report) {
   if (todo.empty()) return OkStatus();
-  const int n = scene.num_patches();
-  const std::size_t stride = 3 * static_cast<std::size_t>(n);
-  std::vector<std::shared_ptr<LuminaireResponse>> out;
-  std::vector<float> emission(stride * todo.size());
+  const std::size_t stride = 3 * static_cast<std::size_t>(scene.num_patches());
+  std::vector<std::vector<float>> direct;
+  std::vector<float> emission;
+  emission.reserve(stride * todo.size());
   auto t0 = Clock::now();
-  for (std::size_t k = 0; k < todo.size(); ++k) {
-    const ServedLuminaire& l = *todo[k];
+  for (const ServedLuminaire* l : todo) {
     engine::DirectStats stats;
-    RELIGHT_ASSIGN_OR_RETURN(std::vector<float> direct,
-                             engine::DirectIlluminance(occluders, scene.mesh, *l.photometry, l.pose,
-                                                       1.0, {}, {}, &stats));
+    RELIGHT_ASSIGN_OR_RETURN(std::vector<float> d,
+                             engine::DirectIlluminance(occluders, scene.mesh, *l->photometry,
+                                                       l->pose, 1.0, {}, {}, &stats));
     report->shadow_rays += stats.shadow_rays;
-    auto r = std::make_shared<LuminaireResponse>();
-    float* e = emission.data() + k * stride;
-    for (int p = 0; p < n; ++p) {
-      const auto i = static_cast<std::size_t>(p);
-      r->direct_flux_lm += scene.patch_area[i] * direct[i];
-      for (std::size_t c = 0; c < 3; ++c) e[3 * i + c] = scene.patch_rho[i][c] * direct[i];
-    }
-    r->direct = std::move(direct);
-    out.push_back(std::move(r));
+    const std::vector<float> e = FirstBounce(scene, d);
+    emission.insert(emission.end(), e.begin(), e.end());
+    direct.push_back(std::move(d));
   }
   report->direct_s += Seconds(Clock::now() - t0);
   t0 = Clock::now();
+  // One multi-right-hand-side solve for all of them.
   std::vector<float> radiosity(emission.size());
   RELIGHT_RETURN_IF_ERROR(
       scene.system->SolveBatch(static_cast<int>(todo.size()), emission, radiosity));
   for (std::size_t k = 0; k < todo.size(); ++k) {
-    LuminaireResponse& r = *out[k];
     const auto first = radiosity.begin() + static_cast<std::ptrdiff_t>(k * stride);
-    r.radiosity.assign(first, first + static_cast<std::ptrdiff_t>(stride));
-    r.incident_indirect.resize(stride);
-    scene.system->IncidentFromPatches(scene.patch_area, scene.patch_rho,
-                                      std::span<const float>(emission.data() + k * stride, stride),
-                                      r.radiosity, r.incident_indirect);
-    todo[k]->response = std::move(out[k]);
+    todo[k]->response = MakeLuminaireResponse(
+        scene, std::move(direct[k]),
+        std::vector<float>(first, first + static_cast<std::ptrdiff_t>(stride)));
   }
   report->solve_s += Seconds(Clock::now() - t0);
   report->recomputed += static_cast<uint32_t>(todo.size());
@@ -203,8 +230,9 @@ StatusOr<std::shared_ptr<ServedLayout>> EditLayout(const ServedLayout* current,
                         std::to_string(request.expected_version()) + " as expected");
   }
   if (request.replace() && request.remove_size() > 0) {
-    return InvalidArgumentError("remove cannot be combined with replace (replace gives the "
-                                "whole layout)");
+    return InvalidArgumentError(
+        "remove cannot be combined with replace (replace gives the "
+        "whole layout)");
   }
   std::map<std::string, ServedLuminaire> next;
   if (!request.replace() && current != nullptr) {
@@ -212,8 +240,7 @@ StatusOr<std::shared_ptr<ServedLayout>> EditLayout(const ServedLayout* current,
   }
   std::set<std::string> given;
   for (int i = 0; i < request.luminaires_size(); ++i) {
-    RELIGHT_ASSIGN_OR_RETURN(ServedLuminaire l,
-                             ResolveLuminaire(request.luminaires(i), i, limits));
+    RELIGHT_ASSIGN_OR_RETURN(ServedLuminaire l, ResolveLuminaire(request.luminaires(i), i, limits));
     const std::string name = l.spec.name();
     if (!given.insert(name).second) {
       return InvalidArgumentError("luminaires[" + std::to_string(i) + "] \"" + name +
@@ -243,8 +270,8 @@ StatusOr<std::shared_ptr<ServedLayout>> EditLayout(const ServedLayout* current,
   for (auto& [name, l] : next) {
     if (!l.response && current != nullptr) {  // given in this request: reuse if unchanged
       const int old = current->Find(name);
-      if (old >= 0 && SameResponses(current->luminaires[static_cast<std::size_t>(old)].spec,
-                                    l.spec)) {
+      if (old >= 0 &&
+          SameResponses(current->luminaires[static_cast<std::size_t>(old)].spec, l.spec)) {
         l.response = current->luminaires[static_cast<std::size_t>(old)].response;
       }
     }

@@ -32,16 +32,26 @@
 namespace relight::service {
 
 // What one luminaire at unit level (multiplier 1, white) puts on the scene:
-// n = the scene's patch count.
+// n = the scene's patch count. `direct` and `radiosity` are what is stored;
+// the rest is derived from them (MakeLuminaireResponse), laid out as the
+// relight combination reads it (n x 3, like the radiosity).
 struct LuminaireResponse {
-  std::vector<float> direct;             // n: direct illuminance, lux
-  std::vector<float> radiosity;          // n x 3: B of the first-bounce emission rho .* direct
-  std::vector<float> incident_indirect;  // n x 3: illuminance from the patches (not direct)
-  double direct_flux_lm = 0;             // sum of A_i direct_i
+  std::vector<float> direct;      // n: direct illuminance, lux
+  std::vector<float> radiosity;   // n x 3: B of the first-bounce emission rho .* direct
+  std::vector<float> direct_rgb;  // n x 3: `direct` in every channel
+  std::vector<float> incident;    // n x 3: total incident illuminance (direct + from the patches)
+  double direct_flux_lm = 0;      // sum of A_i direct_i
   std::size_t bytes() const {
-    return (direct.size() + radiosity.size() + incident_indirect.size()) * sizeof(float);
+    return (direct.size() + radiosity.size() + direct_rgb.size() + incident.size()) * sizeof(float);
   }
 };
+
+// The response of a luminaire whose direct illuminance on `scene` is
+// `direct` and whose first-bounce emission rho .* direct solved to
+// `radiosity`. REQUIRES: n and n x 3 values (CHECKed).
+std::shared_ptr<const LuminaireResponse> MakeLuminaireResponse(const ServedScene& scene,
+                                                               std::vector<float> direct,
+                                                               std::vector<float> radiosity);
 
 struct ServedLuminaire {
   v1::Luminaire spec;  // as given (photometry text included), defaults not filled in

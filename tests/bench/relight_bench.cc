@@ -3,7 +3,8 @@
 // run (this machine is shared and noisy: ratios, not bare times).
 //
 //   relight-bench [--quick] [--n N[,N...]] [--scalar float|double|both]
-//                 [--repeats R] [--json FILE]
+//                 [--repeats R] [--json FILE] [--cornell ...] [--storage ...]
+//                 [--lighting [--lighting-patches N]]
 //
 // Sections: machine (BLAS kernel, peak SGEMM/DGEMM, read bandwidth) and
 // solver (factorization, single and batched solves, the iterative solvers a
@@ -25,6 +26,7 @@
 #include "server/engine/rfp_cholesky.h"
 #include "tests/bench/cornell_section.h"
 #include "tests/bench/json_writer.h"
+#include "tests/bench/lighting_section.h"
 #include "tests/bench/machine.h"
 #include "tests/bench/solver_figures.h"
 #include "tests/bench/storage_section.h"
@@ -42,6 +44,8 @@ struct Flags {
   std::vector<int> sizes;
   std::vector<int> cornell;  // Cornell box patch counts (--cornell)
   bool storage = false;      // the scene cache section (--storage)
+  bool lighting = false;     // the luminaire section (--lighting)
+  LightingBenchOptions lighting_options;
   StorageBenchOptions storage_options;
   std::vector<Scalar> scalars;
   int repeats = 0;
@@ -64,6 +68,10 @@ struct Flags {
       "             disk (default $TMPDIR or /tmp), --storage-mb MB the factor size,\n"
       "             --storage-cache-gb G also opens and lists a cache of G GB (written\n"
       "             first: about a minute for 10)\n"
+      "  --lighting the luminaire section: an office of --lighting-patches N (default 8000)\n"
+      "             with 48 luminaires from an IES file served over loopback: layout ready,\n"
+      "             one moved, relights with 48 circuit levels (without --n: no synthetic\n"
+      "             section)\n"
       "  --json     also write every figure as one JSON object (docs/benchmark.md)\n",
       why);
   std::exit(2);
@@ -82,6 +90,11 @@ Flags ParseFlags(int argc, char** argv) {
       f.quick = true;
     } else if (a == "--storage") {
       f.storage = true;
+    } else if (a == "--lighting") {
+      f.lighting = true;
+    } else if (a == "--lighting-patches") {
+      f.lighting_options.patches = std::atoi(value().c_str());
+      if (f.lighting_options.patches <= 0) Usage("bad --lighting-patches value");
     } else if (a == "--storage-dir") {
       f.storage_options.dir = value();
     } else if (a == "--storage-cache-gb") {
@@ -111,7 +124,7 @@ Flags ParseFlags(int argc, char** argv) {
       Usage(("unknown flag " + a).c_str());
     }
   }
-  if (f.sizes.empty() && f.cornell.empty() && !f.storage) {
+  if (f.sizes.empty() && f.cornell.empty() && !f.storage && !f.lighting) {
     f.sizes = f.quick ? std::vector<int>{1000, 2000} : std::vector<int>{1000, 2000, 4000, 8000};
   }
   if (scalar.empty()) scalar = f.quick ? "float" : "both";
@@ -186,6 +199,7 @@ int Main(int argc, char** argv) {
   }
   if (!flags.cornell.empty()) RunCornellSection(flags.cornell, flags.repeats, machine, json);
   if (flags.storage) RunStorageSection(flags.storage_options, json);
+  if (flags.lighting) RunLightingSection(flags.lighting_options, machine, json);
   json.Set("peak_rss_mb", PeakRssMb());
   if (!flags.json_path.empty()) {
     std::ofstream out(flags.json_path);

@@ -49,6 +49,8 @@ void Run(const uint8_t* data, size_t size) {
       if (!Valid(v)) Fail("accepted emission " + std::to_string(v));
     }
     std::copy(plan->emission.begin(), plan->emission.end(), radiosity.begin());
+    // The stand-in scene has no factor to gather incident light with.
+    plan->incident = false;
   }
   service::FinishRadiosity(*plan, scene, radiosity, &response);
   const std::size_t want = request.patch_subset().empty()
@@ -60,6 +62,16 @@ void Run(const uint8_t* data, size_t size) {
                                  ? response.radiosity_le().size() / 4
                                  : static_cast<std::size_t>(response.radiosity_size());
   if (values != 3 * want) Fail("response has " + std::to_string(values) + " values");
+  if (plan->incident) {
+    if (static_cast<std::size_t>(response.incident_size()) != 3 * want ||
+        static_cast<std::size_t>(response.incident_direct_size()) != 3 * want ||
+        static_cast<std::size_t>(response.incident_lux_size()) != want ||
+        static_cast<std::size_t>(response.incident_lux_direct_size()) != want) {
+      Fail("incident arrays of the wrong size");
+    }
+  } else if (response.incident_size() != 0) {
+    Fail("incident values nobody asked for");
+  }
 }
 
 }  // namespace

@@ -115,6 +115,8 @@ const service::ServedScene& FuzzServedScene() {
     for (std::size_t g = 0; g < s->group_names.size(); ++g) {
       s->group_responses.emplace_back(3 * static_cast<std::size_t>(s->num_patches()),
                                       0.5f + float(g));
+      s->group_incident.emplace_back(3 * static_cast<std::size_t>(s->num_patches()),
+                                     1.5f + float(g));
     }
     return s;
   }();

@@ -99,7 +99,8 @@ class LightingTest : public ::testing::Test {
  protected:
   LightingTest() : fx_(Transport::kInProcess) {}
 
-  std::string UploadReady(const client::SceneData& scene, double max_edge, const std::string& name) {
+  std::string UploadReady(const client::SceneData& scene, double max_edge,
+                          const std::string& name) {
     client::UploadOptions o;
     o.name = name;
     o.meshing.set_max_edge_m(static_cast<float>(max_edge));
@@ -174,6 +175,14 @@ TEST_F(LightingTest, BlackRoomReceivesTheWholeFluxWithoutAFactor) {
   EXPECT_NEAR(AreaSum(p, r.incident_lux()), 1500, 0.005 * 1500) << "a black room reflects nothing";
   for (float b : client::Radiosity(r)) EXPECT_EQ(b, 0.0f);
   EXPECT_EQ(r.layout_version(), 1u);
+  // The factorless record and its layout come back after a restart.
+  fx_.Restart();
+  const v1::RelightResponse again = RelightOwn(id);
+  EXPECT_EQ(again.layout_version(), 1u);
+  ASSERT_EQ(again.incident_lux_size(), r.incident_lux_size());
+  for (int k = 0; k < r.incident_lux_size(); ++k) {
+    EXPECT_EQ(again.incident_lux(k), r.incident_lux(k));
+  }
 }
 
 // CIE 171:2006, point source over a plane: E = I cos(theta) / d^2, here
@@ -233,9 +242,9 @@ TEST_F(LightingTest, MeanIndirectIlluminanceOfAClosedRoomMatchesTheSeries) {
 // factorization, and gives the answer of a layout made with the luminaire in
 // its new place from the start.
 TEST_F(LightingTest, MovingALuminaireEqualsPlacingItThereWithoutRefactoring) {
-  std::vector<v1::Surface> surfaces = {Surf("floor", 0.3f),   Surf("ceiling", 0.8f),
-                                       Surf("wall_s", 0.5f),  Surf("wall_n", 0.5f),
-                                       Surf("wall_w", 0.6f),  Surf("wall_e", 0.6f, 2.0f, "cove")};
+  std::vector<v1::Surface> surfaces = {Surf("floor", 0.3f),  Surf("ceiling", 0.8f),
+                                       Surf("wall_s", 0.5f), Surf("wall_n", 0.5f),
+                                       Surf("wall_w", 0.6f), Surf("wall_e", 0.6f, 2.0f, "cove")};
   const client::SceneData scene = Room(4, 3, 2.7, surfaces);
   const std::string id = UploadReady(scene, 0.3, "office");
   ASSERT_TRUE(SetLayout(id, {Isotropic("a", 2000, {1, 1, 2.5}, "main"),
@@ -346,8 +355,9 @@ TEST_F(LightingTest, CircuitLevelsCombineLinearly) {
 // 0.1% its own reflection adds).
 TEST_F(LightingTest, BlackPatchesGetTheirIncidentLightGathered) {
   auto scene = [](float floor_rho) {
-    return Room(3, 3, 2.5, {Surf("floor", floor_rho), Surf("ceiling", 0.8f), Surf("wall_s", 0.6f),
-                            Surf("wall_n", 0.6f), Surf("wall_w", 0.6f), Surf("wall_e", 0.6f)});
+    return Room(3, 3, 2.5,
+                {Surf("floor", floor_rho), Surf("ceiling", 0.8f), Surf("wall_s", 0.6f),
+                 Surf("wall_n", 0.6f), Surf("wall_w", 0.6f), Surf("wall_e", 0.6f)});
   };
   std::vector<float> floor_lux[2];
   int idx = 0;
@@ -372,10 +382,11 @@ TEST_F(LightingTest, BlackPatchesGetTheirIncidentLightGathered) {
 // the scene's own, through a triangular solve, gives the same incident light
 // as the group responses.
 TEST_F(LightingTest, IncidentIlluminanceAgreesAcrossSolvePaths) {
-  const std::string id = UploadReady(
-      Room(2, 2, 2, {Surf("floor", 0.3f), Surf("ceiling", 0.6f, 4.0f, "sky"), Surf("a", 0.5f),
-                     Surf("b", 0.5f), Surf("c", 0.5f), Surf("d", 0.0f)}),
-      0.4, "paths");
+  const std::string id =
+      UploadReady(Room(2, 2, 2,
+                       {Surf("floor", 0.3f), Surf("ceiling", 0.6f, 4.0f, "sky"), Surf("a", 0.5f),
+                        Surf("b", 0.5f), Surf("c", 0.5f), Surf("d", 0.0f)}),
+                  0.4, "paths");
   const client::Patches p = Patches(id);
   const v1::RelightResponse grouped = RelightOwn(id);
   EXPECT_EQ(grouped.path(), v1::GROUP_RESPONSES);
@@ -403,9 +414,9 @@ TEST_F(LightingTest, IncidentIlluminanceAgreesAcrossSolvePaths) {
 // answers bit-identically.
 TEST_F(LightingTest, LayoutSurvivesRestartBitIdentically) {
   const std::string id = UploadReady(UniformRoom(3, 0.5f), 0.5, "durable");
-  ASSERT_TRUE(SetLayout(id, {Isotropic("a", 1000, {1, 1, 2}, "c1"),
-                             Isotropic("b", 700, {2, 2, 1}, "c2")})
-                  .ok());
+  ASSERT_TRUE(
+      SetLayout(id, {Isotropic("a", 1000, {1, 1, 2}, "c1"), Isotropic("b", 700, {2, 2, 1}, "c2")})
+          .ok());
   const v1::RelightResponse before = RelightOwn(id);
   fx_.Restart();
   StatusOr<v1::LayoutStatus> layout = fx_.client().GetLayout(id, false);
@@ -497,7 +508,8 @@ TEST_F(LightingTest, RelightsAreAnsweredDuringALayoutEdit) {
     }
   });
   std::vector<v1::Luminaire> many;
-  for (int k = 0; k < 8; ++k) many.push_back(Isotropic("m" + std::to_string(k), 300, {0.3 + 0.3 * k, 1.5, 2}));
+  for (int k = 0; k < 8; ++k)
+    many.push_back(Isotropic("m" + std::to_string(k), 300, {0.3 + 0.3 * k, 1.5, 2}));
   StatusOr<v1::LayoutStatus> edit = SetLayout(id, many, /*replace=*/false);
   ASSERT_TRUE(edit.ok()) << edit.status().ToString();
   const int at_edit = answered.load();
