@@ -172,8 +172,7 @@ StatusOr<Photometry> Photometry::ParseEulumdat(std::string_view text,
     if (k == 1) flux_lm = f;
   }
   if (!(flux_lm > 0)) {
-    return in.Error("total luminous flux (set 1)",
-                    "0 lm, so intensities in cd/klm mean nothing");
+    return in.Error("total luminous flux (set 1)", "0 lm, so intensities in cd/klm mean nothing");
   }
   for (const char* field : {"colour appearance", "colour rendering"}) {
     for (int k = 1; k <= n; ++k) {

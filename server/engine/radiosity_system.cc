@@ -554,8 +554,8 @@ namespace {
 
 template <typename T>
 void IncidentImpl(const std::vector<ChannelSystem<T>>& systems, const AssemblyReport& report,
-                  std::span<const double> area, std::span<const Rgb> rho,
-                  std::span<const float> e, std::span<const float> b, std::span<float> h) {
+                  std::span<const double> area, std::span<const Rgb> rho, std::span<const float> e,
+                  std::span<const float> b, std::span<float> h) {
   const std::size_t n = area.size();
   for (std::size_t i = 0; i < n; ++i) {
     for (std::size_t c = 0; c < kNumChannels; ++c) {

@@ -132,8 +132,7 @@ Status PutLayout(storage::SceneStore& store, std::string_view key, uint64_t vers
 // not read: dropped, like a factor of an unknown format); DATA_LOSS if
 // storage found damage or the streams are inconsistent (the layout half is
 // dropped; the scene and its factor stay).
-StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key,
-                                 int num_patches);
+StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key, int num_patches);
 
 // The scalar type of a stored factor, from its row (kFloat without one).
 engine::Scalar ScalarOf(const storage::SceneInfo& info);

@@ -432,8 +432,8 @@ struct RelightService::Call {
 void RelightService::HandleRelight(const v1::RelightRequest* request, v1::RelightResponse* response,
                                    Clock::time_point deadline, Answered answered) {
   relight_requests_.fetch_add(1, std::memory_order_relaxed);
-  auto call = std::make_shared<Call>(Call{request, response, deadline, Clock::now(),
-                                         std::move(answered), nullptr, nullptr, {}, {}});
+  auto call = std::make_shared<Call>(Call{
+      request, response, deadline, Clock::now(), std::move(answered), nullptr, nullptr, {}, {}});
   call->scene = manager_->TryAcquireResident(request->scene_id());
   if (call->scene) {
     Answer(std::move(call));

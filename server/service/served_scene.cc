@@ -52,9 +52,9 @@ void DeriveGroupIncident(ServedScene* s) {
   s->group_incident.clear();
   for (std::size_t g = 0; g < s->group_responses.size(); ++g) {
     std::vector<float> h(stride);
-    s->system->IncidentFromPatches(
-        s->patch_area, s->patch_rho,
-        std::span<const float>(e.data() + g * stride, stride), s->group_responses[g], h);
+    s->system->IncidentFromPatches(s->patch_area, s->patch_rho,
+                                   std::span<const float>(e.data() + g * stride, stride),
+                                   s->group_responses[g], h);
     s->group_incident.push_back(std::move(h));
   }
 }
