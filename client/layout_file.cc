@@ -141,8 +141,8 @@ StatusOr<std::string> ReadDiskFile(const std::string& path) {
 class LayoutParser {
  public:
   LayoutParser(const std::string& layout_name, const std::string& base_dir,
-               const PhotometryReader& read)
-      : layout_name_(layout_name), base_dir_(base_dir), read_(read) {}
+               const PhotometryReader& read, Vec3 up)
+      : layout_name_(layout_name), base_dir_(base_dir), read_(read), up_(up) {}
 
   StatusOr<std::vector<v1::Luminaire>> Parse(std::string_view text) {
     if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
@@ -335,12 +335,18 @@ class LayoutParser {
     l.mutable_position_m()->set_y(y);
     l.mutable_position_m()->set_z(z);
     RELIGHT_ASSIGN_OR_RETURN(const OptionalTriple aim, Triple(fields, kAim));
-    // (0, 0, 0) is the proto's "unset" too; leaving the field out keeps the
-    // server's default (straight down) the one source of that rule.
+    // (0, 0, 0) is the proto's "unset" too, which the server reads as
+    // (0, 0, -1): straight down only when z is up, so the reader says -up.
     if (aim && ((*aim)[0] != 0 || (*aim)[1] != 0 || (*aim)[2] != 0)) {
       l.mutable_aim()->set_x((*aim)[0]);
       l.mutable_aim()->set_y((*aim)[1]);
       l.mutable_aim()->set_z((*aim)[2]);
+    } else {
+      // 0 - v, not -v: the zero components stay +0, not -0 (which tables
+      // and JSON would print as "-0").
+      l.mutable_aim()->set_x(0.0 - up_.x);
+      l.mutable_aim()->set_y(0.0 - up_.y);
+      l.mutable_aim()->set_z(0.0 - up_.z);
     }
     RELIGHT_ASSIGN_OR_RETURN(const std::optional<double> spin, Number(fields, kSpin));
     if (spin) l.set_spin_deg(*spin);
@@ -371,6 +377,7 @@ class LayoutParser {
   const std::string& layout_name_;
   const std::string& base_dir_;
   const PhotometryReader& read_;
+  const Vec3 up_;
   int line_ = 0;
   std::array<int, kNumColumns> index_ = [] {
     std::array<int, kNumColumns> a;
@@ -388,16 +395,16 @@ class LayoutParser {
 StatusOr<std::vector<v1::Luminaire>> ParseLayoutText(const std::string& text,
                                                      const std::string& layout_name,
                                                      const std::string& base_dir,
-                                                     const PhotometryReader& read) {
-  return LayoutParser(layout_name, base_dir, read).Parse(text);
+                                                     const PhotometryReader& read, Vec3 up) {
+  return LayoutParser(layout_name, base_dir, read, up).Parse(text);
 }
 
-StatusOr<std::vector<v1::Luminaire>> ReadLayoutFile(const std::string& path) {
+StatusOr<std::vector<v1::Luminaire>> ReadLayoutFile(const std::string& path, Vec3 up) {
   StatusOr<std::string> text = ReadDiskFile(path);
   if (!text.ok())
     return NotFoundError("cannot read layout file " + path + ": " + text.status().message());
   return ParseLayoutText(*text, path, std::filesystem::path(path).parent_path().string(),
-                         ReadDiskFile);
+                         ReadDiskFile, up);
 }
 
 }  // namespace relight::client

@@ -14,13 +14,17 @@
 //   photometry   yes       FILE.ies or FILE.ldt (by extension, any case;
 //                          relative to the layout file's folder), or
 //                          isotropic:LUMENS
-//   x, y, z      yes       the photometric centre, metres (scenes are z up)
+//   x, y, z      yes       the photometric centre, metres
 //   aim_x/y/z    no        gamma = 0 direction; all three empty or (0, 0, 0):
-//                          unset, which the server takes as straight down
+//                          straight down, -up for the scene's up axis
 //   spin_deg     no        turn about the aim, degrees; empty = 0
 //   multiplier   no        intensity scale >= 0; empty = unset (1)
 //   r, g, b      no        linear RGB scale >= 0; all empty = unset (white)
 // aim_x, aim_y, aim_z come as a set, as do r, g, b.
+//
+// A straight-down aim is always sent explicitly, as -up: the server's own
+// default for an unset aim is (0, 0, -1), right only for z-up scenes, and an
+// explicit wire keeps the request meaning the same whoever reads it.
 //
 // Each photometric file is read once however many luminaires use it (each
 // luminaire's message still carries the text: the wire wants it so).
@@ -34,6 +38,7 @@
 
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
+#include "server/common/vec3.h"
 
 namespace relight::client {
 
@@ -41,10 +46,15 @@ namespace relight::client {
 // the reason only (e.g. strerror's): the caller adds the path and line.
 using PhotometryReader = std::function<StatusOr<std::string>(const std::string& path)>;
 
+// The up axis of a scene whose format says none: +z, as the server assumes.
+inline constexpr Vec3 kZUp{0, 0, 1};
+
 // Parses layout text. `layout_name` is used in messages only; relative
 // photometry paths are joined to `base_dir` ("" = as given) and read through
-// `read`. Returns the luminaires in file order on success (none for a file
-// with only a header). Errors are INVALID_ARGUMENT as
+// `read`. `up` is the scene's up axis (REQUIRES: a unit vector): a
+// luminaire whose aim is empty or (0, 0, 0) gets aim = -up. Returns the
+// luminaires in file order on success (none for a file with only a header),
+// every one with its aim set. Errors are INVALID_ARGUMENT as
 // "LAYOUT: line N: column COL: what is wrong" for: no header, an unknown,
 // repeated or missing required column (line of the header), a line with more
 // fields than the header, a bad or non-finite number, a negative multiplier
@@ -54,11 +64,11 @@ using PhotometryReader = std::function<StatusOr<std::string>(const std::string& 
 StatusOr<std::vector<v1::Luminaire>> ParseLayoutText(const std::string& text,
                                                      const std::string& layout_name,
                                                      const std::string& base_dir,
-                                                     const PhotometryReader& read);
+                                                     const PhotometryReader& read, Vec3 up = kZUp);
 
 // Reads the layout file at `path` (photometry relative to its folder, read
-// from disk). NOT_FOUND when the layout file itself cannot be read; the
-// errors of ParseLayoutText otherwise.
-StatusOr<std::vector<v1::Luminaire>> ReadLayoutFile(const std::string& path);
+// from disk), with `up` as for ParseLayoutText. NOT_FOUND when the layout file itself cannot be
+// read; the errors of ParseLayoutText otherwise.
+StatusOr<std::vector<v1::Luminaire>> ReadLayoutFile(const std::string& path, Vec3 up = kZUp);
 
 }  // namespace relight::client

@@ -440,8 +440,15 @@ int Upload(Context& ctx) {
   if (!loaded.ok()) return Report(ctx, LocalFailure(loaded.status()));
   // The layout is read before anything is sent: a typo in it costs no upload.
   std::optional<std::vector<v1::Luminaire>> luminaires;
+  Vec3 layout_up = loaded->up;
+  if (ctx.args.Has("up")) {
+    StatusOr<Vec3> given = ParseUpAxis(ctx.args.Get("up"));
+    if (!given.ok()) return Report(ctx, {given.status(), kExitUsage});
+    layout_up = *given;
+  }
   if (ctx.args.Has("luminaires")) {
-    StatusOr<std::vector<v1::Luminaire>> read = client::ReadLayoutFile(ctx.args.Get("luminaires"));
+    StatusOr<std::vector<v1::Luminaire>> read =
+        client::ReadLayoutFile(ctx.args.Get("luminaires"), layout_up);
     if (!read.ok()) return Report(ctx, LocalFailure(read.status()));
     luminaires = std::move(*read);
   }
@@ -621,7 +628,11 @@ int Luminaires(Context& ctx) {
     std::printf("%s", LayoutTable(*layout).c_str());
     return kExitOk;
   }
-  StatusOr<std::vector<v1::Luminaire>> luminaires = client::ReadLayoutFile(ctx.args.positional[1]);
+  // The CLI does not know the scene's format here: z up unless --up says.
+  StatusOr<Vec3> up = ParseUpAxis(ctx.args.Get("up", "z"));
+  if (!up.ok()) return Report(ctx, {up.status(), kExitUsage});
+  StatusOr<std::vector<v1::Luminaire>> luminaires =
+      client::ReadLayoutFile(ctx.args.positional[1], *up);
   if (!luminaires.ok()) return Report(ctx, LocalFailure(luminaires.status()));
   StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
   if (!scene.ok()) return Report(ctx, ServerFailure(scene.status()));
@@ -725,7 +736,9 @@ const std::vector<Command>& Commands() {
        "replaces the\n"
        "scene's luminaire layout with the file's (see `relight help luminaires`); it waits for "
        "READY too.\n"
-       "Scenes are z up (OBJ files are imported as written: no axis conversion).",
+       "--up AXIS is the scene's up axis for the layout's straight-down aim; by default y for "
+       "builtin:cornell_box\n"
+       "and .obj files (imported as written: no axis conversion), z for .scene files.",
        {{"name", "NAME", "display name (default: the file's stem)"},
         {"max-edge", "METRES", "longest patch edge (server default 0.25 m)"},
         {"patches", "N", "aim for about N patches instead"},
@@ -737,7 +750,10 @@ const std::vector<Command>& Commands() {
         {"surfaces", "MODE", "OBJ surfaces per material (default) or per group"},
         {"wait", "", "wait for READY with a progress bar"},
         {"luminaires", "LAYOUT.csv",
-         "then replace the scene's luminaire layout with this file's (implies --wait)"}},
+         "then replace the scene's luminaire layout with this file's (implies --wait)"},
+        {"up", "AXIS",
+         "up axis for the layout (x, y, z, -x, -y, -z; default y for builtin:cornell_box and "
+         ".obj, z for .scene)"}},
        1,
        1,
        Upload},
@@ -804,7 +820,7 @@ const std::vector<Command>& Commands() {
        1, 1, RenderCmd},
       {"luminaires",
        "list a scene's luminaires, or replace them from a layout CSV",
-       "SCENE [LAYOUT.csv]",
+       "SCENE [LAYOUT.csv [--up AXIS]]",
        "Without LAYOUT.csv: lists the scene's luminaire layout (name, circuit, photometry, format, "
        "position,\n"
        "aim, spin, multiplier, colour, flux and direct flux in lm), then \"layout vN: K "
@@ -815,16 +831,20 @@ const std::vector<Command>& Commands() {
        "order):\n"
        "  name,photometry,x,y,z        required: unique name; FILE.ies, FILE.ldt (relative to "
        "LAYOUT.csv) or\n"
-       "                               isotropic:LUMENS; the photometric centre in metres (z up)\n"
+       "                               isotropic:LUMENS; the photometric centre in metres\n"
        "  circuit                      dimming circuit for --circuit (empty: the luminaire's "
        "name)\n"
        "  aim_x,aim_y,aim_z            direction of gamma 0 (empty or 0,0,0: straight down, "
-       "0,0,-1)\n"
+       "-up)\n"
        "  spin_deg                     turn about the aim, degrees (empty: 0)\n"
        "  multiplier                   intensity scale >= 0 (empty: 1)\n"
        "  r,g,b                        linear colour scale (empty: white)\n"
-       "Blank lines and lines starting with # are skipped; fields may be quoted.",
-       {},
+       "Blank lines and lines starting with # are skipped; fields may be quoted. This command "
+       "does not know\n"
+       "the scene's format, so --up defaults to z: give --up y for the Cornell box and OBJ "
+       "scenes.",
+       {{"up", "AXIS",
+         "the scene's up axis: straight down is -AXIS (x, y, z, -x, -y, -z; default z)"}},
        1,
        2,
        Luminaires},

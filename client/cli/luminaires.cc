@@ -15,9 +15,10 @@ std::string Format(const char* format, double v) {
 }
 
 // %g keeps positions short (1.5, not 1.500000) and exact enough to find a
-// luminaire by.
+// luminaire by. Adding 0.0 turns -0 into 0: an aim of (-0, -1, -0) reads
+// as 0,-1,0.
 std::string Xyz(double x, double y, double z) {
-  return Format("%g", x) + "," + Format("%g", y) + "," + Format("%g", z);
+  return Format("%g", x + 0.0) + "," + Format("%g", y + 0.0) + "," + Format("%g", z + 0.0);
 }
 
 std::string PhotometryText(const v1::Photometry& p) {

@@ -1,6 +1,7 @@
 #include "client/cli/scene_source.h"
 
 #include <filesystem>
+#include <string_view>
 
 #include "server/engine/scene_file.h"
 
@@ -20,6 +21,19 @@ v1::Rgb WireRgb(const engine::Rgb& c) {
 }
 
 }  // namespace
+
+StatusOr<Vec3> ParseUpAxis(const std::string& text) {
+  std::string_view t = text;
+  double sign = 1;
+  if (!t.empty() && (t.front() == '-' || t.front() == '+')) {
+    sign = t.front() == '-' ? -1 : 1;
+    t.remove_prefix(1);
+  }
+  if (t == "x" || t == "X") return Vec3{sign, 0, 0};
+  if (t == "y" || t == "Y") return Vec3{0, sign, 0};
+  if (t == "z" || t == "Z") return Vec3{0, 0, sign};
+  return InvalidArgumentError("--up \"" + text + "\": expected x, y, z, -x, -y or -z");
+}
 
 client::SceneData ToSceneData(const engine::Scene& scene) {
   client::SceneData d;
@@ -59,6 +73,7 @@ StatusOr<LoadedScene> LoadScene(const std::string& path, const client::ObjImport
   if (path == kBuiltinCornellBox) {
     RELIGHT_ASSIGN_OR_RETURN(out.scene, BuiltinCornellBox());
     out.default_name = "cornell_box";
+    out.up = {0, 1, 0};
     return out;
   }
   const std::filesystem::path p(path);
@@ -68,6 +83,7 @@ StatusOr<LoadedScene> LoadScene(const std::string& path, const client::ObjImport
   if (ext == ".obj") {
     RELIGHT_ASSIGN_OR_RETURN(client::ImportedScene imported, client::ImportObjFile(path, obj));
     out.scene = std::move(imported.scene);
+    out.up = {0, 1, 0};
     if (!imported.groups_file.empty())
       out.notes.push_back("emitter groups from " + imported.groups_file);
     if (imported.quads_split > 0) {

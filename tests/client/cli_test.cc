@@ -300,6 +300,20 @@ v1::LayoutStatus TwoLuminaires() {
   return s;
 }
 
+// Regression: an aim of -up for y up, (-0, -1, -0), was listed as "-0,-1,-0".
+TEST(LuminairesTest, TableShowsNegativeZeroAsZero) {
+  v1::LayoutStatus s;
+  v1::Luminaire* l = s.add_luminaires()->mutable_luminaire();
+  l->set_name("down");
+  l->mutable_aim()->set_x(-0.0);
+  l->mutable_aim()->set_y(-1);
+  l->mutable_aim()->set_z(-0.0);
+  l->mutable_position_m()->set_y(-0.0);
+  const std::string table = LayoutTable(s);
+  EXPECT_NE(table.find(" 0,-1,0 "), std::string::npos) << table;
+  EXPECT_EQ(table.find("-0,"), std::string::npos) << table;
+}
+
 TEST(LuminairesTest, UpdateLineSaysVersionCountsAndTimes) {
   v1::LayoutStatus s = TwoLuminaires();
   EXPECT_EQ(LayoutUpdateLine(s, 85.24),
@@ -466,6 +480,41 @@ TEST(SceneSourceTest, BuiltinCornellBoxAndFormats) {
   EXPECT_EQ(t->default_name, "t");
   EXPECT_EQ(LoadScene(dir.File("x.stl"), {}).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(LoadScene(dir.File("x.scene"), {}).status().code(), StatusCode::kNotFound);
+}
+
+TEST(SceneSourceTest, UpAxisByFormat) {
+  auto box = LoadScene(kBuiltinCornellBox, {});
+  ASSERT_TRUE(box.ok()) << box.status().ToString();
+  EXPECT_EQ(box->up, (Vec3{0, 1, 0})) << box->up.ToString();  // the published data are y up
+  TempDir dir;
+  dir.Write("t.mtl", "newmtl m\nKd 0.5 0.5 0.5\n");
+  const std::string obj =
+      dir.Write("t.obj", "mtllib t.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3\n");
+  auto o = LoadScene(obj, {});
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  EXPECT_EQ(o->up, (Vec3{0, 1, 0})) << o->up.ToString();  // OBJ's convention
+  const std::string scene = dir.Write("t.scene",
+                                      "relight-scene 1\nsurface s 0.5 0.5 0.5 1 1 1 g\n"
+                                      "v 0 0 0\nv 1 0 0\nv 0 1 0\nf s 0 1 2\n");
+  auto t = LoadScene(scene, {});
+  ASSERT_TRUE(t.ok()) << t.status().ToString();
+  EXPECT_EQ(t->up, (Vec3{0, 0, 1})) << t->up.ToString();  // the format states no axis
+}
+
+TEST(SceneSourceTest, ParseUpAxis) {
+  const std::vector<std::pair<std::string, Vec3>> good = {
+      {"x", {1, 0, 0}},   {"y", {0, 1, 0}},   {"z", {0, 0, 1}},  {"-x", {-1, 0, 0}},
+      {"-y", {0, -1, 0}}, {"-z", {0, 0, -1}}, {"+z", {0, 0, 1}}, {"Y", {0, 1, 0}}};
+  for (const auto& [text, want] : good) {
+    auto up = ParseUpAxis(text);
+    ASSERT_TRUE(up.ok()) << text << ": " << up.status().ToString();
+    EXPECT_EQ(*up, want) << text;
+  }
+  for (const std::string bad : {"", "-", "xy", "0,0,1", "up", "--z"}) {
+    auto up = ParseUpAxis(bad);
+    EXPECT_EQ(up.status().code(), StatusCode::kInvalidArgument) << bad;
+    EXPECT_NE(up.status().message().find("expected x, y, z"), std::string::npos) << bad;
+  }
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <map>
 
@@ -65,13 +66,17 @@ TEST(LayoutFileTest, ColumnsByNameAnyOrderWithDefaults) {
   EXPECT_EQ(d1.position_m().z(), 2.8);
   EXPECT_EQ(d1.photometry().ies(), kIes);  // by extension, any case
   EXPECT_EQ(d1.photometry().file_name(), "ies/down.IES");
-  EXPECT_FALSE(d1.has_aim());  // empty: straight down, the server's default
+  ASSERT_TRUE(d1.has_aim());  // empty: straight down, sent explicitly (z up by default)
+  EXPECT_EQ(d1.aim().x(), 0);
+  EXPECT_EQ(d1.aim().y(), 0);
+  EXPECT_EQ(d1.aim().z(), -1);
   EXPECT_EQ(d1.spin_deg(), 0);
   EXPECT_FALSE(d1.has_multiplier());
   EXPECT_FALSE(d1.has_color());
 
   const v1::Luminaire& d2 = (*ls)[1];
-  EXPECT_FALSE(d2.has_aim());  // (0, 0, 0) is straight down too
+  ASSERT_TRUE(d2.has_aim());  // (0, 0, 0) is straight down too
+  EXPECT_EQ(d2.aim().z(), -1);
   EXPECT_EQ(d2.spin_deg(), 90);
   ASSERT_TRUE(d2.has_multiplier());
   EXPECT_EQ(d2.multiplier(), 0.5);
@@ -109,6 +114,57 @@ TEST(LayoutFileTest, OnlyNamePhotometryAndPositionAreRequired) {
   auto empty = Parse("name,photometry,x,y,z\n# nothing yet\n");
   ASSERT_TRUE(empty.ok()) << empty.status().ToString();
   EXPECT_TRUE(empty->empty());  // a header alone: an empty layout (clears it)
+}
+
+TEST(LayoutFileTest, StraightDownIsMinusTheUpAxis) {
+  const std::string text =
+      "name,photometry,x,y,z,aim_x,aim_y,aim_z\n"
+      "empty,a.ies,0,0,3,,,\n"
+      "zero,a.ies,0,0,3,0,0,0\n"
+      "given,a.ies,0,0,3,1,0,0\n";
+  FakeFiles files;
+  files.texts["lib/a.ies"] = kIes;
+  // y up (the Cornell box, OBJ files): straight down is -y.
+  auto y_up = ParseLayoutText(text, "room.csv", "lib", files.Reader(), Vec3{0, 1, 0});
+  ASSERT_TRUE(y_up.ok()) << y_up.status().ToString();
+  ASSERT_EQ(y_up->size(), 3u);
+  for (std::size_t k = 0; k < 2; ++k) {
+    const v1::Luminaire& l = (*y_up)[k];
+    ASSERT_TRUE(l.has_aim()) << l.name();
+    EXPECT_EQ(l.aim().x(), 0) << l.name();
+    EXPECT_EQ(l.aim().y(), -1) << l.name();
+    EXPECT_EQ(l.aim().z(), 0) << l.name();
+    // +0, not -0: a table or JSON of the layout shows "0", not "-0".
+    EXPECT_FALSE(std::signbit(l.aim().x())) << l.name();
+    EXPECT_FALSE(std::signbit(l.aim().z())) << l.name();
+  }
+  // An aim that is given is kept whatever is up.
+  EXPECT_EQ((*y_up)[2].aim().x(), 1);
+  EXPECT_EQ((*y_up)[2].aim().y(), 0);
+
+  // No axis given: z up, so straight down is -z, as the server's default.
+  auto z_up = ParseLayoutText(text, "room.csv", "lib", files.Reader());
+  ASSERT_TRUE(z_up.ok()) << z_up.status().ToString();
+  EXPECT_EQ((*z_up)[0].aim().z(), -1);
+  EXPECT_EQ((*z_up)[1].aim().z(), -1);
+  EXPECT_EQ((*z_up)[1].aim().y(), 0);
+
+  // Any axis, a negative one too: -x up aims along +x.
+  auto minus_x = ParseLayoutText(text, "room.csv", "lib", files.Reader(), Vec3{-1, 0, 0});
+  ASSERT_TRUE(minus_x.ok()) << minus_x.status().ToString();
+  EXPECT_EQ((*minus_x)[0].aim().x(), 1);
+  EXPECT_EQ((*minus_x)[0].aim().z(), 0);
+}
+
+TEST(LayoutFileTest, ReadLayoutFilePassesTheUpAxisOn) {
+  TempDir dir;
+  dir.Write("a.ies", kIes);
+  const std::string layout = dir.Write("l.csv", "name,photometry,x,y,z\nd1,a.ies,0,0.5,0\n");
+  auto ls = ReadLayoutFile(layout, Vec3{0, 1, 0});
+  ASSERT_TRUE(ls.ok()) << ls.status().ToString();
+  ASSERT_EQ(ls->size(), 1u);
+  EXPECT_EQ((*ls)[0].aim().y(), -1);
+  EXPECT_EQ((*ls)[0].aim().z(), 0);
 }
 
 TEST(LayoutFileTest, ReadsFilesRelativeToTheLayoutsFolder) {
