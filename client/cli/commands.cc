@@ -917,14 +917,27 @@ int RunCli(const std::vector<std::string>& argv) {
     }
   }
   if (command.empty() || command == "help") {
-    if (command == "help" && !rest.empty()) {
+    // The topic is the first word after "help" that is neither a flag nor a
+    // global flag's value: `relight --server ADDR help render` asks about
+    // render, not "--server".
+    std::string topic;
+    for (std::size_t i = 0; command == "help" && topic.empty() && i < rest.size(); ++i) {
+      if (rest[i].empty() || rest[i][0] != '-') {
+        topic = rest[i];
+        continue;
+      }
+      auto spec = std::find_if(GlobalFlags().begin(), GlobalFlags().end(),
+                               [&](const FlagSpec& s) { return "--" + s.name == rest[i]; });
+      if (spec != GlobalFlags().end() && !spec->value_name.empty()) ++i;
+    }
+    if (!topic.empty()) {
       for (const Command& c : Commands()) {
-        if (c.name == rest[0]) {
+        if (c.name == topic) {
           std::printf("%s", CommandHelp(c).c_str());
           return kExitOk;
         }
       }
-      std::fprintf(stderr, "relight: unknown command \"%s\"\n\n%s", rest[0].c_str(),
+      std::fprintf(stderr, "relight: unknown command \"%s\"\n\n%s", topic.c_str(),
                    MainHelp().c_str());
       return kExitUsage;
     }
