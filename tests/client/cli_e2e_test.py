@@ -5,7 +5,10 @@ status -> solve (CSV, JSON, PLY, dense emission file) -> render, the exit
 codes and messages of the error paths, bearer tokens, and the physics of the
 result: in the Cornell box, light bounced off the red wall reddens the floor
 next to it, and off the green wall greens the floor on the other side, both
-in the solved numbers and in the rendered image.
+in the solved numbers and in the rendered image. Then luminaire layouts: upload
+--luminaires, relight luminaires (update and table), the incident illuminance
+columns, --circuit linearity, a bad photometric file, and a render with a
+circuit off.
 
 Only the Python standard library is used (the PNG is decoded with zlib).
 """
@@ -134,6 +137,7 @@ def main():
         cli = Cli(args.relight, server.address, tmp)
         try:
             run(cli, args, tmp)
+            luminaire_tests(cli, tmp)
         finally:
             check(server.stop() == 0, "relightd exits 0 after SIGTERM")
             if FAILURES:
@@ -282,6 +286,174 @@ def run(cli, args, tmp):
     cli("delete", scene)
     cli("status", scene, expect=4)
     cli("delete", scene, expect=4)
+
+
+# A downlight: Lambertian below the luminaire, nothing above (gamma 90..180).
+DOWNLIGHT_IES = """IESNA:LM-63-2002
+[TEST] relight e2e test
+[LUMINAIRE] Lambertian downlight
+TILT=NONE
+1 1000 1 19 1 1 2 0 0 0
+1 1 20
+0 5 10 15 20 25 30 35 40 45 50 55 60 65 70 75 80 85 90
+0
+254.648 253.679 250.779 245.971 239.291 230.789 220.532 208.595 195.072 180.063 163.685 146.060 127.324 107.619 87.095 65.908 44.219 22.194 0.000
+"""
+
+# The header promises 19 vertical angles; the candela line stops at 3.
+BAD_IES = """IESNA:LM-63-2002
+[TEST] relight e2e test
+TILT=NONE
+1 1000 1 19 1 1 2 0 0 0
+1 1 20
+0 5 10 15 20 25 30 35 40 45 50 55 60 65 70 75 80 85 90
+0
+254.648 253.679 250.779
+"""
+
+LAYOUT_HEADER = "name,circuit,photometry,x,y,z,aim_x,aim_y,aim_z\n"
+
+
+def incident(row):
+    return [float(row["h_r"]), float(row["h_g"]), float(row["h_b"])]
+
+
+def column_max_rel_diff(rows_a, rows_b, key):
+    """max |a - b| / max |a| over the rows, for the numbers `key(row)` gives."""
+    worst = max(max(abs(x) for x in key(r)) for r in rows_a)
+    return max(abs(x - y) for ra, rb in zip(rows_a, rows_b) for x, y in zip(key(ra), key(rb))) / worst
+
+
+def everything(row):
+    return b(row) + incident(row) + [float(row["lux"]), float(row["lux_direct"])]
+
+
+def luminaire_tests(cli, tmp):
+    """Luminaire layouts on the built-in Cornell box, a coarse mesh of its own
+    (its id differs from the box above, so that scene keeps no layout). The
+    box is y up: the CLI's default --up for it is y, so an empty aim is -y."""
+    with open(f"{tmp}/down.ies", "w") as f:
+        f.write(DOWNLIGHT_IES)
+    with open(f"{tmp}/L.csv", "w") as f:
+        f.write(LAYOUT_HEADER +
+                "iso_a,left,isotropic:1000,0.15,0.45,0.15,,,\n"
+                "iso_b,right,isotropic:1000,0.40,0.45,0.40,,,\n"
+                "spot,,down.ies,0.278,0.5,0.28,,,\n")
+    p = cli("upload", "builtin:cornell_box", "--name", "Cornell lit", "--patches", "500",
+            "--luminaires", "L.csv")
+    lines = p.stdout.strip().splitlines()
+    scene = lines[-1] if lines else ""
+    check(re.fullmatch(r"[0-9a-f]{32}", scene) is not None and p.stdout == scene + "\n",
+          f"upload --luminaires prints the scene id alone, got {p.stdout!r}")
+    check(re.search(r"layout v1: 3 luminaires \(3 recomputed, 0 reused\)", p.stderr) is not None,
+          f"upload --luminaires reports layout v1: {p.stderr}")
+    p = cli("status", scene)
+    check("luminaires:     3 (layout v1)" in p.stdout, f"status shows the layout: {p.stdout}")
+
+    # (b) One luminaire moved: only it is recomputed.
+    with open(f"{tmp}/L2.csv", "w") as f:
+        f.write(LAYOUT_HEADER +
+                "iso_a,left,isotropic:1000,0.15,0.45,0.15,,,\n"
+                "iso_b,right,isotropic:1000,0.40,0.45,0.30,,,\n"
+                "spot,,down.ies,0.278,0.5,0.28,0,-1,0\n")  # the default aim, written out
+    p = cli("luminaires", scene, "L2.csv", "--up", "y")
+    check(re.search(r"layout v2: 3 luminaires \(1 recomputed, 2 reused\)", p.stderr) is not None,
+          f"moving one luminaire recomputes only it: {p.stderr}")
+
+    # (c) The table: fluxes, their total, the aim the up axis gave.
+    p = cli("luminaires", scene)
+    table = p.stdout.strip().splitlines()
+    check(table[0].split()[:3] == ["NAME", "CIRCUIT", "PHOTOMETRY"], f"table header: {table[0]}")
+    rows = {line.split()[0]: line.split() for line in table[1:-1]}
+    check(sorted(rows) == ["iso_a", "iso_b", "spot"], f"one line per luminaire: {table}")
+    fluxes = {name: float(r[-2]) for name, r in rows.items()}
+    last = re.fullmatch(r"layout v2: 3 luminaires, total flux ([0-9.]+) lm", table[-1])
+    check(last is not None, f"last line: {table[-1]}")
+    if last:
+        check(abs(float(last.group(1)) - sum(fluxes.values())) <= 0.05 * len(fluxes) + 0.05,
+              f"total flux {last.group(1)} is the sum of {fluxes}")
+    for name in ("iso_a", "iso_b"):
+        check(abs(fluxes.get(name, 0) - 1000) <= 5, f"isotropic:1000 has 1000 lm: {fluxes}")
+    # FORMAT may hold a blank ("IES LM-63-2002"): find the aim as the second X,Y,Z.
+    aims = {name: re.findall(r"\S+,\S+,\S+", " ".join(r))[1:2] for name, r in rows.items()}
+    check(aims.get("spot") == ["0,-1,0"] and aims.get("iso_a") == ["0,-1,0"],
+          f"an empty aim in a y-up scene is -y: {table}")
+    check(rows.get("spot", [""] * 3)[1] == "spot", "an empty circuit is the luminaire's name")
+
+    # (d) The incident illuminance columns.
+    cli("solve", scene, "-o", "lit.csv")
+    lit = read_csv(f"{tmp}/lit.csv")
+    check(list(lit[0].keys())[-5:] == ["h_r", "h_g", "h_b", "lux", "lux_direct"],
+          f"CSV ends in the incident columns: {list(lit[0].keys())}")
+    bad_y = [r["patch"] for r in lit
+             if abs(float(r["lux"]) - (0.2126 * float(r["h_r"]) + 0.7152 * float(r["h_g"]) +
+                                       0.0722 * float(r["h_b"]))) > 1e-5 * max(1.0, float(r["lux"]))]
+    check(not bad_y, f"lux is the Rec. 709 Y of h_r h_g h_b (patches {bad_y[:10]})")
+    over = [r["patch"] for r in lit if float(r["lux_direct"]) > float(r["lux"]) * (1 + 1e-5) + 1e-5]
+    check(not over, f"lux_direct <= lux (patches {over[:10]})")
+    check(any(float(r["lux_direct"]) > 0 for r in lit), "some patches are lit directly")
+
+    # The downlight aimed down (the default aim, -y): it lights the floor, not the ceiling.
+    cli("solve", scene, "--circuit", "spot=1", "-o", "spot.csv")
+    spot = read_csv(f"{tmp}/spot.csv")
+
+    def mean_direct(rows_, surface):
+        sel = [float(r["lux_direct"]) for r in rows_ if r["surface"] == surface]
+        return sum(sel) / max(1, len(sel))
+
+    floor, ceiling = mean_direct(spot, "floor"), mean_direct(spot, "ceiling")
+    print(f"downlight: mean direct lux on the floor {floor:.1f}, on the ceiling {ceiling:.3f}")
+    check(floor > 100 and ceiling < 1e-3 * floor,
+          f"the downlight lights the floor ({floor}) and not the ceiling ({ceiling})")
+
+    # (e) Linearity: all on = the sum of each circuit and emitter group alone.
+    parts = [spot]
+    for flag, name in (("--circuit", "left"), ("--circuit", "right"), ("--group", "ceiling_light")):
+        cli("solve", scene, flag, f"{name}=1", "-o", f"only_{name}.csv")
+        parts.append(read_csv(f"{tmp}/only_{name}.csv"))
+    summed = [dict(r) for r in lit]
+    for s_row, *p_rows in zip(summed, *parts):
+        for key in ("b_r", "b_g", "b_b", "h_r", "h_g", "h_b", "lux", "lux_direct"):
+            s_row[key] = sum(float(r[key]) for r in p_rows)
+    diff = column_max_rel_diff(lit, summed, everything)
+    check(diff < 1e-4, f"no flags = the sum over circuits and groups (max rel diff {diff:.2e})")
+    cli("solve", scene, "--circuit", "left=0.5", "-o", "half_left.csv")
+    half = read_csv(f"{tmp}/half_left.csv")
+    left = parts[1]
+    worst = max(float(r["lux_direct"]) for r in left)
+    hd = max(abs(float(h["lux_direct"]) - 0.5 * float(r["lux_direct"])) for h, r in zip(half, left)) / worst
+    check(worst > 0 and hd < 1e-5, f"--circuit left=0.5 halves its lux_direct (max rel diff {hd:.2e})")
+    p = cli("solve", scene, "--circuit", "no_such_circuit=1", "-o", "x.csv", expect=4)
+    check("no_such_circuit" in p.stderr, f"unknown circuit is named: {p.stderr}")
+
+    # (f) A bad photometric file: the server's message names the luminaire and the line.
+    with open(f"{tmp}/bad.ies", "w") as f:
+        f.write(BAD_IES)
+    with open(f"{tmp}/L3.csv", "w") as f:
+        f.write(LAYOUT_HEADER + "iso_a,left,isotropic:1000,0.15,0.45,0.15,,,\n"
+                "broken,,bad.ies,0.3,0.5,0.3,,,\n")
+    p = cli("luminaires", scene, "L3.csv", "--up", "y", expect=1)
+    check("broken" in p.stderr and re.search(r"line [0-9]+", p.stderr) is not None,
+          f"a bad .ies names the luminaire and the file's line: {p.stderr}")
+    p = cli("luminaires", scene)
+    check(p.stdout.strip().splitlines()[-1].startswith("layout v2:"),
+          "a refused layout leaves the old one in place")
+    cli("luminaires", scene, "L2.csv", "--up", "sideways", expect=2)
+    # Regression: with --server before it, "help" took "--server" for the topic.
+    p = cli("help", "luminaires")
+    check("--up AXIS" in p.stdout and "default z" in p.stdout, f"help luminaires: {p.stdout}")
+
+    # (g) Render with a circuit off, the rest on, at one exposure.
+    p = cli("render", scene, "--width", "64", "-o", "lit.png")
+    exposure = re.search(r"exposure ([0-9.e+-]+)", p.stderr).group(1)
+    cli("render", scene, "--width", "64", "--exposure", exposure, "--circuit", "left=0",
+        "--circuit", "right=1", "--circuit", "spot=1", "--group", "ceiling_light=1", "-o", "left_off.png")
+    on_bytes, off_bytes = open(f"{tmp}/lit.png", "rb").read(), open(f"{tmp}/left_off.png", "rb").read()
+    check(on_bytes != off_bytes, "a circuit off changes the picture")
+    on = region_mean(read_png(f"{tmp}/lit.png"), 0, 1, 0, 1)
+    off = region_mean(read_png(f"{tmp}/left_off.png"), 0, 1, 0, 1)
+    check(sum(off) < sum(on), f"with a circuit off the picture is darker: {off} vs {on}")
+    cli("delete", scene)
 
 
 def token_tests(args, tmp):
