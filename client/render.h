@@ -2,8 +2,8 @@
 // with their radiosity, by Embree primary rays, smooth-shaded from the vertex
 // map, tone-mapped and written as PNG.
 //
-// A diffuse surface of radiosity B (W/m^2) has radiance L = B / pi
-// (W/m^2/sr) in every direction; the renderer's linear image holds L per
+// A diffuse surface of radiosity B (lm/m^2) has luminance L = B / pi
+// (cd/m^2) in every direction; the renderer's linear image holds L per
 // pixel (RGB), averaged over `samples_per_axis`^2 stratified samples. Rays
 // pass through the back of a patch (radiosity is one-sided), so a closed room
 // seen from outside is drawn as a cutaway. A pixel that sees nothing is 0.
@@ -58,7 +58,7 @@ struct LinearImage {
   std::vector<uint8_t> hit;  // 1 where any of a pixel's samples sees a patch
 };
 
-// Draws the patches with `patch_rgb` (3 per patch, W/m^2) or, when
+// Draws the patches with `patch_rgb` (3 per patch, lm/m^2) or, when
 // options.smooth, with `vertex_rgb` (3 per vertex of the vertex map). Errors:
 // INVALID_ARGUMENT for sizes that do not match the patches or bad options.
 StatusOr<LinearImage> Render(const Patches& patches, std::span<const float> patch_rgb,
@@ -74,7 +74,7 @@ float AutoExposure(std::span<const float> radiance_rgb);
 
 // 8-bit sRGB, width * height * 3.
 std::vector<uint8_t> ToneMap(const LinearImage& image, float exposure);
-// One channel: radiance (W/m^2/sr) to 8-bit sRGB.
+// One channel: luminance (cd/m^2) to 8-bit sRGB.
 uint8_t ToneMapChannel(float radiance, float exposure);
 
 // Writes 8-bit RGB as PNG, to PATH.tmp renamed over PATH (a failure never

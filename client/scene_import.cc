@@ -647,7 +647,7 @@ class Importer {
       if (!(e >= 0.0f && std::isfinite(e))) {
         return LineError(s.file, s.ke_line,
                          what + "Ke " + Num(ke[0]) + " " + Num(ke[1]) + " " + Num(ke[2]) +
-                             " is negative or not finite (W/m^2)");
+                             " is negative or not finite (lm/m^2)");
       }
     }
     return OkStatus();

@@ -14,7 +14,7 @@
 //     when it is planar and convex, else it is split into two triangles; a
 //     polygon with 5+ vertices is fan-triangulated from its first vertex
 //     (it must be convex, or at least fan-able from that vertex);
-//   - materials: Kd -> reflectance, Ke -> emission (W/m^2); a material named
+//   - materials: Kd -> reflectance, Ke -> emission (lm/m^2); a material named
 //     NAME@GROUP is surface NAME in emitter group GROUP; a groups side file
 //     assigns emitter groups by material name;
 //   - surfaces: one per material (or per group and material, see

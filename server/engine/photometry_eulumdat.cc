@@ -157,7 +157,7 @@ StatusOr<Photometry> Photometry::ParseEulumdat(std::string_view text,
                              in.Number("number of lamps (set " + std::to_string(k) + ")"));
     // A negative count marks absolute photometry (the 2009 DIAL / Lighting
     // Analysts convention): the flux below is then the luminaire's own.
-    if (lamps < 0) absolute = true;
+    if (k == 1 && lamps < 0) absolute = true;  // the first set is the one the intensities are for
   }
   for (int k = 1; k <= n; ++k) {
     RELIGHT_RETURN_IF_ERROR(in.Text("lamp type (set " + std::to_string(k) + ")").status());

@@ -119,7 +119,7 @@ class RadiositySystem {
   const AssemblyReport& report() const { return report_; }
 
   // Radiosity for one emission. Both spans hold n RGB triples, patch-major
-  // (E_0r E_0g E_0b E_1r ...), in W/m^2. INVALID_ARGUMENT if a size is wrong
+  // (E_0r E_0g E_0b E_1r ...), in lm/m^2 (any consistent unit). INVALID_ARGUMENT if a size is wrong
   // or an emission value is negative or non-finite (naming the patch); the
   // output is untouched then.
   Status Solve(std::span<const float> emission, std::span<float> radiosity) const;

@@ -77,7 +77,7 @@ void CheckSurfaces(const Scene& scene, Problems& p) {
       const float e = sf.emission_w_m2[static_cast<std::size_t>(c)];
       if (!(e >= 0.0f) || !std::isfinite(e)) {
         p.Add(label + ": emission " + RgbString(sf.emission_w_m2) +
-              " W/m^2 is negative or not finite");
+              " lm/m^2 is negative or not finite");
         break;
       }
     }

@@ -2,8 +2,8 @@
 //
 // Vertices are positions in metres. Faces are triangles or planar convex
 // quads; each belongs to one Surface, which carries the material:
-// reflectance (RGB, each channel in [0, 1)), emission (RGB radiant exitance,
-// W/m^2, >= 0) and an optional emitter group (a luminaire circuit such as
+// reflectance (RGB, each channel in [0, 1)), emission (RGB luminous exitance,
+// lm/m^2, >= 0) and an optional emitter group (a luminaire circuit such as
 // "downlights-east"; several surfaces may share one group). A face's front is
 // the side from which its vertices run counter-clockwise; only the front
 // exchanges light (the back of a face is black and emits nothing).
@@ -28,7 +28,7 @@ namespace relight::engine {
 struct Surface {
   std::string name;           // unique within the scene, non-empty
   Rgb reflectance{};          // each channel in [0, 1)
-  Rgb emission_w_m2{};        // radiant exitance, each channel >= 0 and finite
+  Rgb emission_w_m2{};        // exitance, lm/m^2 by convention (the name is older), >= 0
   std::string emitter_group;  // empty: not part of a luminaire circuit
 };
 

@@ -349,6 +349,7 @@ StatusOr<bool> SceneManager::Delete(const std::string& id) {
       watchers = std::move(it->second.watchers);
       for (const auto& [token, fn] : watchers) token_scene_.erase(token);
       entries_.erase(it);
+      layout_locks_.erase(id);  // an edit holding it keeps its own reference
     }
   }
   Status s = store_->Delete(id);
@@ -458,9 +459,13 @@ void SceneManager::FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& 
 }
 
 void SceneManager::EvictLocked(const std::string& keep) {
+  // Layouts stay in memory (they are small next to a factor, and needed to
+  // answer as soon as the factor is back), but count against the budget, so
+  // factors make room for them.
   uint64_t resident = 0;
   for (const auto& [id, e] : entries_) {
     if (e.served) resident += e.served->resident_bytes();
+    if (e.layout) resident += e.layout->resident_bytes();
   }
   while (resident > options_.memory_budget_bytes) {
     Entry* victim = nullptr;
@@ -491,17 +496,23 @@ void SceneManager::LoadLayoutIfNeeded(const ServedScene& scene) {
       record::StoredLuminaire& sl = stored->luminaires[k];
       StatusOr<ServedLuminaire> l =
           ResolveLuminaire(sl.spec, static_cast<int>(k), options_.layout_limits);
-      if (!l.ok()) {  // written by this codec, so a parser that changed: recompute by hand
-        RELIGHT_LOG("scene %s: stored layout v%llu unusable, not served: %s", scene.id.c_str(),
-                    static_cast<unsigned long long>(stored->version),
-                    l.status().ToString().c_str());
-        layout.reset();
+      if (!l.ok()) {
+        // This codec wrote it, so a parser that became stricter: serve an
+        // empty layout at the stored version (the next edit is version + 1
+        // and replaces it, and clients see the version they expect); the
+        // stored one stays until then.
+        RELIGHT_LOG(
+            "scene %s: stored layout v%llu has a luminaire this server refuses, serving "
+            "it empty until the next edit: %s",
+            scene.id.c_str(), static_cast<unsigned long long>(stored->version),
+            l.status().ToString().c_str());
+        layout->luminaires.clear();
         break;
       }
       l->response = MakeLuminaireResponse(scene, std::move(sl.direct), std::move(sl.radiosity));
       layout->luminaires.push_back(std::move(*l));
     }
-    if (layout) {
+    {
       std::sort(layout->luminaires.begin(), layout->luminaires.end(),
                 [](const ServedLuminaire& a, const ServedLuminaire& b) {
                   return a.spec.name() < b.spec.name();
@@ -533,7 +544,15 @@ std::shared_ptr<const ServedLayout> SceneManager::CurrentLayout(const std::strin
 StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequest& request) {
   const Clock::time_point t0 = Clock::now();
   const std::string& id = request.scene_id();
-  MutexLock edit(&layout_mu_);
+  std::shared_ptr<Mutex> edit_mu;
+  {
+    MutexLock lock(&mu_);
+    if (entries_.count(id) == 0) return NotFoundError("unknown scene " + id);
+    std::shared_ptr<Mutex>& m = layout_locks_[id];
+    if (!m) m = std::make_shared<Mutex>();
+    edit_mu = m;
+  }
+  MutexLock edit(edit_mu.get());
   RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
   const std::shared_ptr<const ServedLayout> current = CurrentLayout(id);
   LayoutEditReport report;
@@ -542,12 +561,9 @@ StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequ
       std::shared_ptr<ServedLayout> next,
       EditLayout(current.get(), request, options_.layout_limits, &todo, &report));
   if (!todo.empty()) {
-    if (!embree_) {
-      RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeDevice device, engine::EmbreeDevice::Create());
-      embree_.emplace(std::move(device));
-    }
+    RELIGHT_ASSIGN_OR_RETURN(const engine::EmbreeDevice* device, Embree());
     RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene occluders,
-                             engine::EmbreeScene::BuildFromMesh(*embree_, scene->mesh));
+                             engine::EmbreeScene::BuildFromMesh(*device, scene->mesh));
     std::vector<ServedLuminaire*> pending;
     for (std::size_t k : todo) pending.push_back(&next->luminaires[k]);
     RELIGHT_RETURN_IF_ERROR(ComputeResponses(*scene, occluders, pending, &report));
@@ -588,6 +604,15 @@ StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequ
       report.recomputed, 1e3 * report.direct_s, 1e3 * report.solve_s, report.reused,
       1e3 * status.total_s());
   return status;
+}
+
+StatusOr<const engine::EmbreeDevice*> SceneManager::Embree() {
+  MutexLock lock(&embree_mu_);
+  if (!embree_) {
+    RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeDevice device, engine::EmbreeDevice::Create());
+    embree_.emplace(std::move(device));
+  }
+  return &*embree_;
 }
 
 StatusOr<v1::LayoutStatus> SceneManager::GetLayout(const std::string& id, bool include_photometry) {
@@ -680,6 +705,7 @@ SceneManager::Stats SceneManager::stats() const {
       ++s.resident_scenes;
       s.resident_bytes += e.served->resident_bytes();
     }
+    if (e.layout) s.resident_bytes += e.layout->resident_bytes();
   }
   return s;
 }

@@ -118,11 +118,11 @@ class SceneManager {
   // it is not loaded (it is loaded with the factor, by Acquire). No I/O.
   std::shared_ptr<const ServedLayout> CurrentLayout(const std::string& id) const EXCLUDES(mu_);
   // Edits the layout of a READY scene (served_layout.h, EditLayout) and
-  // returns once the new version is durable and served; edits of one server
-  // are serialized. Errors: those of Acquire and EditLayout, the direct
-  // pass's and the solve's, the store's (then nothing changed).
+  // returns once the new version is durable and served; edits of one scene
+  // are serialized (of different scenes, they run side by side). Errors: those of Acquire and
+  // EditLayout, the direct pass's and the solve's, the store's (then nothing changed).
   StatusOr<v1::LayoutStatus> UpdateLayout(const v1::UpdateLayoutRequest& request)
-      EXCLUDES(mu_, layout_mu_);
+      EXCLUDES(mu_, embree_mu_);
   // The layout of a READY scene (loading the scene if needed).
   StatusOr<v1::LayoutStatus> GetLayout(const std::string& id, bool include_photometry)
       EXCLUDES(mu_);
@@ -199,12 +199,18 @@ class SceneManager {
   storage::SceneStore* const store_;
   boost::asio::thread_pool pool_;
 
-  // Serializes layout edits (held across the direct pass, the solves and the
-  // store write; never taken under mu_).
-  Mutex layout_mu_ ACQUIRED_BEFORE(mu_);
-  std::optional<engine::EmbreeDevice> embree_ GUARDED_BY(layout_mu_);  // made on first use
+  // The Embree device of the layout edits' direct passes, made on first use
+  // (a device is safe to build scenes on from many threads).
+  StatusOr<const engine::EmbreeDevice*> Embree() EXCLUDES(embree_mu_);
+  Mutex embree_mu_;
+  std::optional<engine::EmbreeDevice> embree_ GUARDED_BY(embree_mu_);
 
   mutable Mutex mu_;
+  // Per scene, the lock that serializes its layout edits (held across the
+  // direct passes, the solves and the store write; taken before mu_, never
+  // under it). Entries live as long as the manager: one small mutex per
+  // scene ever edited.
+  std::map<std::string, std::shared_ptr<Mutex>> layout_locks_ GUARDED_BY(mu_);
   std::map<std::string, Entry> entries_ GUARDED_BY(mu_);
   Stats stats_ GUARDED_BY(mu_);  // the resident fields are derived in stats()
   uint64_t next_token_ GUARDED_BY(mu_) = 1;

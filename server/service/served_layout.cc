@@ -33,10 +33,6 @@ Status CheckVec(const v1::Vec3& v, const std::string& where, const char* field) 
   return CheckFinite(v.z(), where, (f + ".z").c_str());
 }
 
-bool SameVec(const v1::Vec3& a, const v1::Vec3& b) {
-  return a.x() == b.x() && a.y() == b.y() && a.z() == b.z();
-}
-
 }  // namespace
 
 int ServedLayout::Find(const std::string& name) const {
@@ -127,8 +123,8 @@ StatusOr<ServedLuminaire> ResolveLuminaire(const v1::Luminaire& spec, int index,
   return l;
 }
 
-bool SameResponses(const v1::Luminaire& a, const v1::Luminaire& b) {
-  const v1::Photometry &pa = a.photometry(), &pb = b.photometry();
+bool SameResponses(const ServedLuminaire& a, const ServedLuminaire& b) {
+  const v1::Photometry &pa = a.spec.photometry(), &pb = b.spec.photometry();
   if (pa.source_case() != pb.source_case()) return false;
   switch (pa.source_case()) {
     case v1::Photometry::kIes:
@@ -143,8 +139,8 @@ bool SameResponses(const v1::Luminaire& a, const v1::Luminaire& b) {
     case v1::Photometry::SOURCE_NOT_SET:
       break;
   }
-  return SameVec(a.position_m(), b.position_m()) && SameVec(a.aim(), b.aim()) &&
-         a.spin_deg() == b.spin_deg();
+  return a.pose.position_m == b.pose.position_m && a.pose.aim == b.pose.aim &&
+         a.pose.spin_deg == b.pose.spin_deg;
 }
 
 namespace {
@@ -270,8 +266,7 @@ StatusOr<std::shared_ptr<ServedLayout>> EditLayout(const ServedLayout* current,
   for (auto& [name, l] : next) {
     if (!l.response && current != nullptr) {  // given in this request: reuse if unchanged
       const int old = current->Find(name);
-      if (old >= 0 &&
-          SameResponses(current->luminaires[static_cast<std::size_t>(old)].spec, l.spec)) {
+      if (old >= 0 && SameResponses(current->luminaires[static_cast<std::size_t>(old)], l)) {
         l.response = current->luminaires[static_cast<std::size_t>(old)].response;
       }
     }
@@ -312,13 +307,17 @@ v1::LayoutStatus ToLayoutStatus(const std::string& scene_id, const ServedLayout*
       if (ph->has_ies()) ph->clear_ies();
       if (ph->has_eulumdat()) ph->clear_eulumdat();
     }
+    // Photometric figures are Y: the multiplier times the colour's Y (1 for
+    // white).
     const engine::Photometry& p = *l.photometry;
-    ls->set_flux_lm(p.flux_lm() * l.multiplier);
+    const double y =
+        l.multiplier * (0.2126 * l.color[0] + 0.7152 * l.color[1] + 0.0722 * l.color[2]);
+    ls->set_flux_lm(p.flux_lm() * y);
     const double stated = p.table().stated_lumens;
-    ls->set_stated_lm(stated < 0 ? -1 : stated * l.multiplier);
-    ls->set_max_intensity_cd(p.max_intensity_cd() * l.multiplier);
+    ls->set_stated_lm(stated < 0 ? -1 : stated * y);
+    ls->set_max_intensity_cd(p.max_intensity_cd() * y);
     ls->set_format(p.table().format);
-    if (l.response) ls->set_direct_flux_lm(l.response->direct_flux_lm * l.multiplier);
+    if (l.response) ls->set_direct_flux_lm(l.response->direct_flux_lm * y);
   }
   for (const std::string& c : layout->circuits) s.add_circuits(c);
   return s;

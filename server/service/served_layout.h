@@ -7,7 +7,7 @@
 // patch reflectance, rho .* H_l, back-substituted once on the cached factor.
 // The responses are kept at unit level (multiplier 1, white), so a relight
 // that dims, colours or scales a luminaire, and a layout edit that changes
-// only its multiplier, colour, circuit or name, costs no new pass: only its
+// only its multiplier, colour or circuit, costs no new pass: only its
 // photometry or its pose (position, aim, spin) change the responses.
 //
 // A ServedLayout is immutable once made and shared (shared_ptr<const>) by
@@ -92,9 +92,11 @@ struct LayoutLimits {
 StatusOr<ServedLuminaire> ResolveLuminaire(const v1::Luminaire& spec, int index,
                                            const LayoutLimits& limits);
 
-// Whether two luminaires have the same responses: the same photometry (the
-// file text byte for byte, or the same isotropic flux) and the same pose.
-bool SameResponses(const v1::Luminaire& a, const v1::Luminaire& b);
+// Whether two resolved luminaires have the same responses: the same
+// photometry (the file text byte for byte, or the same isotropic flux) and
+// the same pose as resolved (an unset aim equals an explicit (0, 0, -1)).
+// Responses are reused by name: a renamed luminaire is a new one.
+bool SameResponses(const ServedLuminaire& a, const ServedLuminaire& b);
 
 // How long an edit took and what it did (LayoutStatus's figures).
 struct LayoutEditReport {
