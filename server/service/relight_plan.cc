@@ -106,7 +106,10 @@ Status PlanGroups(const ServedScene& s, const ServedLayout* layout, const v1::Gr
     const int g = IndexOf(s.group_names, name);
     const int c = layout != nullptr ? IndexOf(layout->circuits, name) : -1;
     if (g < 0 && c < 0) {
-      return NotFoundError("emitter group or circuit \"" + name + "\" is not in scene " + s.id);
+      // (The wording without a layout is what it was before circuits.)
+      return NotFoundError(
+          std::string(layout != nullptr ? "emitter group or circuit \"" : "emitter group \"") +
+          name + "\" is not in scene " + s.id);
     }
     RELIGHT_RETURN_IF_ERROR(CheckRgb(rgb, "scale of group \"" + name + "\""));
     const engine::Rgb k{rgb.r(), rgb.g(), rgb.b()};
