@@ -13,7 +13,7 @@ constexpr const char* kUsage = R"(relightd: the relight relighting server
 usage: relightd [--key=value | --key value]...
 
   --config=FILE              read keys from FILE ("key = value" lines)
-  --listen=HOST:PORT         listen address (default 127.0.0.1:50051)
+  --listen=HOST:PORT         listen address (default 127.0.0.1:50051; a port in use is an error)
   --allow-insecure-remote    allow plaintext on a non-loopback address
   --db=PATH                  SQLite cache file (default ./relight.db)
   --cache-budget-mb=N        cache size budget, least recently used out (0 = unlimited)

@@ -2,7 +2,12 @@
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <thread>
 
 #include "server/common/log.h"
@@ -10,6 +15,45 @@
 #include "server/engine/rfp_cholesky.h"
 
 namespace relight::service {
+namespace {
+
+// Why gRPC could not bind `address` (host:port, [v6]:port, ipv4:/ipv6:
+// prefixes), found by binding a plain socket the way gRPC does (SO_REUSEADDR,
+// no SO_REUSEPORT): gRPC's Status for it reaches only its own log. "" when
+// the address is not a TCP one or the probe binds (the failure was not the
+// bind).
+std::string BindFailureReason(const std::string& address) {
+  std::string host = address;
+  if (host.rfind("ipv4:", 0) == 0 || host.rfind("ipv6:", 0) == 0) host = host.substr(5);
+  const std::size_t colon = host.rfind(':');
+  if (host.rfind("unix:", 0) == 0 || colon == std::string::npos) return "";
+  const std::string port = host.substr(colon + 1);
+  host = host.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  addrinfo hints{};
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
+  addrinfo* found = nullptr;
+  if (getaddrinfo(host.empty() ? nullptr : host.c_str(), port.c_str(), &hints, &found) != 0) {
+    return "";
+  }
+  int error = 0;
+  for (addrinfo* a = found; a != nullptr && error == 0; a = a->ai_next) {
+    const int fd = socket(a->ai_family, a->ai_socktype, a->ai_protocol);
+    if (fd < 0) continue;
+    const int on = 1;
+    setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &on, sizeof(on));
+    if (bind(fd, a->ai_addr, a->ai_addrlen) != 0) error = errno;
+    close(fd);
+  }
+  freeaddrinfo(found);
+  if (error == EADDRINUSE) return "address already in use (another relightd?)";
+  return error == 0 ? "" : std::strerror(error);
+}
+
+}  // namespace
 
 bool IsLoopbackAddress(const std::string& address) {
   if (address.rfind("unix:", 0) == 0) return true;
@@ -72,9 +116,16 @@ StatusOr<std::unique_ptr<RelightServer>> RelightServer::Create(const ServerOptio
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  // gRPC sets SO_REUSEPORT by default, so a second relightd on a taken port
+  // would bind too and the kernel would split new connections between the two
+  // servers (each knowing only its own scenes). Off, the bind fails instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   s->server_ = builder.BuildAndStart();
+  // A failed bind leaves no server and the selected port 0.
   if (!s->server_ || s->port_ == 0) {
-    return UnavailableError("cannot listen on " + options.listen_address);
+    const std::string reason = BindFailureReason(options.listen_address);
+    return UnavailableError("cannot listen on " + options.listen_address +
+                            (reason.empty() ? "" : ": " + reason));
   }
   s->server_->GetHealthCheckService()->SetServingStatus(true);
   RELIGHT_LOG("listening on %s (port %d, %s%s), database %s, %d cores, BLAS %s",

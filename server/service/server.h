@@ -25,7 +25,8 @@
 namespace relight::service {
 
 struct ServerOptions {
-  // host:port; port 0 picks a free port (see RelightServer::port()).
+  // host:port; port 0 picks a free port (see RelightServer::port()). A port
+  // that is in use is an error, never shared.
   std::string listen_address = "127.0.0.1:50051";
   // Plaintext is refused on a non-loopback address unless this is set.
   bool allow_insecure_remote = false;
@@ -43,7 +44,10 @@ struct ServerOptions {
 class RelightServer {
  public:
   // Errors: INVALID_ARGUMENT (bad options, plaintext on a remote address),
-  // the store's open errors, UNAVAILABLE when the address cannot be bound.
+  // the store's open errors, UNAVAILABLE when the address cannot be bound,
+  // naming it and the reason ("address already in use (another relightd?)").
+  // A taken port is always refused: SO_REUSEPORT is off, so two servers never
+  // share a port (and split its connections) by accident.
   static StatusOr<std::unique_ptr<RelightServer>> Create(const ServerOptions& options);
   ~RelightServer();
   RelightServer(const RelightServer&) = delete;

@@ -35,5 +35,11 @@ add_test(NAME service_python_client
                  --grpc-python-plugin /usr/bin/grpc_python_plugin)
 set_tests_properties(service_python_client PROPERTIES TIMEOUT 120)
 
+# Issue #16: a second relightd on a taken port exits non-zero, the first serves on.
+add_test(NAME service_taken_port
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/taken_port_test.py
+                 --relightd $<TARGET_FILE:relightd>)
+set_tests_properties(service_taken_port PROPERTIES TIMEOUT 120)
+
 relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)
 relight_test(service_lighting_test lighting_test.cc LIBS relight_service_testing)

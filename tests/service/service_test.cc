@@ -605,5 +605,32 @@ TEST(ServerOptionsTest, PlaintextOnRemoteAddressIsRefused) {
   EXPECT_EQ(s.status().code(), StatusCode::kInvalidArgument);
 }
 
+// Issue #16: gRPC's default SO_REUSEPORT let a second server bind a taken
+// port, and the kernel split new connections between the two, so a client
+// saw "unknown scene" on every other request.
+TEST(ServerOptionsTest, TakenPortIsRefusedAndTheFirstServerKeepsServing) {
+  ServerFixture first(Transport::kTcp);
+  const std::string address = "127.0.0.1:" + std::to_string(first.server().port());
+  service::ServerOptions o;
+  o.listen_address = address;
+  TempDir dir;
+  o.db_path = dir.File("second.db");
+  o.store_sync = false;
+  auto second = service::RelightServer::Create(o);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), StatusCode::kUnavailable) << second.status().ToString();
+  EXPECT_NE(second.status().message().find("cannot listen on " + address), std::string::npos)
+      << second.status().ToString();
+  EXPECT_NE(second.status().message().find("already in use"), std::string::npos)
+      << second.status().ToString();
+  // Every new connection reaches the first server (and its scenes).
+  auto up = first.client().Upload(BoxScene(), BoxUploadOptions(0.5));
+  ASSERT_TRUE(up.ok()) << up.status().ToString();
+  for (int i = 0; i < 4; ++i) {
+    auto scene = first.NewClient()->GetScene(up->scene_id());
+    EXPECT_TRUE(scene.ok()) << "connection " << i << ": " << scene.status().ToString();
+  }
+}
+
 }  // namespace
 }  // namespace relight::testing
