@@ -4,12 +4,13 @@
 //
 //   relight-bench [--quick] [--n N[,N...]] [--scalar float|double|both]
 //                 [--repeats R] [--json FILE] [--cornell ...] [--storage ...]
-//                 [--lighting [--lighting-patches N]]
+//                 [--lighting [--lighting-patches N]] [--baselines]
 //
 // Sections: machine (BLAS kernel, peak SGEMM/DGEMM, read bandwidth) and
 // solver (factorization, single and batched solves, the iterative solvers a
-// user would otherwise run). The JSON keys are documented in docs/benchmark.md
-// and kept stable.
+// user would otherwise run); with --baselines those and the shooting methods
+// against back-substitution on rooms of three reflectances. The JSON keys
+// are documented in docs/benchmark.md and kept stable.
 #include <lapacke.h>
 
 #include <algorithm>
@@ -24,6 +25,7 @@
 #include "server/engine/parallel.h"
 #include "server/engine/radiosity_system.h"
 #include "server/engine/rfp_cholesky.h"
+#include "tests/bench/baselines_section.h"
 #include "tests/bench/cornell_section.h"
 #include "tests/bench/json_writer.h"
 #include "tests/bench/lighting_section.h"
@@ -42,9 +44,11 @@ using engine::Scalar;
 struct Flags {
   bool quick = false;
   std::vector<int> sizes;
-  std::vector<int> cornell;  // Cornell box patch counts (--cornell)
-  bool storage = false;      // the scene cache section (--storage)
-  bool lighting = false;     // the luminaire section (--lighting)
+  std::vector<int> baseline_sizes;  // --baselines: --n, or its own default
+  std::vector<int> cornell;         // Cornell box patch counts (--cornell)
+  bool storage = false;             // the scene cache section (--storage)
+  bool lighting = false;            // the luminaire section (--lighting)
+  bool baselines = false;           // the iterative baselines section (--baselines)
   LightingBenchOptions lighting_options;
   StorageBenchOptions storage_options;
   std::vector<Scalar> scalars;
@@ -72,6 +76,10 @@ struct Flags {
       "             with 48 luminaires from an IES file served over loopback: layout ready,\n"
       "             one moved, relights with 48 circuit levels (without --n: no synthetic\n"
       "             section)\n"
+      "  --baselines  Jacobi, Gauss-Seidel, PCG, Southwell and progressive refinement\n"
+      "             (95%%/99%% absorbed, 1e-6) against back-substitution on closed rooms of\n"
+      "             mean rho 0.5, 0.8, 0.95 at --n (default 2000,4000; quick: 1000; without\n"
+      "             --n: no synthetic section)\n"
       "  --json     also write every figure as one JSON object (docs/benchmark.md)\n",
       why);
   std::exit(2);
@@ -92,6 +100,8 @@ Flags ParseFlags(int argc, char** argv) {
       f.storage = true;
     } else if (a == "--lighting") {
       f.lighting = true;
+    } else if (a == "--baselines") {
+      f.baselines = true;
     } else if (a == "--lighting-patches") {
       f.lighting_options.patches = std::atoi(value().c_str());
       if (f.lighting_options.patches <= 0) Usage("bad --lighting-patches value");
@@ -124,7 +134,12 @@ Flags ParseFlags(int argc, char** argv) {
       Usage(("unknown flag " + a).c_str());
     }
   }
-  if (f.sizes.empty() && f.cornell.empty() && !f.storage && !f.lighting) {
+  if (f.baselines) {
+    f.baseline_sizes = !f.sizes.empty() ? f.sizes
+                       : f.quick        ? std::vector<int>{1000}
+                                        : std::vector<int>{2000, 4000};
+  }
+  if (f.sizes.empty() && f.cornell.empty() && !f.storage && !f.lighting && !f.baselines) {
     f.sizes = f.quick ? std::vector<int>{1000, 2000} : std::vector<int>{1000, 2000, 4000, 8000};
   }
   if (scalar.empty()) scalar = f.quick ? "float" : "both";
@@ -200,6 +215,13 @@ int Main(int argc, char** argv) {
   if (!flags.cornell.empty()) RunCornellSection(flags.cornell, flags.repeats, machine, json);
   if (flags.storage) RunStorageSection(flags.storage_options, json);
   if (flags.lighting) RunLightingSection(flags.lighting_options, machine, json);
+  if (flags.baselines) {
+    RunBaselinesSection({.sizes = flags.baseline_sizes,
+                         .scalars = flags.scalars,
+                         .repeats = flags.repeats,
+                         .max_seconds_per_channel = flags.quick ? 10.0 : 30.0},
+                        machine, json);
+  }
   json.Set("peak_rss_mb", PeakRssMb());
   if (!flags.json_path.empty()) {
     std::ofstream out(flags.json_path);

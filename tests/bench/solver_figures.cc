@@ -51,6 +51,7 @@ struct IterativeTotals {
   double seconds = 0;
   int max_iterations = 0;
   bool converged = true;
+  double matrix_passes = 0;  // full reads of the dense n x n matrix, all channels
 };
 
 // The same request (all three channels) through the three iterative solvers.
@@ -71,6 +72,7 @@ void RunIterative(const engine::RadiosityInput& input, const std::vector<float>&
       totals[k].seconds += r[k].seconds;
       totals[k].max_iterations = std::max(totals[k].max_iterations, r[k].iterations);
       totals[k].converged = totals[k].converged && r[k].converged;
+      totals[k].matrix_passes += r[k].matrix_passes;
     }
   }
 }
@@ -150,6 +152,14 @@ Status MeasureSolver(const engine::RadiosityInput& input, Scalar scalar, int rep
     j.Set(std::string(names[k]) + "_converged", it[k].converged);
     j.Set(std::string(names[k]) + "_ratio", it[k].seconds / solve_1);
   }
+  // PCG reads the full-storage n x n M once per iteration, where each
+  // triangular solve reads half of it: its ratio is bounded by iterations, not
+  // by a slow kernel, when this is near the machine's read bandwidth.
+  const double pcg_gbps =
+      it[2].matrix_passes * double(n) * n * (is_float ? 4 : 8) / it[2].seconds / 1e9;
+  j.Set("pcg_matrix_passes", it[2].matrix_passes);
+  j.Set("pcg_read_gbps", pcg_gbps);
+  j.Set("pcg_read_ratio", pcg_gbps / machine.read_gbps);
   j.Set("factor_bytes", factor_bytes);
   j.Set("packed_bytes", packed_bytes);
   j.Set("factor_bytes_over_n2", double(factor_bytes) / (double(n) * n * (is_float ? 4 : 8)));
@@ -174,6 +184,9 @@ Status MeasureSolver(const engine::RadiosityInput& input, Scalar scalar, int rep
                 names[k], it[k].seconds * 1e3, it[k].max_iterations,
                 it[k].converged ? "" : " (NOT CONVERGED)", it[k].seconds / solve_1);
   }
+  std::printf(
+      "  pcg reads the full n x n matrix: %.0f passes, %.1f GB/s = %5.1f%% of read bandwidth\n",
+      it[2].matrix_passes, pcg_gbps, 100 * pcg_gbps / machine.read_gbps);
   std::printf("  resident factor %.1f MB/channel = %.4f n^2 scalars (n(n+1)/2 = %.1f MB)\n\n",
               double(factor_bytes) / 1e6,
               double(factor_bytes) / (double(n) * n * (is_float ? 4 : 8)),
