@@ -4,6 +4,7 @@ find_package(embree 3 REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 
 add_library(relight_engine
+  calc_grid.cc
   content_hash.cc
   direct_lighting.cc
   embree_scene.cc
@@ -14,6 +15,7 @@ add_library(relight_engine
   photometry.cc
   photometry_eulumdat.cc
   photometry_ies.cc
+  point_gather.cc
   radiosity_system.cc
   rfp_cholesky.cc
   scene.cc

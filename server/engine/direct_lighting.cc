@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numbers>
 #include <thread>
 
@@ -156,20 +157,19 @@ double Diameter(const Patch& p) {
 // Everything a worker needs, constant during the pass.
 struct Pass {
   RTCScene rtc;
-  const Mesh& mesh;
   const Photometry& photometry;
   const DirectOptions& o;
   LuminaireFrame frame;
   Vec3 position;
   double scale = 0;        // multiplier x tilt factor
-  double offset_m = 0;     // ray origins lifted off their patch
+  double offset_m = 0;     // ray origins lifted off their receivers
   double near_size_m = 0;  // the opening's size; 0: always a point source
   // sources[n]: the source points for n opening cells per side (sources[1]
   // is the position itself).
   std::vector<std::vector<Vec3>> sources;
 };
 
-// One chunk's rays, their contributions and the patches they go to.
+// One chunk's rays, their contributions and the receivers they go to.
 class RayQueue {
  public:
   explicit RayQueue(RTCScene rtc) : rtc_(rtc) {
@@ -201,8 +201,8 @@ class RayQueue {
     const auto t0 = std::chrono::steady_clock::now();
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
-    // A patch's rays start close together and go to one point (or a small
-    // opening): coherent.
+    // A receiver's rays start close together and go to one point (or a
+    // small opening): coherent.
     ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
     rtcOccluded1M(rtc_, &ctx, rays_.data(), static_cast<unsigned>(rays_.size()), sizeof(RTCRay));
     trace_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -226,35 +226,75 @@ class RayQueue {
   std::vector<int> target_;
 };
 
-// Queues the rays of patch i (its unoccluded contributions) into `queue`,
-// accumulating into acc[slot]. Returns the number of receiver points used.
-int LightPatch(const Pass& pass, int i, int slot, RayQueue& queue, std::vector<double>& acc,
-               std::vector<ReceiverPoint>& points) {
-  const Patch& p = pass.mesh.patches[static_cast<std::size_t>(i)];
-  const double diameter = Diameter(p);
-  const double dist = Length(p.centroid_m - pass.position);
-  // The nearest the patch can come to the luminaire's position.
-  const double near = dist - 0.5 * diameter;
+// Opening cells per side for a receiver at least `near` from the position.
+int OpeningCells(const Pass& pass, double near) {
   const DirectOptions& o = pass.o;
-
-  int n = 1;  // opening cells per side
+  int n = 1;
   if (pass.near_size_m > 0 && near < o.near_field_factor * pass.near_size_m) {
     n = near > 0 ? static_cast<int>(std::ceil(o.near_field_factor * pass.near_size_m / near))
                  : o.opening_grid;
     n = std::clamp(n, 2, o.opening_grid);
   }
-  const std::vector<Vec3>& sources = pass.sources[static_cast<std::size_t>(n)];
+  return n;
+}
 
-  // Every source point on or behind the patch's plane: nothing reaches the
-  // front (the opening reaches at most its half-extent off the position).
+// False when every source point of an n-cell opening lies on or behind the
+// plane through `x` with unit normal `normal`: nothing reaches the front (the
+// opening reaches at most its half-extent off the position).
+bool SourceInFront(const Pass& pass, Vec3 x, Vec3 normal, int n) {
   double reach = 0;
   if (n > 1) {
     const LuminousOpening& op = pass.photometry.opening();
     reach = op.circular ? 0.5 * op.length_m
-                        : 0.5 * (std::abs(Dot(p.normal, pass.frame.u)) * op.length_m +
-                                 std::abs(Dot(p.normal, pass.frame.v)) * op.width_m);
+                        : 0.5 * (std::abs(Dot(normal, pass.frame.u)) * op.length_m +
+                                 std::abs(Dot(normal, pass.frame.v)) * op.width_m);
   }
-  if (Dot(p.normal, pass.position - p.centroid_m) + reach <= 0) return 0;
+  return Dot(normal, pass.position - x) + reach > 0;
+}
+
+// The per-point kernel shared by patches and calculation points: queues the
+// rays from receiver point x (unit normal `normal`, carrying `weight` of its
+// receiver) to every source point, accumulating into acc[slot].
+void LightPoint(const Pass& pass, Vec3 x, Vec3 normal, double weight,
+                const std::vector<Vec3>& sources, int slot, RayQueue& queue,
+                std::vector<double>& acc) {
+  const double share = pass.scale / static_cast<double>(sources.size());
+  const Vec3 org = x + pass.offset_m * normal;
+  for (const Vec3& s : sources) {
+    const Vec3 to_source = s - x;
+    const double r2 = Dot(to_source, to_source);
+    if (!(r2 > 0)) continue;
+    const double r = std::sqrt(r2);
+    const Vec3 toward = (1.0 / r) * to_source;
+    const double cos_receiver = Dot(normal, toward);
+    if (cos_receiver <= 0) continue;  // the back of a receiver gets nothing
+    const double intensity = pass.photometry.Intensity(pass.frame.ToLocal(-1.0 * toward));
+    if (!(intensity > 0)) continue;
+    const double value = weight * share * intensity * cos_receiver / r2;
+    // Stop short of the source point: it may sit on a ceiling or inside
+    // a modelled housing's opening face.
+    const Vec3 seg = s - org;
+    const double len = Length(seg);
+    const double tfar = len * (1 - 1e-4) - pass.offset_m;
+    if (!(tfar > 0)) {
+      acc[static_cast<std::size_t>(slot)] += value;
+      continue;
+    }
+    queue.Add(org, (1.0 / len) * seg, static_cast<float>(tfar), value, slot, acc);
+  }
+}
+
+// Queues the rays of patch p (its unoccluded contributions) into `queue`,
+// accumulating into acc[slot]. Returns the number of receiver points used.
+int LightPatch(const Pass& pass, const Patch& p, int slot, RayQueue& queue,
+               std::vector<double>& acc, std::vector<ReceiverPoint>& points) {
+  const double diameter = Diameter(p);
+  const double dist = Length(p.centroid_m - pass.position);
+  // The nearest the patch can come to the luminaire's position.
+  const double near = dist - 0.5 * diameter;
+  const DirectOptions& o = pass.o;
+  const int n = OpeningCells(pass, near);
+  if (!SourceInFront(pass, p.centroid_m, p.normal, n)) return 0;
 
   int k = o.max_receiver_grid;
   if (near > 0) {
@@ -262,33 +302,84 @@ int LightPatch(const Pass& pass, int i, int slot, RayQueue& queue, std::vector<d
                    o.max_receiver_grid);
   }
   ReceiverPoints(p, k, points);
-  const double share = pass.scale / static_cast<double>(sources.size());
+  const std::vector<Vec3>& sources = pass.sources[static_cast<std::size_t>(n)];
   for (const ReceiverPoint& rp : points) {
-    const Vec3 org = rp.x + pass.offset_m * p.normal;
-    for (const Vec3& s : sources) {
-      const Vec3 to_source = s - rp.x;
-      const double r2 = Dot(to_source, to_source);
-      if (!(r2 > 0)) continue;
-      const double r = std::sqrt(r2);
-      const Vec3 toward = (1.0 / r) * to_source;
-      const double cos_receiver = Dot(p.normal, toward);
-      if (cos_receiver <= 0) continue;  // the back of a patch receives nothing
-      const double intensity = pass.photometry.Intensity(pass.frame.ToLocal(-1.0 * toward));
-      if (!(intensity > 0)) continue;
-      const double value = rp.weight * share * intensity * cos_receiver / r2;
-      // Stop short of the source point: it may sit on a ceiling or inside
-      // a modelled housing's opening face.
-      const Vec3 seg = s - org;
-      const double len = Length(seg);
-      const double tfar = len * (1 - 1e-4) - pass.offset_m;
-      if (!(tfar > 0)) {
-        acc[static_cast<std::size_t>(slot)] += value;
-        continue;
-      }
-      queue.Add(org, (1.0 / len) * seg, static_cast<float>(tfar), value, slot, acc);
-    }
+    LightPoint(pass, rp.x, p.normal, rp.weight, sources, slot, queue, acc);
   }
   return static_cast<int>(points.size());
+}
+
+// A calculation point: one receiver point, its own distance for the near
+// field. Returns 1 (receiver points used) or 0 when the source is behind it.
+int LightCalcPoint(const Pass& pass, const CalcPoint& c, int slot, RayQueue& queue,
+                   std::vector<double>& acc) {
+  const int n = OpeningCells(pass, Length(c.position_m - pass.position));
+  if (!SourceInFront(pass, c.position_m, c.normal, n)) return 0;
+  LightPoint(pass, c.position_m, c.normal, 1.0, pass.sources[static_cast<std::size_t>(n)], slot,
+             queue, acc);
+  return 1;
+}
+
+// The pass's constants for `pose`; offset_m is left to the caller.
+Pass MakePass(const EmbreeScene& scene, const Photometry& photometry, const LuminairePose& pose,
+              double multiplier, const DirectOptions& options) {
+  Pass pass{scene.get(), photometry, options, FrameOf(pose), pose.position_m, 0, 0, 0, {}};
+  const double tilt_deg = std::acos(std::clamp(-pass.frame.w.z, -1.0, 1.0)) / kDeg;
+  pass.scale = multiplier * photometry.TiltFactor(tilt_deg);
+  if (options.opening_grid > 1 && options.near_field_factor > 0) {
+    pass.near_size_m = photometry.opening().size_m();
+  }
+  const int max_n = pass.near_size_m > 0 ? options.opening_grid : 1;
+  pass.sources.resize(static_cast<std::size_t>(max_n) + 1);
+  pass.sources[1] = {pose.position_m};
+  for (int n = 2; n <= max_n; ++n) {
+    pass.sources[static_cast<std::size_t>(n)] =
+        OpeningPoints(photometry.opening(), pass.frame, pose.position_m, n);
+  }
+  return pass;
+}
+
+// Runs light(i, slot, queue, acc, points) (returning receiver points used)
+// over receivers [0, count) in parallel chunks, into out[0, count).
+template <typename Light>
+Status RunPass(const Pass& pass, int count, const JobHooks& hooks, DirectStats* stats,
+               std::chrono::steady_clock::time_point t0, std::vector<float>& out, Light&& light) {
+  std::atomic<uint64_t> rays{0}, receiver_points{0};
+  std::atomic<int> done_count{0};
+  std::atomic<int64_t> trace_ns{0};
+  const std::thread::id caller = std::this_thread::get_id();
+  if (pass.scale > 0 && pass.photometry.max_intensity_cd() > 0) {
+    ParallelFor(0, count, kGrain, [&](int begin, int end) {
+      if (hooks.cancelled()) return;
+      RayQueue queue(pass.rtc);
+      std::vector<double> acc(static_cast<std::size_t>(end - begin), 0.0);
+      std::vector<ReceiverPoint> points;
+      uint64_t used = 0;
+      for (int i = begin; i < end; ++i) {
+        used += static_cast<uint64_t>(light(i, i - begin, queue, acc, points));
+      }
+      queue.Flush(acc);
+      for (int i = begin; i < end; ++i) {
+        out[static_cast<std::size_t>(i)] =
+            static_cast<float>(acc[static_cast<std::size_t>(i - begin)]);
+      }
+      rays.fetch_add(queue.rays, std::memory_order_relaxed);
+      receiver_points.fetch_add(used, std::memory_order_relaxed);
+      trace_ns.fetch_add(static_cast<int64_t>(queue.trace_seconds * 1e9),
+                         std::memory_order_relaxed);
+      const int done = done_count.fetch_add(end - begin, std::memory_order_relaxed) + (end - begin);
+      if (std::this_thread::get_id() == caller) hooks.Report(double(done) / double(count));
+    });
+  }
+  if (hooks.cancelled()) return CancelledError("direct lighting cancelled");
+  hooks.Report(1.0);
+  if (stats != nullptr) {
+    stats->shadow_rays = rays.load();
+    stats->receiver_points = receiver_points.load();
+    stats->trace_seconds = double(trace_ns.load()) * 1e-9;
+    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  return OkStatus();
 }
 
 }  // namespace
@@ -343,9 +434,7 @@ StatusOr<std::vector<float>> DirectIlluminance(const EmbreeScene& scene, const M
   const int num_patches = mesh.num_patches();
   std::vector<float> out(static_cast<std::size_t>(num_patches), 0.0f);
 
-  Pass pass{scene.get(), mesh, photometry, options, FrameOf(pose), pose.position_m, 0, 0, 0, {}};
-  const double tilt_deg = std::acos(std::clamp(-pass.frame.w.z, -1.0, 1.0)) / kDeg;
-  pass.scale = multiplier * photometry.TiltFactor(tilt_deg);
+  Pass pass = MakePass(scene, photometry, pose, multiplier, options);
   Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
   for (const Patch& p : mesh.patches) {
     for (const Vec3& c : p.corners_m) {
@@ -356,53 +445,54 @@ StatusOr<std::vector<float>> DirectIlluminance(const EmbreeScene& scene, const M
   // As in form_factors.cc: Embree works in float (about 6e-8 relative), so
   // ray origins are lifted by 1e-5 of the scene off their own triangles.
   pass.offset_m = num_patches > 0 ? 1e-5 * Length(hi - lo) : 0;
-  if (options.opening_grid > 1 && options.near_field_factor > 0) {
-    pass.near_size_m = photometry.opening().size_m();
-  }
-  const int max_n = pass.near_size_m > 0 ? options.opening_grid : 1;
-  pass.sources.resize(static_cast<std::size_t>(max_n) + 1);
-  pass.sources[1] = {pose.position_m};
-  for (int n = 2; n <= max_n; ++n) {
-    pass.sources[static_cast<std::size_t>(n)] =
-        OpeningPoints(photometry.opening(), pass.frame, pose.position_m, n);
-  }
+  RELIGHT_RETURN_IF_ERROR(RunPass(pass, num_patches, hooks, stats, t0, out,
+                                  [&](int i, int slot, RayQueue& queue, std::vector<double>& acc,
+                                      std::vector<ReceiverPoint>& points) {
+                                    return LightPatch(pass,
+                                                      mesh.patches[static_cast<std::size_t>(i)],
+                                                      slot, queue, acc, points);
+                                  }));
+  return out;
+}
 
-  std::atomic<uint64_t> rays{0}, receiver_points{0};
-  std::atomic<int> patches_done{0};
-  std::atomic<int64_t> trace_ns{0};
-  const std::thread::id caller = std::this_thread::get_id();
-  if (pass.scale > 0 && photometry.max_intensity_cd() > 0) {
-    ParallelFor(0, num_patches, kGrain, [&](int begin, int end) {
-      if (hooks.cancelled()) return;
-      RayQueue queue(pass.rtc);
-      std::vector<double> acc(static_cast<std::size_t>(end - begin), 0.0);
-      std::vector<ReceiverPoint> points;
-      uint64_t used = 0;
-      for (int i = begin; i < end; ++i) {
-        used += static_cast<uint64_t>(LightPatch(pass, i, i - begin, queue, acc, points));
-      }
-      queue.Flush(acc);
-      for (int i = begin; i < end; ++i) {
-        out[static_cast<std::size_t>(i)] =
-            static_cast<float>(acc[static_cast<std::size_t>(i - begin)]);
-      }
-      rays.fetch_add(queue.rays, std::memory_order_relaxed);
-      receiver_points.fetch_add(used, std::memory_order_relaxed);
-      trace_ns.fetch_add(static_cast<int64_t>(queue.trace_seconds * 1e9),
-                         std::memory_order_relaxed);
-      const int done =
-          patches_done.fetch_add(end - begin, std::memory_order_relaxed) + (end - begin);
-      if (std::this_thread::get_id() == caller) hooks.Report(double(done) / double(num_patches));
-    });
+StatusOr<std::vector<float>> DirectIlluminanceAtPoints(const EmbreeScene& scene,
+                                                       std::span<const CalcPoint> points,
+                                                       const Photometry& photometry,
+                                                       const LuminairePose& pose, double multiplier,
+                                                       const DirectOptions& options,
+                                                       const JobHooks& hooks, DirectStats* stats) {
+  const auto t0 = std::chrono::steady_clock::now();
+  RELIGHT_RETURN_IF_ERROR(CheckInputs(scene, pose, multiplier, options));
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!IsFinite(points[i].position_m) || !IsFinite(points[i].normal) ||
+        !(std::abs(Length(points[i].normal) - 1) < 1e-6)) {
+      return InvalidArgumentError("direct lighting: points[" + std::to_string(i) +
+                                  "] has a non-finite position or a normal that is not unit");
+    }
   }
-  if (hooks.cancelled()) return CancelledError("direct lighting cancelled");
-  hooks.Report(1.0);
-  if (stats != nullptr) {
-    stats->shadow_rays = rays.load();
-    stats->receiver_points = receiver_points.load();
-    stats->trace_seconds = double(trace_ns.load()) * 1e-9;
-    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (points.size() > static_cast<std::size_t>(std::numeric_limits<int>::max())) {
+    return InvalidArgumentError("direct lighting: too many points");
   }
+  const int num_points = static_cast<int>(points.size());
+  std::vector<float> out(points.size(), 0.0f);
+  Pass pass = MakePass(scene, photometry, pose, multiplier, options);
+  // The same lift as for patches, 1e-5 of the scene's (and points') extent.
+  RTCBounds b;
+  rtcGetSceneBounds(scene.get(), &b);
+  Vec3 lo{b.lower_x, b.lower_y, b.lower_z}, hi{b.upper_x, b.upper_y, b.upper_z};
+  if (!(b.lower_x <= b.upper_x)) lo = hi = points.empty() ? Vec3{} : points[0].position_m;
+  for (const CalcPoint& c : points) {
+    lo = {std::min(lo.x, c.position_m.x), std::min(lo.y, c.position_m.y),
+          std::min(lo.z, c.position_m.z)};
+    hi = {std::max(hi.x, c.position_m.x), std::max(hi.y, c.position_m.y),
+          std::max(hi.z, c.position_m.z)};
+  }
+  pass.offset_m = 1e-5 * Length(hi - lo);
+  RELIGHT_RETURN_IF_ERROR(RunPass(
+      pass, num_points, hooks, stats, t0, out,
+      [&](int i, int slot, RayQueue& queue, std::vector<double>& acc, std::vector<ReceiverPoint>&) {
+        return LightCalcPoint(pass, points[static_cast<std::size_t>(i)], slot, queue, acc);
+      }));
   return out;
 }
 

@@ -17,11 +17,13 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
 #include "server/common/status.h"
 #include "server/common/vec3.h"
+#include "server/engine/calc_point.h"
 #include "server/engine/embree_scene.h"
 #include "server/engine/factor_hooks.h"
 #include "server/engine/mesher.h"
@@ -76,7 +78,7 @@ struct DirectOptions {
 struct DirectStats {
   uint64_t shadow_rays = 0;  // occlusion rays traced (receiver point, source point pairs)
   uint64_t receiver_points = 0;
-  double seconds = 0;  // wall time of DirectIlluminance
+  double seconds = 0;  // wall time of the call
   // Time spent inside Embree's rtcOccluded calls, summed over the threads:
   // shadow_rays / trace_seconds is Embree's own rate per core.
   double trace_seconds = 0;
@@ -99,5 +101,22 @@ StatusOr<std::vector<float>> DirectIlluminance(const EmbreeScene& scene, const M
                                                const DirectOptions& options = {},
                                                const JobHooks& hooks = {},
                                                DirectStats* stats = nullptr);
+
+// The direct illuminance (lux) at each calculation point, on the side its
+// normal faces: E = I(w) cos(theta) / d^2 * V from the luminaire position,
+// or, where the point is closer than near_field_factor times the opening's
+// size, the mean over the opening's cells exactly as for patches (one
+// receiver point: a calculation point has no area to average over, so
+// receiver_density and max_receiver_grid do not apply). Ray origins are
+// lifted 1e-5 of the scene's extent along the point's normal, so a point
+// lying on a surface is not shadowed by it. Inputs, hooks and *stats as for
+// DirectIlluminance (progress is the fraction of points done).
+// Errors: those of DirectIlluminance, and INVALID_ARGUMENT naming the index
+// of a point with a non-finite position or a normal that is not unit
+// (within 1e-6).
+StatusOr<std::vector<float>> DirectIlluminanceAtPoints(
+    const EmbreeScene& scene, std::span<const CalcPoint> points, const Photometry& photometry,
+    const LuminairePose& pose, double multiplier, const DirectOptions& options = {},
+    const JobHooks& hooks = {}, DirectStats* stats = nullptr);
 
 }  // namespace relight::engine

@@ -481,6 +481,12 @@ double PointToPolygonFactor(Vec3 x, Vec3 n_x, const Vec3* p, int m) {
   return std::abs(sum) / (2 * kPi);
 }
 
+double ClippedPointToPolygonFactor(Vec3 x, Vec3 n_x, const Vec3* p, int m) {
+  Vec3 clipped[5];
+  const int k = ClipToHemisphere(x, n_x, p, std::min(m, 4), clipped);
+  return k >= 3 ? PointToPolygonFactor(x, n_x, clipped, k) : 0.0;
+}
+
 std::string FormFactorOptions::ToString() const {
   char buf[192];
   std::snprintf(buf, sizeof(buf),

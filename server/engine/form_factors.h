@@ -91,4 +91,9 @@ StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh
 // half-space n_x . (y - x) >= 0 and face x; exposed for tests.
 double PointToPolygonFactor(Vec3 x, Vec3 n_x, const Vec3* p, int m);
 
+// The same for a polygon (m <= 4) that may reach below x's tangent plane:
+// the part in n_x . (y - x) >= 0 (Sutherland-Hodgman), 0 when nothing of it
+// is above. The polygon must face x.
+double ClippedPointToPolygonFactor(Vec3 x, Vec3 n_x, const Vec3* p, int m);
+
 }  // namespace relight::engine

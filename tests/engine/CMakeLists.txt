@@ -12,3 +12,5 @@ relight_test(engine_photometry_test photometry_test.cc)
 target_compile_definitions(engine_photometry_test PRIVATE
   RELIGHT_PHOTOMETRY_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/photometry")
 relight_test(engine_direct_lighting_test direct_lighting_test.cc)
+relight_test(engine_point_gather_test point_gather_test.cc)
+relight_test(engine_calc_grid_test calc_grid_test.cc)

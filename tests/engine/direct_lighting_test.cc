@@ -554,6 +554,105 @@ TEST(EmbreeSceneTest, BuildFromMeshRejectsABadVertexIndex) {
   EXPECT_EQ(rtc.status().code(), StatusCode::kInvalidArgument) << rtc.status().ToString();
 }
 
+// Calculation points (DirectIlluminanceAtPoints): one receiver point each,
+// so the closed forms hold at the point itself.
+std::vector<float> AtPoints(const Scene& scene, const std::vector<CalcPoint>& points,
+                            const Photometry& ph, const LuminairePose& pose,
+                            const DirectOptions& options = {}) {
+  const Mesh mesh = MeshOf(scene, {.max_edge_m = 1});
+  StatusOr<EmbreeDevice> device = EmbreeDevice::Create();
+  EXPECT_TRUE(device.ok());
+  StatusOr<EmbreeScene> rtc = EmbreeScene::BuildFromMesh(*device, mesh);
+  EXPECT_TRUE(rtc.ok());
+  StatusOr<std::vector<float>> e = DirectIlluminanceAtPoints(*rtc, points, ph, pose, 1.0, options);
+  EXPECT_TRUE(e.ok()) << e.status().ToString();
+  return std::move(*e);
+}
+
+std::vector<CalcPoint> DozenPointsOnTheFloor() {
+  std::vector<CalcPoint> points;
+  for (int k = 0; k < 12; ++k) {
+    // On the floor itself (the ray lift keeps the floor from shadowing
+    // them), one tilted to check the cosine is taken on the point's normal.
+    points.push_back({{-3.5 + 0.61 * k, 2.7 - 0.47 * k, 0}, {0, 0, 1}});
+  }
+  points[5].normal = Normalize({0.3, -0.2, 1});
+  return points;
+}
+
+TEST(DirectAtPointsTest, IsotropicAndLambertianSourcesFollowTheClosedForms) {
+  const Vec3 pos{-0.2, 0.3, 1.5};
+  const std::vector<CalcPoint> points = DozenPointsOnTheFloor();
+  const double intensity = 250;
+  const std::vector<float> iso = AtPoints(
+      Floor(-4, -4, 4, 4), points, Photometry::Isotropic(4 * kPi * intensity), {.position_m = pos});
+  StatusOr<Photometry> cosine = Photometry::FromTable(CosineTable(800));
+  ASSERT_TRUE(cosine.ok());
+  const std::vector<float> lam =
+      AtPoints(Floor(-4, -4, 4, 4), points, *cosine, {.position_m = pos});
+  double worst = 0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Vec3 to = pos - points[i].position_m;
+    const double d = Length(to);
+    const double cos_r = Dot(points[i].normal, to) / d;
+    const double cos_l = to.z / d;  // the downlight's gamma
+    const double want_iso = intensity * cos_r / (d * d);
+    const double want_lam = 800 * cos_l * cos_r / (d * d);
+    EXPECT_NEAR(iso[i], want_iso, 1e-3 * want_iso) << "point " << i;
+    EXPECT_NEAR(lam[i], want_lam, 1e-3 * want_lam) << "point " << i;
+    worst = std::max({worst, std::abs(iso[i] / want_iso - 1), std::abs(lam[i] / want_lam - 1)});
+  }
+  std::printf("points: isotropic and Lambertian sources, worst of 24 values %.2e\n", worst);
+}
+
+TEST(DirectAtPointsTest, AgreesWithDirectIlluminanceOnASmallPatch) {
+  // A 2 cm patch 1.2 m from the source: the patch mean is the value at its
+  // centre to (2 cm / 1.2 m)^2 / 24, far below 1e-4.
+  const Scene scene = Floor(0.49, 0.29, 0.51, 0.31);
+  const LuminairePose pose{.position_m = {-0.1, 0.2, 1.2}};
+  StatusOr<Photometry> cosine = Photometry::FromTable(CosineTable(800));
+  ASSERT_TRUE(cosine.ok());
+  const Lit lit = Light(scene, {.max_edge_m = 1}, *cosine, pose);
+  ASSERT_EQ(lit.e.size(), 1u);
+  const std::vector<float> at =
+      AtPoints(scene, {{lit.mesh.patches[0].centroid_m, {0, 0, 1}}}, *cosine, pose);
+  EXPECT_NEAR(at[0], lit.e[0], 1e-4 * lit.e[0]);
+  std::printf("point %.6f lx against patch %.6f lx\n", at[0], lit.e[0]);
+}
+
+TEST(DirectAtPointsTest, NearFieldPanelMatchesTheRectangleFactor) {
+  // The 1 m Lambertian panel 0.5 m over points: the opening is spread as for
+  // patches, E = pi L F(point -> rectangle).
+  const double lum = 1000, h = 0.5;
+  PhotometricTable t = CosineTable(lum);
+  t.opening = {.length_m = 1, .width_m = 1};
+  StatusOr<Photometry> ph = Photometry::FromTable(std::move(t));
+  ASSERT_TRUE(ph.ok());
+  const std::vector<CalcPoint> points = {
+      {{0, 0, 0}, {0, 0, 1}}, {{0.3, 0.1, 0}, {0, 0, 1}}, {{0.8, 0, 0}, {0, 0, 1}}};
+  const std::vector<float> e =
+      AtPoints(Floor(-1, -1, 1, 1), points, *ph, {.position_m = {0, 0, h}});
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Vec3 x = points[i].position_m;
+    const double want = kPi * lum * RectangleFactor(-0.5, 0.5, -0.5, 0.5, x.x, x.y, h);
+    EXPECT_NEAR(e[i], want, 0.015 * want) << "point " << i;
+    std::printf("panel at 0.5 m, point %zu: %+.3f%%\n", i, 100 * (e[i] / want - 1));
+  }
+}
+
+TEST(DirectAtPointsTest, BadPointsAreInvalidArguments) {
+  const Mesh mesh = MeshOf(Floor(-1, -1, 1, 1), {.max_edge_m = 1});
+  StatusOr<EmbreeDevice> device = EmbreeDevice::Create();
+  ASSERT_TRUE(device.ok());
+  StatusOr<EmbreeScene> rtc = EmbreeScene::BuildFromMesh(*device, mesh);
+  ASSERT_TRUE(rtc.ok());
+  const std::vector<CalcPoint> bad = {{{0, 0, 0}, {0, 0, 1}}, {{0, 0, 0}, {0, 0, 0}}};
+  StatusOr<std::vector<float>> e = DirectIlluminanceAtPoints(*rtc, bad, Photometry::Isotropic(1000),
+                                                             {.position_m = {0, 0, 1}}, 1.0);
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.status().message().find("points[1]"), std::string::npos);
+}
+
 // The performance case of the brief (and a figure for relight-bench): a
 // 10 x 8 x 3 m room of about 8000 patches, 48 diffuse 0.6 m downlights just
 // under the ceiling. Checks that the room receives every luminaire's flux

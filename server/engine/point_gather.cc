@@ -1,0 +1,355 @@
+#include "server/engine/point_gather.h"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <new>
+#include <thread>
+
+#include "server/engine/blas.h"
+#include "server/engine/form_factors.h"
+#include "server/engine/parallel.h"
+
+namespace relight::engine {
+namespace {
+
+// Rays per rtcOccluded1M call, as in form_factors.cc.
+constexpr std::size_t kFlushRays = 1024;
+// Points per ParallelFor chunk: a point against 10^4 patches is about a
+// millisecond, so cancel and progress stay prompt.
+constexpr int kGrain = 4;
+
+struct PatchGeom {
+  std::array<Vec3, 4> c;
+  int m = 4;
+  Vec3 n;
+  double d = 0;  // plane offset n . x
+  Vec3 centroid;
+  double diameter = 0;
+};
+
+uint64_t SplitMix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+double Unit(uint64_t h) { return double(h >> 11) * (1.0 / 9007199254740992.0); }
+
+Vec3 Bilinear(const PatchGeom& p, double u, double v) {
+  return ((1 - u) * (1 - v)) * p.c[0] + (u * (1 - v)) * p.c[1] + (u * v) * p.c[2] +
+         ((1 - u) * v) * p.c[3];
+}
+
+// The vertex mean of p clipped to n . (y - x) >= 0. REQUIRES: some corner
+// strictly above the plane.
+Vec3 ClippedCentre(Vec3 x, Vec3 n, const PatchGeom& p) {
+  Vec3 sum;
+  int k = 0;
+  for (int a = 0; a < p.m; ++a) {
+    const Vec3 pa = p.c[static_cast<std::size_t>(a)],
+               pb = p.c[static_cast<std::size_t>((a + 1) % p.m)];
+    const double ha = Dot(n, pa - x), hb = Dot(n, pb - x);
+    if (ha >= 0) {
+      sum += pa;
+      ++k;
+    }
+    if ((ha >= 0) != (hb >= 0)) {
+      sum += pa + (ha / (ha - hb)) * (pb - pa);
+      ++k;
+    }
+  }
+  return (1.0 / k) * sum;
+}
+
+Status CheckInputs(const EmbreeScene& scene, std::span<const CalcPoint> points,
+                   const PointFactorOptions& o) {
+  if (scene.get() == nullptr) return InvalidArgumentError("point factors: scene is empty");
+  if (!(o.visibility_density >= 0) || !std::isfinite(o.visibility_density)) {
+    return InvalidArgumentError(
+        "point factors: options.visibility_density is negative or not "
+        "finite");
+  }
+  if (o.max_visibility_grid < 1 || o.max_visibility_grid > 16) {
+    return InvalidArgumentError("point factors: options.max_visibility_grid " +
+                                std::to_string(o.max_visibility_grid) + " not in [1, 16]");
+  }
+  if (!(o.min_factor >= 0) || !std::isfinite(o.min_factor)) {
+    return InvalidArgumentError("point factors: options.min_factor is negative or not finite");
+  }
+  if (o.num_threads < 0) return InvalidArgumentError("point factors: options.num_threads < 0");
+  if (points.size() > static_cast<std::size_t>(std::numeric_limits<int>::max())) {
+    return InvalidArgumentError("point factors: too many points");
+  }
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!IsFinite(points[i].position_m) || !IsFinite(points[i].normal) ||
+        !(std::abs(Length(points[i].normal) - 1) < 1e-6)) {
+      return InvalidArgumentError("point factors: points[" + std::to_string(i) +
+                                  "] has a non-finite position or a normal that is not unit");
+    }
+  }
+  return OkStatus();
+}
+
+// One worker's queued pairs and their rays.
+struct Queue {
+  std::vector<RTCRay> rays;
+  std::vector<int> patch;       // queued pairs' patches
+  std::vector<double> factor;   // their unoccluded factors
+  std::vector<int> first, num;  // their rays
+};
+
+class PointJob {
+ public:
+  PointJob(const Mesh& mesh, const PointFactorOptions& o, RTCScene rtc)
+      : mesh_(mesh), o_(o), rtc_(rtc) {}
+
+  void Prepare(std::span<const CalcPoint> points);
+  // F(x -> j) for every patch j into row.
+  void Row(const CalcPoint& x, std::span<float> row, Queue& q);
+
+  std::atomic<int64_t> facing{0}, traced{0}, rays_traced{0};
+
+ private:
+  void AddRay(Vec3 org, Vec3 to, Queue& q) const;
+  void Flush(std::span<float> row, Queue& q);
+
+  const Mesh& mesh_;
+  const PointFactorOptions& o_;
+  RTCScene rtc_;
+  double tol_ = 0, offset_ = 0;
+  std::vector<PatchGeom> g_;
+};
+
+void PointJob::Prepare(std::span<const CalcPoint> points) {
+  Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
+  auto add = [&](Vec3 p) {
+    lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)};
+    hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  };
+  g_.resize(mesh_.patches.size());
+  for (std::size_t i = 0; i < g_.size(); ++i) {
+    const Patch& p = mesh_.patches[i];
+    PatchGeom& q = g_[i];
+    q.c = p.corners_m;
+    q.m = p.num_corners;
+    q.n = p.normal;
+    q.d = Dot(p.normal, p.centroid_m);
+    q.centroid = p.centroid_m;
+    for (std::size_t a = 0; a < 4; ++a) {
+      add(q.c[a]);
+      for (std::size_t b = a + 1; b < 4; ++b) {
+        q.diameter = std::max(q.diameter, Length(q.c[a] - q.c[b]));
+      }
+    }
+  }
+  for (const CalcPoint& x : points) add(x.position_m);
+  const double diag = g_.empty() && points.empty() ? 0 : Length(hi - lo);
+  // As in form_factors.cc: plane tests to 1e-9 of the scene, ray end points
+  // lifted 1e-5 of it off their surfaces (Embree works in float).
+  tol_ = 1e-9 * diag;
+  offset_ = 1e-5 * diag;
+}
+
+void PointJob::AddRay(Vec3 org, Vec3 to, Queue& q) const {
+  RTCRay r;
+  r.org_x = static_cast<float>(org.x);
+  r.org_y = static_cast<float>(org.y);
+  r.org_z = static_cast<float>(org.z);
+  r.dir_x = static_cast<float>(to.x - org.x);
+  r.dir_y = static_cast<float>(to.y - org.y);
+  r.dir_z = static_cast<float>(to.z - org.z);
+  r.tnear = 0.0f;
+  r.tfar = 1.0f;  // the end point is lifted off the patch: reaching it means unoccluded
+  r.time = 0.0f;
+  r.mask = 0xffffffffu;
+  r.id = 0;
+  r.flags = 0;
+  q.rays.push_back(r);
+}
+
+void PointJob::Flush(std::span<float> row, Queue& q) {
+  if (q.rays.empty()) return;
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  // Every ray of a row starts at one point: coherent.
+  ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  rtcOccluded1M(rtc_, &ctx, q.rays.data(), static_cast<unsigned>(q.rays.size()), sizeof(RTCRay));
+  rays_traced.fetch_add(static_cast<int64_t>(q.rays.size()), std::memory_order_relaxed);
+  for (std::size_t p = 0; p < q.patch.size(); ++p) {
+    int visible = 0;
+    for (int r = q.first[p]; r < q.first[p] + q.num[p]; ++r) {
+      visible += q.rays[static_cast<std::size_t>(r)].tfar >= 0 ? 1 : 0;  // -inf on a hit
+    }
+    row[static_cast<std::size_t>(q.patch[p])] =
+        static_cast<float>(q.factor[p] * visible / q.num[p]);
+  }
+  q.rays.clear();
+  q.patch.clear();
+  q.factor.clear();
+  q.first.clear();
+  q.num.clear();
+}
+
+void PointJob::Row(const CalcPoint& x, std::span<float> row, Queue& q) {
+  const Vec3 org = x.position_m + offset_ * x.normal;
+  int64_t facing_here = 0, traced_here = 0;
+  for (std::size_t j = 0; j < g_.size(); ++j) {
+    const PatchGeom& p = g_[j];
+    row[j] = 0.0f;
+    if (Dot(p.n, x.position_m) - p.d <= tol_) continue;  // x on or behind j
+    double lo = INFINITY, hi = -INFINITY;
+    for (int a = 0; a < p.m; ++a) {
+      const double h = Dot(x.normal, p.c[static_cast<std::size_t>(a)] - x.position_m);
+      lo = std::min(lo, h);
+      hi = std::max(hi, h);
+    }
+    if (hi <= tol_) continue;  // j on or behind x's tangent plane
+    ++facing_here;
+    const bool clip = lo < 0;
+    const double f = clip ? ClippedPointToPolygonFactor(x.position_m, x.normal, p.c.data(), p.m)
+                          : PointToPolygonFactor(x.position_m, x.normal, p.c.data(), p.m);
+    if (!(f >= o_.min_factor) || !(f > 0)) continue;
+
+    const double near = Length(p.centroid - x.position_m) - 0.5 * p.diameter;
+    int k = o_.max_visibility_grid;
+    if (near > 0) {
+      k = std::clamp(static_cast<int>(std::ceil(o_.visibility_density * p.diameter / near)), 1,
+                     o_.max_visibility_grid);
+    }
+    const int first = static_cast<int>(q.rays.size());
+    const Vec3 lift = offset_ * p.n;
+    if (k == 1 && !clip) {
+      // One ray to the middle of the patch: a far small patch.
+      AddRay(org, Bilinear(p, 0.5, 0.5) + lift, q);
+    } else if (k > 1) {
+      for (int cy = 0; cy < k; ++cy) {
+        for (int cx = 0; cx < k; ++cx) {
+          // Jittered in the middle 80% of each cell, seeded by the patch and
+          // cell (deterministic), as in form_factors.cc.
+          const uint64_t h = SplitMix((uint64_t(j) << 16) ^ uint64_t(cy * k + cx));
+          const double u = (cx + 0.1 + 0.8 * Unit(h)) / k;
+          double v = (cy + 0.1 + 0.8 * Unit(SplitMix(h))) / k;
+          if (p.m == 3) v = 1 - std::sqrt(1 - v);  // area-uniform on the collapsed quad
+          const Vec3 y = Bilinear(p, u, v);
+          // Only the part of j above x's plane carries the clipped factor.
+          if (clip && Dot(x.normal, y - x.position_m) <= 0) continue;
+          AddRay(org, y + lift, q);
+        }
+      }
+    }
+    if (static_cast<int>(q.rays.size()) == first) {
+      // A clipped patch with no sample above x's plane: one ray to the mean
+      // of the clipped polygon's vertices, inside the visible part and off
+      // its edges (a corner would graze the neighbouring surface).
+      AddRay(org, ClippedCentre(x.position_m, x.normal, p) + lift, q);
+    }
+    ++traced_here;
+    q.patch.push_back(static_cast<int>(j));
+    q.factor.push_back(f);
+    q.first.push_back(first);
+    q.num.push_back(static_cast<int>(q.rays.size()) - first);
+    if (q.rays.size() >= kFlushRays) Flush(row, q);
+  }
+  Flush(row, q);
+  facing.fetch_add(facing_here, std::memory_order_relaxed);
+  traced.fetch_add(traced_here, std::memory_order_relaxed);
+}
+
+}  // namespace
+
+std::string PointFactorOptions::ToString() const {
+  char buf[160];
+  std::snprintf(buf, sizeof(buf),
+                "visibility_density=%g max_visibility_grid=%d min_factor=%g num_threads=%d",
+                visibility_density, max_visibility_grid, min_factor, num_threads);
+  return buf;
+}
+
+std::string PointFactorStats::ToString() const {
+  char buf[192];
+  std::snprintf(buf, sizeof(buf),
+                "%lld pairs, %lld facing, %lld traced, %lld rays in %.3f s (%.3g pairs/s)",
+                static_cast<long long>(pairs), static_cast<long long>(pairs_facing),
+                static_cast<long long>(pairs_traced), static_cast<long long>(rays), seconds,
+                pairs_per_second());
+  return buf;
+}
+
+StatusOr<std::vector<float>> ComputePointFactors(const EmbreeScene& scene, const Mesh& mesh,
+                                                 std::span<const CalcPoint> points,
+                                                 const PointFactorOptions& options,
+                                                 const JobHooks& hooks, PointFactorStats* stats) {
+  const auto t0 = std::chrono::steady_clock::now();
+  RELIGHT_RETURN_IF_ERROR(CheckInputs(scene, points, options));
+  const std::size_t m = points.size(), n = mesh.patches.size();
+  if (n > 0 && m > std::numeric_limits<std::size_t>::max() / sizeof(float) / n) {
+    return ResourceExhaustedError("point factors: " + std::to_string(m) + " x " +
+                                  std::to_string(n) + " factors overflow memory");
+  }
+  std::vector<float> f;
+  PointJob job(mesh, options, scene.get());
+  try {
+    f.assign(m * n, 0.0f);
+    job.Prepare(points);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhaustedError("point factors: cannot allocate " + std::to_string(m) + " x " +
+                                  std::to_string(n) + " factors (" +
+                                  std::to_string(m * n * sizeof(float)) + " bytes)");
+  }
+
+  std::atomic<int> points_done{0};
+  const std::thread::id caller = std::this_thread::get_id();
+  const int num_points = static_cast<int>(m);
+  ParallelFor(
+      0, num_points, kGrain,
+      [&](int begin, int end) {
+        if (hooks.cancelled()) return;
+        Queue q;  // per chunk: a service thread keeps nothing after the job
+        q.rays.reserve(kFlushRays + 256);
+        for (int i = begin; i < end; ++i) {
+          job.Row(points[static_cast<std::size_t>(i)],
+                  std::span<float>(f).subspan(static_cast<std::size_t>(i) * n, n), q);
+        }
+        const int done =
+            points_done.fetch_add(end - begin, std::memory_order_relaxed) + (end - begin);
+        if (std::this_thread::get_id() == caller) hooks.Report(double(done) / double(num_points));
+      },
+      options.num_threads);
+  if (hooks.cancelled()) return CancelledError("point factors cancelled");
+  hooks.Report(1.0);
+  if (stats != nullptr) {
+    stats->pairs = static_cast<int64_t>(m * n);
+    stats->pairs_facing = job.facing.load();
+    stats->pairs_traced = job.traced.load();
+    stats->rays = job.rays_traced.load();
+    stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  return f;
+}
+
+StatusOr<std::vector<float>> GatherIlluminance(std::span<const float> factors, int num_points,
+                                               int num_patches, std::span<const float> radiosity) {
+  if (num_points < 0 || num_patches < 0 ||
+      factors.size() != std::size_t(num_points) * std::size_t(num_patches) ||
+      radiosity.size() != 3 * std::size_t(num_patches)) {
+    return InvalidArgumentError("gather: " + std::to_string(factors.size()) + " factors and " +
+                                std::to_string(radiosity.size()) + " radiosity values do not fit " +
+                                std::to_string(num_points) + " points x " +
+                                std::to_string(num_patches) + " patches");
+  }
+  std::vector<float> e(3 * std::size_t(num_points), 0.0f);
+  if (num_points == 0 || num_patches == 0) return e;
+  // Column-major view: E^T (3 x m) = B^T (3 x n, ld 3) x F^T (n x m, ld n),
+  // the row-major F read as its transpose.
+  blas::Ops<float>::gemm('N', 'N', 3, num_points, num_patches, 1.0f, radiosity.data(), 3,
+                         factors.data(), num_patches, 0.0f, e.data(), 3);
+  return e;
+}
+
+}  // namespace relight::engine
