@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "server/engine/embree_scene.h"
+#include "server/engine/jitter.h"
 #include "server/engine/parallel.h"
 
 namespace relight::engine {
@@ -118,15 +119,6 @@ bool SourceFirst(const PatchGeom& a, const PatchGeom& b) {
   if (a.centroid.y != b.centroid.y) return a.centroid.y < b.centroid.y;
   return a.centroid.z < b.centroid.z;
 }
-
-uint64_t SplitMix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
-
-double Unit(uint64_t h) { return double(h >> 11) * (1.0 / 9007199254740992.0); }
 
 Status CheckOptions(const FormFactorOptions& o) {
   if (o.visibility_grid < 1 || o.visibility_grid > 16) {

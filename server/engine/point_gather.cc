@@ -12,6 +12,7 @@
 
 #include "server/engine/blas.h"
 #include "server/engine/form_factors.h"
+#include "server/engine/jitter.h"
 #include "server/engine/parallel.h"
 
 namespace relight::engine {
@@ -31,15 +32,6 @@ struct PatchGeom {
   Vec3 centroid;
   double diameter = 0;
 };
-
-uint64_t SplitMix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ull;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-  return x ^ (x >> 31);
-}
-
-double Unit(uint64_t h) { return double(h >> 11) * (1.0 / 9007199254740992.0); }
 
 Vec3 Bilinear(const PatchGeom& p, double u, double v) {
   return ((1 - u) * (1 - v)) * p.c[0] + (u * (1 - v)) * p.c[1] + (u * v) * p.c[2] +
