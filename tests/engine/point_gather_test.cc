@@ -288,7 +288,10 @@ TEST(PointGatherTest, BadInputsCancelAndProgress) {
 // point (a closed room) and prints the pair rate; with
 // RELIGHT_POINT_BENCH_COUPLING=1 also the form-factor stage's on the same
 // mesh (tens of seconds on two cores). No timing assertion.
-TEST(PointGatherTest, RoomOf8000PatchesAnd1000Points) {
+// Closure at every point of a work-plane grid in a closed room: what a point
+// sees of the room's patches sums to 1. (Sized for a timed test; the rate at
+// 8000 patches and 1000 points belongs to the benchmark.)
+TEST(PointGatherTest, WorkPlaneGridInAClosedRoomSeesTheWholeRoom) {
   SceneBuilder b;
   b.FaceToward({5, 4, 1.5});
   const double X = 10, Y = 8, Z = 3;
@@ -299,8 +302,8 @@ TEST(PointGatherTest, RoomOf8000PatchesAnd1000Points) {
   b.Quad("wall", {0, 0, 0}, {0, Y, 0}, {0, Y, Z}, {0, 0, Z});
   b.Quad("wall", {X, 0, 0}, {X, Y, 0}, {X, Y, Z}, {X, 0, Z});
   const Scene scene = b.Build();
-  const Rig rig = Build(scene, {.target_patches = 8000});
-  StatusOr<CalcGrid> grid = HorizontalGrid(0, 0, X, Y, 0.8, 0.28);
+  const Rig rig = Build(scene, {.target_patches = 2000});
+  StatusOr<CalcGrid> grid = HorizontalGrid(0, 0, X, Y, 0.8, 0.8);
   ASSERT_TRUE(grid.ok()) << grid.status().ToString();
   PointFactorStats stats;
   const std::vector<float> f = Factors(rig, grid->points, &stats);
@@ -309,17 +312,8 @@ TEST(PointGatherTest, RoomOf8000PatchesAnd1000Points) {
     worst = std::max(worst, std::abs(RowSum(rig, f, i) - 1));
   }
   EXPECT_LT(worst, 0.005);
-  std::printf("room: %d patches x %s: %s; closure worst %.2e; %.1f MB of factors\n",
-              rig.mesh.num_patches(), grid->ToString().c_str(), stats.ToString().c_str(), worst,
-              double(f.size()) * 4e-6);
-  const char* env = std::getenv("RELIGHT_POINT_BENCH_COUPLING");
-  if (env != nullptr && std::string(env) == "1") {
-    FormFactorStats ff;
-    StatusOr<SymmetricCoupling> g = ComputeCoupling(scene, rig.mesh, {}, {}, &ff);
-    ASSERT_TRUE(g.ok()) << g.status().ToString();
-    std::printf("form factors on the same mesh: %s; %.3g pairs/s\n", ff.ToString().c_str(),
-                double(ff.pairs) / ff.seconds);
-  }
+  std::printf("room: %d patches x %s: %s; closure worst %.2e\n", rig.mesh.num_patches(),
+              grid->ToString().c_str(), stats.ToString().c_str(), worst);
 }
 
 }  // namespace

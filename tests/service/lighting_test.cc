@@ -7,10 +7,16 @@
 // restart answers bit-identically).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
+#include <map>
+#include <memory>
 #include <numbers>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "tests/service/service_fixture.h"
 
@@ -512,8 +518,14 @@ TEST_F(LightingTest, RelightsAreAnsweredDuringALayoutEdit) {
     many.push_back(Isotropic("m" + std::to_string(k), 300, {0.3 + 0.3 * k, 1.5, 2}));
   StatusOr<v1::LayoutStatus> edit = SetLayout(id, many, /*replace=*/false);
   ASSERT_TRUE(edit.ok()) << edit.status().ToString();
+  // A few answers after the edit (bounded: a relighter that only fails
+  // must fail the test, not hang it).
   const int at_edit = answered.load();
-  while (answered.load() < at_edit + 5) std::this_thread::yield();
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (answered.load() < at_edit + 5 && failed.load() == 0 &&
+         std::chrono::steady_clock::now() < give_up) {
+    std::this_thread::yield();
+  }
   stop = true;
   relighter.join();
   EXPECT_EQ(failed.load(), 0);
