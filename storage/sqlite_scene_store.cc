@@ -16,6 +16,7 @@
 #include <set>
 #include <thread>
 
+#include "server/common/check.h"
 #include "storage/chunked_stream.h"
 #include "storage/schema.h"
 #include "storage/sqlite_db.h"
@@ -546,17 +547,7 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
     write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
-    int64_t other_halves = 0;  // what the record keeps besides its factor
-    {
-      RELIGHT_ASSIGN_OR_RETURN(
-          Stmt s, Stmt::Prepare(db,
-                                "SELECT scene_bytes + patch_bytes + layout_bytes FROM scenes "
-                                "WHERE key = ?"));
-      s.Bind(1, key);
-      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
-      if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
-      other_halves = s.Int(0);
-    }
+    RELIGHT_ASSIGN_OR_RETURN(const int64_t other_halves, BytesBesidesLocked(key, Half::kFactor));
     {
       RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> scene_half,
                                internal::ListStreams(db, key, Half::kScene));
@@ -584,6 +575,21 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
   });
 }
 
+StatusOr<int64_t> SqliteSceneStore::BytesBesidesLocked(const std::string& key, Half half) {
+  CHECK(half == Half::kFactor || half == Half::kLayout);
+  RELIGHT_ASSIGN_OR_RETURN(
+      Stmt s, Stmt::Prepare(writer_->db(),
+                            half == Half::kFactor
+                                ? "SELECT scene_bytes + patch_bytes + layout_bytes FROM scenes "
+                                  "WHERE key = ?"
+                                : "SELECT scene_bytes + patch_bytes + factor_bytes + "
+                                  "response_bytes FROM scenes WHERE key = ?"));
+  s.Bind(1, key);
+  RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
+  if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
+  return s.Int(0);
+}
+
 Status SqliteSceneStore::PutLayout(std::string_view key_view, const LayoutSummary& summary,
                                    std::span<const StreamRef> streams) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
@@ -602,17 +608,7 @@ Status SqliteSceneStore::PutLayout(std::string_view key_view, const LayoutSummar
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
     write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
-    int64_t other_halves = 0;  // what the record keeps besides its layout
-    {
-      RELIGHT_ASSIGN_OR_RETURN(
-          Stmt s, Stmt::Prepare(db,
-                                "SELECT scene_bytes + patch_bytes + factor_bytes + response_bytes "
-                                "FROM scenes WHERE key = ?"));
-      s.Bind(1, key);
-      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
-      if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
-      other_halves = s.Int(0);
-    }
+    RELIGHT_ASSIGN_OR_RETURN(const int64_t other_halves, BytesBesidesLocked(key, Half::kLayout));
     RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kLayout));
     RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, other_halves + layout_bytes));
     RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));

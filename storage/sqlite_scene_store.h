@@ -180,6 +180,11 @@ class SqliteSceneStore final : public SceneStore {
   // why (takes write_mu_). NOT_FOUND if the record is absent.
   Status Quarantine(const std::string& key, internal::Half half, const Status& why)
       EXCLUDES(write_mu_);
+  // The bytes `key`'s record keeps besides its `half` (kFactor or kLayout):
+  // what the budget must hold with the half about to be written. NOT_FOUND
+  // without a scene half. REQUIRES: inside a transaction.
+  StatusOr<int64_t> BytesBesidesLocked(const std::string& key, internal::Half half)
+      REQUIRES(write_mu_);
   // Writes the streams of one half and returns its manifest checksum.
   // REQUIRES: inside a transaction.
   StatusOr<uint64_t> WriteHalfLocked(const std::string& key, std::span<const StreamRef> streams)
