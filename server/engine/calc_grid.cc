@@ -64,13 +64,18 @@ StatusOr<CalcGrid> PlanarGrid(Vec3 origin, Vec3 u, Vec3 v, double spacing_m) {
   g.spacing_m = p;
   g.cell_u_m = lu / nu;
   g.cell_v_m = lv / nv;
+  g.origin_m = origin;
+  g.u_dir = (1 / lu) * u;
+  g.v_dir = (1 / lv) * v;
   const Vec3 normal = Normalize(uxv);
   const double cell_area = Length(uxv) / (double(nu) * double(nv));
   g.points.reserve(std::size_t(nu) * std::size_t(nv));
   g.area_m2.assign(std::size_t(nu) * std::size_t(nv), cell_area);
+  g.cell.reserve(std::size_t(nu) * std::size_t(nv));
   for (int b = 0; b < nv; ++b) {
     for (int a = 0; a < nu; ++a) {
       g.points.push_back({origin + ((a + 0.5) / nu) * u + ((b + 0.5) / nv) * v, normal});
+      g.cell.push_back(static_cast<uint32_t>(b * nu + a));
     }
   }
   return g;
@@ -129,6 +134,9 @@ StatusOr<CalcGrid> PolygonGrid(std::span<const Vec3> polygon, double spacing_m) 
   g.spacing_m = rect.spacing_m;
   g.cell_u_m = rect.cell_u_m;
   g.cell_v_m = rect.cell_v_m;
+  g.origin_m = rect.origin_m;
+  g.u_dir = rect.u_dir;
+  g.v_dir = rect.v_dir;
   for (std::size_t i = 0; i < rect.points.size(); ++i) {
     const Vec3 d = rect.points[i].position_m - polygon[0];
     const double x = Dot(d, eu), y = Dot(d, ev);
@@ -144,6 +152,7 @@ StatusOr<CalcGrid> PolygonGrid(std::span<const Vec3> polygon, double spacing_m) 
     if (inside) {
       g.points.push_back(rect.points[i]);
       g.area_m2.push_back(rect.area_m2[i]);
+      g.cell.push_back(rect.cell[i]);
     }
   }
   return g;

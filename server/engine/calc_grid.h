@@ -34,9 +34,14 @@ double En12464GridSpacing(double longer_side_m);
 struct CalcGrid {
   std::vector<CalcPoint> points;  // row by row: v outer, u inner
   std::vector<double> area_m2;    // per point, its cell's area
+  std::vector<uint32_t> cell;     // per point, its cell iv * nu + iu (polygons skip some)
   int nu = 0, nv = 0;             // cells along u and v (polygons: of the bounding rectangle)
   double spacing_m = 0;           // the spacing asked for (or the EN rule's)
   double cell_u_m = 0, cell_v_m = 0;
+  // The cells' frame: cell (iu, iv)'s point is origin_m + (iu + 0.5)
+  // cell_u_m u_dir + (iv + 0.5) cell_v_m v_dir (u_dir, v_dir unit; for a
+  // parallelogram they need not be perpendicular).
+  Vec3 origin_m{}, u_dir{}, v_dir{};
   std::string ToString() const;
 };
 
