@@ -227,6 +227,19 @@ StatusOr<v1::LayoutStatus> Client::GetLayout(const std::string& id, bool include
   return Call(&v1::Relight::Stub::GetLayout, req);
 }
 
+StatusOr<v1::CalculationsStatus> Client::UpdateCalculations(
+    const v1::UpdateCalculationsRequest& request) {
+  return Call(&v1::Relight::Stub::UpdateCalculations, request);
+}
+
+StatusOr<v1::CalculationsStatus> Client::GetCalculations(const std::string& id,
+                                                         bool include_points) {
+  v1::GetCalculationsRequest req;
+  req.set_scene_id(id);
+  req.set_include_points(include_points);
+  return Call(&v1::Relight::Stub::GetCalculations, req);
+}
+
 std::unique_ptr<RelightStream> Client::OpenRelightStream() {
   auto stream = std::unique_ptr<RelightStream>(new RelightStream());
   stream->ctx_ = std::make_unique<grpc::ClientContext>();

@@ -3,8 +3,8 @@
 // Connects (address, optional bearer token, optional TLS), uploads a scene
 // from memory in chunks, watches its progress, lists/gets/deletes scenes,
 // relights (unary and streaming), fetches patches, and reads and edits a
-// scene's luminaire layout. Errors are relight::Status values carrying the
-// server's code and message.
+// scene's luminaire layout and its calculation objects. Errors are relight::Status values carrying
+// the server's code and message.
 //
 // Thread safety: a Client may be used from many threads at once (gRPC
 // channels and stubs are thread-safe). A RelightStream is not: one thread
@@ -108,6 +108,16 @@ class Client {
   // with include_photometry, each luminaire's file text too.
   StatusOr<v1::LayoutStatus> GetLayout(const std::string& scene_id,
                                        bool include_photometry = false);
+  // Adds, replaces and removes a READY scene's calculation objects (points
+  // and grids where illuminance is computed); returns them once the server
+  // serves them (the server's error otherwise: see UpdateCalculations in
+  // relight.proto). No deadline: a large new grid takes as long as its
+  // point-to-patch gather.
+  StatusOr<v1::CalculationsStatus> UpdateCalculations(const v1::UpdateCalculationsRequest& request);
+  // The scene's calculation objects (none: an empty list); with
+  // include_points, every point's position, normal, area and grid cell too.
+  StatusOr<v1::CalculationsStatus> GetCalculations(const std::string& scene_id,
+                                                   bool include_points = false);
   std::unique_ptr<RelightStream> OpenRelightStream();
 
   v1::Relight::Stub* stub() { return stub_.get(); }
