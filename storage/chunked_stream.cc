@@ -18,15 +18,19 @@ namespace {
 int64_t ToSql(uint64_t v) { return std::bit_cast<int64_t>(v); }
 uint64_t FromSql(int64_t v) { return std::bit_cast<uint64_t>(v); }
 
-// The SQL condition on streams.kind that selects one half's rows.
-const char* KindsOf(Half half) {
+// The SQL condition that selects one half's stream rows of a key. The scene
+// and factor halves are selected by kind alone (valid from schema 4 on; a
+// stream of a resource never has their kinds), a resource by its name
+// (bound to ?2, schema 6), whatever kind its rows say: a row of a wrong kind
+// is then seen, and refused, by the reader.
+const char* HalfCondition(Half half) {
   switch (half) {
     case Half::kScene:
       return "kind IN (0, 1)";
     case Half::kFactor:
       return "kind IN (2, 3)";
-    case Half::kLayout:
-      return "kind = 4";
+    case Half::kResource:
+      return "resource = ?2";
   }
   return "0";  // unreachable: every Half is listed
 }
@@ -45,7 +49,8 @@ uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums) {
 
 StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_view role,
                                const void* data, std::size_t bytes, int64_t chunk_bytes,
-                               const ChunkObserver& after_chunk, int kind) {
+                               const ChunkObserver& after_chunk, int kind,
+                               std::string_view resource) {
   const auto* p = static_cast<const unsigned char*>(data);
   const auto chunk = static_cast<std::size_t>(chunk_bytes);
   const int64_t num_chunks = static_cast<int64_t>((bytes + chunk - 1) / chunk);
@@ -55,11 +60,11 @@ StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_vi
                                              "chunk_bytes, num_chunks, xxh3) "
                                              "VALUES(?, ?, ?, ?, ?, ?)"
                                            : "INSERT INTO streams(scene_key, role, size_bytes, "
-                                             "chunk_bytes, num_chunks, xxh3, kind) "
-                                             "VALUES(?, ?, ?, ?, ?, ?, ?)"));
+                                             "chunk_bytes, num_chunks, xxh3, kind, resource) "
+                                             "VALUES(?, ?, ?, ?, ?, ?, ?, ?)"));
     s.Bind(1, key).Bind(2, role).Bind(3, static_cast<int64_t>(bytes)).Bind(4, chunk_bytes);
     s.Bind(5, num_chunks).Bind(6, int64_t{0});  // set below, once hashed
-    if (kind >= 0) s.Bind(7, int64_t{kind});
+    if (kind >= 0) s.Bind(7, int64_t{kind}).Bind(8, resource);
     RELIGHT_RETURN_IF_ERROR(s.Run("insert stream " + std::string(role)));
   }
   const int64_t stream_id = sqlite3_last_insert_rowid(db);
@@ -100,12 +105,14 @@ StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key
   return std::optional<StreamInfo>(info);
 }
 
-StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, Half half) {
+StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, Half half,
+                                              std::string_view resource) {
   RELIGHT_ASSIGN_OR_RETURN(
       Stmt s, Stmt::Prepare(db, std::string("SELECT id, size_bytes, chunk_bytes, num_chunks, xxh3, "
-                                            "role, kind FROM streams WHERE scene_key = ? AND ") +
-                                    KindsOf(half) + " ORDER BY role"));
+                                            "role, kind FROM streams WHERE scene_key = ?1 AND ") +
+                                    HalfCondition(half) + " ORDER BY role"));
   s.Bind(1, key);
+  if (half == Half::kResource) s.Bind(2, resource);
   std::vector<StreamInfo> out;
   for (;;) {
     RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list streams"));
@@ -303,20 +310,22 @@ Status DeleteStreams(sqlite3* db, std::string_view key, std::string_view role_pr
   return s.Run("delete streams");
 }
 
-Status DeleteHalfStreams(sqlite3* db, std::string_view key, Half half) {
+Status DeleteHalfStreams(sqlite3* db, std::string_view key, Half half, std::string_view resource) {
   {
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt s,
         Stmt::Prepare(db, std::string("DELETE FROM chunks WHERE stream_id IN (SELECT id FROM "
-                                      "streams WHERE scene_key = ? AND ") +
-                              KindsOf(half) + ")"));
+                                      "streams WHERE scene_key = ?1 AND ") +
+                              HalfCondition(half) + ")"));
     s.Bind(1, key);
+    if (half == Half::kResource) s.Bind(2, resource);
     RELIGHT_RETURN_IF_ERROR(s.Run("delete half chunks"));
   }
   RELIGHT_ASSIGN_OR_RETURN(
-      Stmt s, Stmt::Prepare(
-                  db, std::string("DELETE FROM streams WHERE scene_key = ? AND ") + KindsOf(half)));
+      Stmt s, Stmt::Prepare(db, std::string("DELETE FROM streams WHERE scene_key = ?1 AND ") +
+                                    HalfCondition(half)));
   s.Bind(1, key);
+  if (half == Half::kResource) s.Bind(2, resource);
   return s.Run("delete half streams");
 }
 

@@ -38,9 +38,9 @@ using ChunkObserver = std::function<void(int64_t seq)>;
 
 // The halves of a record, by the stream kinds (StreamKind) they hold.
 enum class Half : int {
-  kScene = 0,   // kinds 0-1
-  kFactor = 1,  // kinds 2-3
-  kLayout = 2,  // kind 4
+  kScene = 0,     // kinds 0-1 (streams.resource = '')
+  kFactor = 1,    // kinds 2-3 (streams.resource = '')
+  kResource = 2,  // kind 4, one half per streams.resource name (schema 6)
 };
 
 // The stream checksum of chunk rows whose checksums are `chunk_sums`, in seq
@@ -48,18 +48,24 @@ enum class Half : int {
 uint64_t StreamChecksum(std::span<const uint64_t> chunk_sums);
 
 // Inserts the stream `role` of `key` with `bytes` bytes from `data` and
-// returns its stream checksum. `kind` (a StreamKind) goes to the streams
-// row; a negative one is for the migrations to schemas before 4, whose rows
-// have no kind column.
-// REQUIRES: inside a write transaction; no stream (key, role) exists.
+// returns its stream checksum. `kind` (a StreamKind) and `resource` (the
+// resource half's name; "" for the scene and factor halves) go to the
+// streams row; a negative kind is for the migrations to schemas before 4,
+// whose rows have neither column (`resource` is then ignored).
+// REQUIRES: inside a write transaction; no stream (key, resource, role)
+// exists; schema 6 for a kind >= 0.
 // Errors are SQLite's (SqlStatus); the caller rolls back.
 StatusOr<uint64_t> WriteStream(sqlite3* db, std::string_view key, std::string_view role,
                                const void* data, std::size_t bytes, int64_t chunk_bytes,
-                               const ChunkObserver& after_chunk, int kind = -1);
+                               const ChunkObserver& after_chunk, int kind = -1,
+                               std::string_view resource = {});
 
-// The stream rows of `key` of one half, in role order. REQUIRES: schema 4 or
-// later.
-StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, Half half);
+// The stream rows of `key` of one half (with Half::kResource: of the
+// resource `resource`), in role order. REQUIRES: schema 4 or later for the
+// scene and factor halves (they are selected by kind alone, so the schema 4
+// migration can list them), schema 6 for a resource.
+StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key, Half half,
+                                              std::string_view resource = {});
 
 // The manifest checksum of a half whose streams are `streams` in role order:
 // XXH3-64 over, per stream, its role and a NUL, its kind (u32), size (u64)
@@ -68,7 +74,7 @@ StatusOr<std::vector<StreamInfo>> ListStreams(sqlite3* db, std::string_view key,
 uint64_t ManifestChecksum(std::span<const StreamInfo> streams);
 
 // The stream row of (key, role) of the scene or factor half, or nullopt if
-// there is none.
+// there is none. REQUIRES: schema 5 or later.
 StatusOr<std::optional<StreamInfo>> FindStream(sqlite3* db, std::string_view key,
                                                std::string_view role);
 
@@ -102,8 +108,9 @@ StatusOr<std::string> ReadStreamToString(sqlite3* db, std::string_view key, std:
 // all) and their chunks.
 Status DeleteStreams(sqlite3* db, std::string_view key, std::string_view role_prefix);
 
-// Deletes the streams of one half of `key` and their chunks.
-// REQUIRES: schema 4 or later.
-Status DeleteHalfStreams(sqlite3* db, std::string_view key, Half half);
+// Deletes the streams of one half of `key` (with Half::kResource: of the
+// resource `resource`) and their chunks. REQUIRES: as ListStreams.
+Status DeleteHalfStreams(sqlite3* db, std::string_view key, Half half,
+                         std::string_view resource = {});
 
 }  // namespace relight::storage::internal

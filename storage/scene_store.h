@@ -4,22 +4,26 @@
 // record codec, server/record/, gives them their meaning).
 //
 // A record has two halves that are written separately, because a scene is
-// known (QUEUED) long before its factor exists, and an optional third:
+// known (QUEUED) long before its factor exists, and any number of named
+// resource halves:
 //   - the scene half (PutScene): a display name and a few small streams;
 //   - the factor half (PutFactor): a FactorSummary (kept in the row, so
 //     List() and Stat() need no blob) and streams, some of them large;
-//   - the layout half (PutLayout): a LayoutSummary (kept in the row) and the
-//     streams of a versioned resource that is replaced independently of the
-//     factor (the scene's luminaire layout and its precomputed responses).
-//     It depends on the scene half only: replacing or dropping the factor
-//     keeps it.
+//   - resource halves (PutResource): each a name, a ResourceSummary (kept in
+//     a small table beside the row) and the streams of a versioned resource
+//     that is replaced as a whole, independently of the factor and of the
+//     other resources (the luminaire layout and its precomputed responses is
+//     resource "layout"; each calculation object, with its point-to-patch
+//     factors, is "calc/<object name>"). A resource depends on the scene half
+//     only: replacing or dropping the factor keeps it.
 // A stream is a role (its name inside the record) and bytes. Every byte read
 // back is verified against the checksums written with it, and the set of
 // streams of a half (roles, kinds, sizes, stream checksums) against a
-// manifest checksum kept in the row, so a stream cannot be swapped, dropped,
-// added or truncated unnoticed. A mismatch is DATA_LOSS and the damaged half
-// is dropped (quarantined) so the caller recomputes it. Corrupt bytes are
-// never returned.
+// manifest checksum kept in the row (for a resource: in its row of the
+// resources table), so a stream cannot be swapped, dropped, added or
+// truncated unnoticed. A mismatch is DATA_LOSS and the damaged half (for a
+// resource: that resource alone) is dropped (quarantined) so the caller
+// recomputes it. Corrupt bytes are never returned.
 //
 // Thread safety: every method of an implementation is safe to call from many
 // threads at once. Reads run concurrently with each other and with one write;
@@ -44,21 +48,22 @@ namespace relight::storage {
 
 // What a stream's bytes count as in SceneInfo; it also names the half the
 // stream belongs to (kScene and kPatches: the scene half; kFactor and
-// kResponses: the factor half; kLayout: the layout half).
+// kResponses: the factor half; kResource: a resource half).
 enum class StreamKind : int {
   kScene = 0,      // the source needed to recompute everything (scene_bytes)
   kPatches = 1,    // derived, cheap data kept with the source (patch_bytes)
   kFactor = 2,     // the factor and its description (factor_bytes)
   kResponses = 3,  // precomputed responses (response_bytes)
-  kLayout = 4,     // the layout half: a layout and its responses (layout_bytes)
+  kResource = 4,   // a stream of a resource half (resource_bytes)
 };
 
 // One stream to write. The bytes are read in place (never copied) and must
 // stay valid for the duration of the Put call. Roles are 1 to 128 characters
 // from [0-9A-Za-z._/-]. The scene and factor halves share one namespace: a
-// role is unique within the two together. The layout half has its own (a
-// role is unique within it and may also name a stream of the other halves),
-// because it is always replaced as a whole and never read with them.
+// role is unique within the two together. Each resource has its own (a role
+// is unique within its resource and may also name a stream of the other
+// halves or of another resource), because a resource is always replaced as a
+// whole and never read with anything else.
 struct StreamRef {
   std::string role;
   StreamKind kind = StreamKind::kScene;
@@ -81,11 +86,23 @@ struct FactorSummary {
   int kind = 0;                 // an opaque label reported in SceneInfo (the codec's scalar type)
 };
 
-// What the row of a layout half says about it; storage keeps it without
+// A resource half: a named resource of a record, versioned and replaced as a
+// whole independently of the factor (the luminaire layout is "layout"; each
+// calculation object is "calc/<object name>"). It depends on the scene half
+// only. Names: 1 to 200 characters from [0-9A-Za-z._:/-].
+//
+// What the row of a resource says about it; storage keeps it without
 // interpreting it.
-struct LayoutSummary {
+struct ResourceSummary {
   uint32_t format_version = 0;  // the codec's format of the streams
-  uint64_t version = 0;         // the caller's version of the layout (e.g. a revision counter)
+  uint64_t version = 0;         // the caller's version of the resource (e.g. a revision counter)
+};
+
+// One resource of a record, as List() and Stat() report it.
+struct ResourceInfo {
+  std::string name;
+  ResourceSummary summary;
+  int64_t bytes = 0;  // its streams' bytes
 };
 
 // What List() and Stat() report about a record; read without touching blobs.
@@ -98,21 +115,22 @@ struct SceneInfo {
   int64_t patch_bytes = 0;        // StreamKind::kPatches streams
   int64_t factor_bytes = 0;       // StreamKind::kFactor streams (0 without a factor)
   int64_t response_bytes = 0;     // StreamKind::kResponses streams (0 if none)
-  int64_t layout_bytes = 0;       // StreamKind::kLayout streams (0 without a layout)
+  int64_t resource_bytes = 0;     // StreamKind::kResource streams of every resource (0 if none)
   int64_t total_bytes() const {
-    return scene_bytes + patch_bytes + factor_bytes + response_bytes + layout_bytes;
+    return scene_bytes + patch_bytes + factor_bytes + response_bytes + resource_bytes;
   }
   bool has_factor = false;
   // The FactorSummary of the factor half; zeros without one.
   uint32_t factor_format = 0;
   int num_patches = 0;
   int factor_kind = 0;
-  bool has_layout = false;
-  // The LayoutSummary of the layout half; zeros without one.
-  uint64_t layout_version = 0;
-  uint32_t layout_format = 0;
+  // Every resource half, by name (their bytes sum to resource_bytes).
+  std::vector<ResourceInfo> resources;
   std::string ToString() const;
 };
+
+// The resource `name` of `info`, or nullptr if it has none of that name.
+const ResourceInfo* FindResource(const SceneInfo& info, std::string_view name);
 
 // The scene half as read back: every stream, by role.
 struct StoredScene {
@@ -120,10 +138,11 @@ struct StoredScene {
   std::map<std::string, std::string, std::less<>> streams;
 };
 
-// The layout half as read back: its summary and every stream, by role.
-struct StoredLayout {
+// A resource half as read back: its name, summary and every stream, by role.
+struct StoredResource {
   SceneInfo info;
-  LayoutSummary summary;
+  std::string name;
+  ResourceSummary summary;
   std::map<std::string, std::string, std::less<>> streams;
 };
 
@@ -142,6 +161,21 @@ class FactorSink {
   // INTERNAL) aborts the read as for Begin. If the read then fails, the
   // destinations hold unspecified bytes that the sink must discard.
   virtual StatusOr<void*> Allocate(std::string_view role, StreamKind kind, uint64_t size) = 0;
+};
+
+// Where the sink form of GetResource puts a resource's streams (for large
+// resources, read straight into the caller's memory). Called on the reading
+// thread, one stream at a time, in role order.
+class ResourceSink {
+ public:
+  virtual ~ResourceSink() = default;
+  // Called once, before any stream, with the record's row and the summary of
+  // the resource being read. An error aborts the read and is returned by
+  // GetResource (see there for what each code does).
+  virtual Status Begin(const SceneInfo& info, const ResourceSummary& summary) = 0;
+  // As FactorSink::Allocate (every stream of a resource is of kind
+  // kResource).
+  virtual StatusOr<void*> Allocate(std::string_view role, uint64_t size) = 0;
 };
 
 class SceneStore {
@@ -179,18 +213,22 @@ class SceneStore {
   virtual Status PutFactor(std::string_view key, const FactorSummary& summary,
                            std::span<const StreamRef> streams) = 0;
 
-  // Writes the layout half of `key` (summary and streams), replacing any
-  // stored layout half as a whole, in one transaction: after a crash or a
-  // failure it is either the new one or the previous one (or absent if there
-  // was none). Returns once it is durable, as PutFactor. The factor half is
-  // untouched. May evict other records as PutScene (never this key).
-  // Errors (the previously stored layout, if any, stays):
+  // Writes the resource half `resource` of `key` (summary and streams),
+  // replacing any stored resource of that name as a whole, in one
+  // transaction: after a crash or a failure it is either the new one or the
+  // previous one (or absent if there was none). Returns once it is durable,
+  // as PutFactor. The factor half and the other resources are untouched (the
+  // other resources' streams are not rewritten). May evict other records as
+  // PutScene (never this key). Errors (the previously stored resource, if
+  // any, stays):
   //   NOT_FOUND if the scene half of `key` is absent;
-  //   INVALID_ARGUMENT for a malformed key or role, a role repeated within
-  //     `streams`, or a stream whose kind is not StreamKind::kLayout;
+  //   INVALID_ARGUMENT for a malformed key, resource name or role, a role
+  //     repeated within `streams`, or a stream whose kind is not
+  //     StreamKind::kResource;
   //   RESOURCE_EXHAUSTED / UNAVAILABLE as PutScene.
-  virtual Status PutLayout(std::string_view key, const LayoutSummary& summary,
-                           std::span<const StreamRef> streams) = 0;
+  virtual Status PutResource(std::string_view key, std::string_view resource,
+                             const ResourceSummary& summary,
+                             std::span<const StreamRef> streams) = 0;
 
   // Reads the scene half. NOT_FOUND if absent. DATA_LOSS if a checksum or
   // the manifest does not match or a row is unreadable: the whole record is
@@ -210,33 +248,51 @@ class SceneStore {
   //     as it is and nothing is dropped.
   virtual Status GetFactor(std::string_view key, FactorSink& sink) = 0;
 
-  // Reads the layout half, verifying every byte and the manifest before
-  // returning it. The record is pinned while it is read. Errors:
-  //   NOT_FOUND if the record or its layout half is absent;
+  // Reads the resource half `resource` of `key`, verifying every byte and
+  // its manifest before returning it. The record is pinned while it is read.
+  // Errors:
+  //   NOT_FOUND if the record or the resource is absent;
   //   DATA_LOSS if a checksum or the manifest does not match or a row is
-  //     unreadable: the layout half alone is dropped (quarantined); the scene
-  //     and factor halves stay.
-  virtual StatusOr<StoredLayout> GetLayout(std::string_view key) = 0;
+  //     unreadable: that resource alone is dropped (quarantined); the scene
+  //     and factor halves and the other resources stay;
+  //   INVALID_ARGUMENT for a malformed key or resource name.
+  virtual StatusOr<StoredResource> GetResource(std::string_view key, std::string_view resource) = 0;
+  // The same read into the destinations `sink` allocates (no second copy of
+  // a large stream). Errors as above, and as GetFactor's for the sink's: its
+  // DATA_LOSS drops the resource; any other error of the sink is returned as
+  // it is and nothing is dropped.
+  virtual Status GetResource(std::string_view key, std::string_view resource,
+                             ResourceSink& sink) = 0;
 
   // Drops the factor half of `key` that storage read back intact but the
   // caller found unusable (inconsistent parts, a format it does not read),
   // logging `reason` in the quarantine log, so it is recomputed rather than
   // served. OK if there was no factor half. NOT_FOUND if the record is absent.
-  // The layout half stays (it does not depend on the factor's bytes).
+  // The resources stay (they do not depend on the factor's bytes).
   virtual Status DropFactor(std::string_view key, const Status& reason) = 0;
-  // Likewise for the layout half (the scene and factor halves stay).
-  virtual Status DropLayout(std::string_view key, const Status& reason) = 0;
+  // Likewise for the resource `resource` (the scene and factor halves and
+  // the other resources stay). OK if there is no such resource.
+  virtual Status DropResource(std::string_view key, std::string_view resource,
+                              const Status& reason) = 0;
   // Likewise for the whole record, all its halves (a scene half the caller
   // cannot parse).
   virtual Status DropRecord(std::string_view key, const Status& reason) = 0;
 
   // Metadata of one record / of every record, most recently used first.
-  // Reads only the small metadata table (no blob is touched).
+  // Reads only the small metadata tables (no blob is touched).
   virtual StatusOr<SceneInfo> Stat(std::string_view key) = 0;
   virtual StatusOr<std::vector<SceneInfo>> List() = 0;
+  // The resources of `key`, by name (Stat(key)->resources). NOT_FOUND if the
+  // record is absent. Reads no blob.
+  virtual StatusOr<std::vector<ResourceInfo>> ListResources(std::string_view key) = 0;
 
-  // Removes a record (every half). NOT_FOUND if absent.
+  // Removes a record (every half, every resource). NOT_FOUND if absent.
   virtual Status Delete(std::string_view key) = 0;
+  // Removes the resource `resource` of `key` because the user removed it
+  // (not logged in the quarantine log), in one durable transaction; the
+  // rest of the record stays. NOT_FOUND if the record or the resource is
+  // absent.
+  virtual Status DeleteResource(std::string_view key, std::string_view resource) = 0;
 
   // Sum of total_bytes() over all records (what the budget is compared with).
   virtual StatusOr<int64_t> TotalBytes() = 0;

@@ -12,9 +12,9 @@ namespace relight::storage::internal {
 namespace {
 
 // The tables of versions 2 and 3 (3 changed what streams.xxh3 holds, not the
-// tables); versions 4 and 5 are made from them by MigrateV3ToV4 and
-// MigrateV4ToV5, also for a new file, so that a new and a migrated file have
-// the same tables.
+// tables); versions 4 to 6 are made from them by MigrateV3ToV4,
+// MigrateV4ToV5 and MigrateV5ToV6, also for a new file, so that a new and a
+// migrated file have the same tables.
 // Column order matters for speed: in `chunks` the blob is last so
 // that seq and xxh3 sit in the leaf cell and listing a stream's chunks never
 // touches overflow pages; `scenes` rows hold no blob at all, so List() reads
@@ -224,6 +224,44 @@ ALTER TABLE scenes ADD COLUMN layout_manifest INTEGER NOT NULL DEFAULT 0;
 )sql");
 }
 
+// v5 -> v6: the layout half becomes one resource half among many. A
+// `resources` table holds one row per resource (the summary, manifest and
+// byte count the scenes row held for the layout), and each stream row names
+// its resource ('' for the scene and factor halves), so the role namespace is
+// per resource: the unique index becomes (scene_key, resource, role), which
+// for the scene and factor halves (resource '') is the old shared namespace.
+// Every stored layout half moves, in place, into resource "layout": its
+// stream rows get resource = 'layout' (ids, checksums and chunks untouched)
+// and its row its summary, manifest and bytes, so it reads back
+// bit-identically; the manifest is over the same stream rows, so it is kept
+// as it is. Then the layout columns of `scenes` are dropped. Only small rows
+// are read; no chunk.
+Status MigrateV5ToV6(sqlite3* db) {
+  return Exec(db, R"sql(
+CREATE TABLE resources(
+  scene_key TEXT NOT NULL,
+  name TEXT NOT NULL,
+  format INTEGER NOT NULL,
+  version INTEGER NOT NULL,
+  manifest INTEGER NOT NULL,
+  bytes INTEGER NOT NULL,
+  PRIMARY KEY(scene_key, name)
+);
+INSERT INTO resources(scene_key, name, format, version, manifest, bytes)
+  SELECT key, 'layout', layout_format, layout_version, layout_manifest, layout_bytes
+  FROM scenes WHERE has_layout != 0;
+ALTER TABLE streams ADD COLUMN resource TEXT NOT NULL DEFAULT '';
+UPDATE streams SET resource = 'layout' WHERE kind = 4;
+DROP INDEX streams_by_role;
+CREATE UNIQUE INDEX streams_by_role ON streams(scene_key, resource, role);
+ALTER TABLE scenes DROP COLUMN layout_bytes;
+ALTER TABLE scenes DROP COLUMN has_layout;
+ALTER TABLE scenes DROP COLUMN layout_format;
+ALTER TABLE scenes DROP COLUMN layout_version;
+ALTER TABLE scenes DROP COLUMN layout_manifest;
+)sql");
+}
+
 }  // namespace
 
 Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes) {
@@ -245,11 +283,13 @@ Status CreateOrMigrate(sqlite3* db, int64_t chunk_bytes) {
       RELIGHT_RETURN_IF_ERROR(Exec(db, kSchemaV3));
       RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
       RELIGHT_RETURN_IF_ERROR(MigrateV4ToV5(db));
+      RELIGHT_RETURN_IF_ERROR(MigrateV5ToV6(db));
     } else {
       if (version == 1) RELIGHT_RETURN_IF_ERROR(MigrateV1ToV2(db, chunk_bytes));
       if (version <= 2) RELIGHT_RETURN_IF_ERROR(MigrateV2ToV3(db));
       if (version <= 3) RELIGHT_RETURN_IF_ERROR(MigrateV3ToV4(db));
-      RELIGHT_RETURN_IF_ERROR(MigrateV4ToV5(db));
+      if (version <= 4) RELIGHT_RETURN_IF_ERROR(MigrateV4ToV5(db));
+      RELIGHT_RETURN_IF_ERROR(MigrateV5ToV6(db));
     }
     return Exec(db, "PRAGMA user_version = " + std::to_string(kCurrentSchemaVersion));
   };

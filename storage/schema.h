@@ -12,11 +12,17 @@
 //                   (StreamKind, which also names its half); each scenes row
 //                   has a manifest checksum per half and the factor half's
 //                   summary (codec format version, patch count, kind label).
-//   user_version 5: current: the optional layout half. Stream rows of kind 4
-//                   (kLayout) have a role namespace of their own (a unique
-//                   index on scene_key, role, kind = 4 replaces
-//                   UNIQUE(scene_key, role)); each scenes row has the layout
-//                   half's byte count, summary and manifest.
+//   user_version 5: the optional layout half. Stream rows of kind 4 have a
+//                   role namespace of their own (a unique index on
+//                   scene_key, role, kind = 4 replaces UNIQUE(scene_key,
+//                   role)); each scenes row has the layout half's byte
+//                   count, summary and manifest.
+//   user_version 6: current: named resource halves. A `resources` table
+//                   (scene_key, name, format, version, manifest, bytes) and
+//                   streams.resource (the resource's name; '' for the scene
+//                   and factor halves), with the unique index on
+//                   (scene_key, resource, role); the layout half is resource
+//                   "layout" and the scenes row's layout columns are gone.
 #pragma once
 
 #include <sqlite3.h>
@@ -27,7 +33,7 @@
 
 namespace relight::storage::internal {
 
-inline constexpr int kCurrentSchemaVersion = 5;
+inline constexpr int kCurrentSchemaVersion = 6;
 
 // The factor format the v3 -> v4 migration records for factor halves
 // written before schema 4 (SqliteSceneStore::kLegacyFactorFormat).

@@ -34,15 +34,27 @@ static_assert(SqliteSceneStore::kSchemaVersion == internal::kCurrentSchemaVersio
 static_assert(SqliteSceneStore::kLegacyFactorFormat == internal::kLegacyFactorFormat);
 
 std::string SceneInfo::ToString() const {
-  return "scene " + key + " \"" + name + "\": " + std::to_string(total_bytes()) + " bytes" +
-         (has_factor
-              ? ", factored (" + std::to_string(num_patches) + " patches, format " +
-                    std::to_string(factor_format) + ", kind " + std::to_string(factor_kind) + ")"
-              : ", no factor") +
-         (has_layout
-              ? ", layout version " + std::to_string(layout_version) + " (format " +
-                    std::to_string(layout_format) + ", " + std::to_string(layout_bytes) + " bytes)"
-              : ", no layout");
+  std::string out =
+      "scene " + key + " \"" + name + "\": " + std::to_string(total_bytes()) + " bytes" +
+      (has_factor
+           ? ", factored (" + std::to_string(num_patches) + " patches, format " +
+                 std::to_string(factor_format) + ", kind " + std::to_string(factor_kind) + ")"
+           : ", no factor");
+  if (resources.empty()) return out + ", no resources";
+  for (std::size_t i = 0; i < resources.size(); ++i) {
+    const ResourceInfo& r = resources[i];
+    out += (i == 0 ? ", resources " : ", ") + r.name + " version " +
+           std::to_string(r.summary.version) + " (format " +
+           std::to_string(r.summary.format_version) + ", " + std::to_string(r.bytes) + " bytes)";
+  }
+  return out;
+}
+
+const ResourceInfo* FindResource(const SceneInfo& info, std::string_view name) {
+  for (const ResourceInfo& r : info.resources) {
+    if (r.name == name) return &r;
+  }
+  return nullptr;
 }
 
 namespace {
@@ -66,6 +78,27 @@ Status ValidateKey(std::string_view key) {
   return OkStatus();
 }
 
+Status ValidateResourceName(std::string_view name) {
+  if (name.empty() || name.size() > 200) {
+    return InvalidArgumentError("resource name must have 1 to 200 characters, has " +
+                                std::to_string(name.size()));
+  }
+  for (char c : name) {
+    const bool ok = (c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') ||
+                    c == '.' || c == '_' || c == ':' || c == '/' || c == '-';
+    if (!ok) {
+      return InvalidArgumentError("resource name " + std::string(name) +
+                                  " has a character outside [0-9A-Za-z._:/-]");
+    }
+  }
+  return OkStatus();
+}
+
+Status ValidateKeyAndResource(std::string_view key, std::string_view resource) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
+  return ValidateResourceName(resource);
+}
+
 Half HalfOf(StreamKind kind) {
   switch (kind) {
     case StreamKind::kScene:
@@ -74,15 +107,15 @@ Half HalfOf(StreamKind kind) {
     case StreamKind::kFactor:
     case StreamKind::kResponses:
       return Half::kFactor;
-    case StreamKind::kLayout:
-      return Half::kLayout;
+    case StreamKind::kResource:
+      return Half::kResource;
   }
   return Half::kScene;  // unreachable for a valid kind; ValidateStreams checks
 }
 
 bool ValidKind(StreamKind kind) {
   const int k = static_cast<int>(kind);
-  return k >= 0 && k <= static_cast<int>(StreamKind::kLayout);
+  return k >= 0 && k <= static_cast<int>(StreamKind::kResource);
 }
 
 // Roles, kinds and uniqueness of the streams of one half.
@@ -123,18 +156,34 @@ int64_t BytesOfKind(std::span<const StreamRef> streams, StreamKind kind) {
 constexpr const char* kInfoColumns =
     "key, name, created_unix_ms, last_used_unix_ms, scene_bytes, patch_bytes, factor_bytes, "
     "response_bytes, has_factor, num_patches, factor_kind, lru_seq, factor_format, "
-    "scene_manifest, factor_manifest, layout_bytes, has_layout, layout_format, layout_version, "
-    "layout_manifest";
+    "scene_manifest, factor_manifest";
 
-// The SQL sum of a record's byte counts (SceneInfo::total_bytes()).
+// The SQL sum of a record's byte counts (SceneInfo::total_bytes()), on a
+// scenes row: its resources' bytes are in their own rows.
 constexpr const char* kTotalBytes =
-    "scene_bytes + patch_bytes + factor_bytes + response_bytes + layout_bytes";
+    "scene_bytes + patch_bytes + factor_bytes + response_bytes + (SELECT coalesce(sum(bytes), 0) "
+    "FROM resources WHERE resources.scene_key = scenes.key)";
 
-// A scenes row, with the manifests that SceneInfo does not report.
+constexpr const char* kResourceColumns = "scene_key, name, format, version, bytes, manifest";
+
+// A scenes row with its resources, and the manifests that SceneInfo does not
+// report.
 struct Row {
   SceneInfo info;
-  uint64_t scene_manifest = 0, factor_manifest = 0, layout_manifest = 0;
+  uint64_t scene_manifest = 0, factor_manifest = 0;
+  std::vector<uint64_t> resource_manifests;  // of info.resources, in that order
 };
+
+ResourceInfo ResourceFromRow(const Stmt& s) {
+  return {
+      s.Text(1), {static_cast<uint32_t>(s.Int(2)), std::bit_cast<uint64_t>(s.Int(3))}, s.Int(4)};
+}
+
+// Appends a resource to `info`, keeping resource_bytes their sum.
+void AddResource(SceneInfo* info, ResourceInfo r) {
+  info->resource_bytes += r.bytes;
+  info->resources.push_back(std::move(r));
+}
 
 SceneInfo InfoFromRow(const Stmt& s) {
   SceneInfo i;
@@ -150,10 +199,6 @@ SceneInfo InfoFromRow(const Stmt& s) {
   i.num_patches = static_cast<int>(s.Int(9));
   i.factor_kind = static_cast<int>(s.Int(10));
   i.factor_format = static_cast<uint32_t>(s.Int(12));
-  i.layout_bytes = s.Int(15);
-  i.has_layout = s.Int(16) != 0;
-  i.layout_format = static_cast<uint32_t>(s.Int(17));
-  i.layout_version = std::bit_cast<uint64_t>(s.Int(18));
   return i;
 }
 
@@ -371,7 +416,8 @@ Status SqliteSceneStore::ApplyTouchesLocked() {
   return st;
 }
 
-Status SqliteSceneStore::DeleteLocked(const std::string& key, Half half) {
+Status SqliteSceneStore::DeleteLocked(const std::string& key, Half half,
+                                      std::string_view resource) {
   sqlite3* db = writer_->db();
   if (half == Half::kFactor) {
     RELIGHT_RETURN_IF_ERROR(internal::DeleteHalfStreams(db, key, Half::kFactor));
@@ -383,17 +429,21 @@ Status SqliteSceneStore::DeleteLocked(const std::string& key, Half half) {
     s.Bind(1, key);
     return s.Run("drop factor");
   }
-  if (half == Half::kLayout) {
-    RELIGHT_RETURN_IF_ERROR(internal::DeleteHalfStreams(db, key, Half::kLayout));
-    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
-                             Stmt::Prepare(db,
-                                           "UPDATE scenes SET has_layout = 0, layout_bytes = 0, "
-                                           "layout_format = 0, layout_version = 0, "
-                                           "layout_manifest = 0 WHERE key = ?"));
-    s.Bind(1, key);
-    return s.Run("drop layout");
+  if (half == Half::kResource) {
+    RELIGHT_RETURN_IF_ERROR(internal::DeleteHalfStreams(db, key, Half::kResource, resource));
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt s, Stmt::Prepare(db, "DELETE FROM resources WHERE scene_key = ? AND name = ?"));
+    s.Bind(1, key).Bind(2, resource);
+    return s.Run("drop resource");
   }
   RELIGHT_RETURN_IF_ERROR(internal::DeleteStreams(db, key, ""));
+  {
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
+                             Stmt::Prepare(db, "DELETE FROM resources WHERE scene_key = ?"));
+    s.Bind(1, key);
+    RELIGHT_RETURN_IF_ERROR(s.Run("delete resources"));
+  }
+  // Last: Delete reads sqlite3_changes of this statement.
   RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, "DELETE FROM scenes WHERE key = ?"));
   s.Bind(1, key);
   return s.Run("delete scene");
@@ -456,6 +506,7 @@ Status InWriteTxn(sqlite3* db, StoreHooks* hooks, std::string_view key,
 }  // namespace
 
 StatusOr<uint64_t> SqliteSceneStore::WriteHalfLocked(const std::string& key,
+                                                     std::string_view resource,
                                                      std::span<const StreamRef> streams) {
   sqlite3* db = writer_->db();
   std::vector<internal::StreamInfo> written;
@@ -468,7 +519,7 @@ StatusOr<uint64_t> SqliteSceneStore::WriteHalfLocked(const std::string& key,
     RELIGHT_ASSIGN_OR_RETURN(
         const uint64_t sum,
         internal::WriteStream(db, key, s.role, s.bytes.data(), s.bytes.size(), options_.chunk_bytes,
-                              obs, static_cast<int>(s.kind)));
+                              obs, static_cast<int>(s.kind), resource));
     internal::StreamInfo info;
     info.size_bytes = static_cast<int64_t>(s.bytes.size());
     info.xxh3 = sum;
@@ -520,11 +571,41 @@ Status SqliteSceneStore::PutScene(std::string_view key_view, std::string_view na
       ins.Bind(6, scene_bytes).Bind(7, patch_bytes);
       RELIGHT_RETURN_IF_ERROR(ins.Run("insert scene"));
     }
-    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
+    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, "", streams));
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt up, Stmt::Prepare(db, "UPDATE scenes SET scene_manifest = ? WHERE key = ?"));
     up.Bind(1, std::bit_cast<int64_t>(manifest)).Bind(2, key);
     return up.Run("set scene manifest");
+  });
+}
+
+Status SqliteSceneStore::ReplaceHalf(
+    const std::string& key, Half half, std::string_view resource,
+    std::span<const StreamRef> streams, int64_t bytes,
+    const std::function<Status(sqlite3* db)>& check,
+    const std::function<Status(sqlite3* db, uint64_t manifest)>& mark) {
+  MutexLock w(&write_mu_);
+  sqlite3* db = writer_->db();
+  int64_t seq;
+  {
+    MutexLock l(&mu_);
+    seq = next_seq_++;
+  }
+  const int64_t now = NowUnixMs();
+  return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
+    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
+    RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
+    RELIGHT_ASSIGN_OR_RETURN(const int64_t other_halves, BytesBesidesLocked(key, half, resource));
+    if (check) RELIGHT_RETURN_IF_ERROR(check(db));
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, half, resource));
+    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, other_halves + bytes));
+    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, resource, streams));
+    RELIGHT_RETURN_IF_ERROR(mark(db, manifest));
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt up,
+        Stmt::Prepare(db, "UPDATE scenes SET last_used_unix_ms = ?, lru_seq = ? WHERE key = ?"));
+    up.Bind(1, now).Bind(2, seq).Bind(3, key);
+    return up.Run("record use");
   });
 }
 
@@ -535,96 +616,95 @@ Status SqliteSceneStore::PutFactor(std::string_view key_view, const FactorSummar
   const std::string key(key_view);
   const int64_t factor_bytes = BytesOfKind(streams, StreamKind::kFactor);
   const int64_t response_bytes = BytesOfKind(streams, StreamKind::kResponses);
-
-  MutexLock w(&write_mu_);
-  sqlite3* db = writer_->db();
-  int64_t seq;
-  {
-    MutexLock l(&mu_);
-    seq = next_seq_++;
-  }
-  const int64_t now = NowUnixMs();
-  return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
-    write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
-    RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
-    RELIGHT_ASSIGN_OR_RETURN(const int64_t other_halves, BytesBesidesLocked(key, Half::kFactor));
-    {
-      RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> scene_half,
-                               internal::ListStreams(db, key, Half::kScene));
-      for (const internal::StreamInfo& s : scene_half) {
-        for (const StreamRef& f : streams) {
-          if (f.role == s.role) {
-            return InvalidArgumentError("stream role " + f.role + " is the scene half's");
-          }
+  auto check = [&](sqlite3* db) -> Status {  // the two halves share one role namespace
+    RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> scene_half,
+                             internal::ListStreams(db, key, Half::kScene));
+    for (const internal::StreamInfo& s : scene_half) {
+      for (const StreamRef& f : streams) {
+        if (f.role == s.role) {
+          return InvalidArgumentError("stream role " + f.role + " is the scene half's");
         }
       }
     }
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kFactor));
-    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, other_halves + factor_bytes + response_bytes));
-    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
-    RELIGHT_ASSIGN_OR_RETURN(
-        Stmt up, Stmt::Prepare(db,
-                               "UPDATE scenes SET has_factor = 1, factor_bytes = ?, "
-                               "response_bytes = ?, num_patches = ?, factor_kind = ?, "
-                               "factor_format = ?, factor_manifest = ?, last_used_unix_ms = ?, "
-                               "lru_seq = ? WHERE key = ?"));
+    return OkStatus();
+  };
+  auto mark = [&](sqlite3* db, uint64_t manifest) -> Status {
+    RELIGHT_ASSIGN_OR_RETURN(Stmt up,
+                             Stmt::Prepare(db,
+                                           "UPDATE scenes SET has_factor = 1, factor_bytes = ?, "
+                                           "response_bytes = ?, num_patches = ?, factor_kind = ?, "
+                                           "factor_format = ?, factor_manifest = ? WHERE key = ?"));
     up.Bind(1, factor_bytes).Bind(2, response_bytes).Bind(3, int64_t{summary.num_patches});
     up.Bind(4, int64_t{summary.kind}).Bind(5, int64_t{summary.format_version});
-    up.Bind(6, std::bit_cast<int64_t>(manifest)).Bind(7, now).Bind(8, seq).Bind(9, key);
+    up.Bind(6, std::bit_cast<int64_t>(manifest)).Bind(7, key);
     return up.Run("mark factored");
-  });
+  };
+  return ReplaceHalf(key, Half::kFactor, "", streams, factor_bytes + response_bytes, check, mark);
 }
 
-StatusOr<int64_t> SqliteSceneStore::BytesBesidesLocked(const std::string& key, Half half) {
-  CHECK(half == Half::kFactor || half == Half::kLayout);
+StatusOr<int64_t> SqliteSceneStore::BytesBesidesLocked(const std::string& key, Half half,
+                                                       std::string_view resource) {
+  CHECK(half == Half::kFactor || half == Half::kResource);
+  // Besides the factor half: the scene half and every resource (resource ""
+  // names none of them); besides a resource: everything but that resource.
   RELIGHT_ASSIGN_OR_RETURN(
       Stmt s, Stmt::Prepare(writer_->db(),
-                            half == Half::kFactor
-                                ? "SELECT scene_bytes + patch_bytes + layout_bytes FROM scenes "
-                                  "WHERE key = ?"
-                                : "SELECT scene_bytes + patch_bytes + factor_bytes + "
-                                  "response_bytes FROM scenes WHERE key = ?"));
-  s.Bind(1, key);
+                            "SELECT scene_bytes + patch_bytes + "
+                            "(CASE WHEN ?2 THEN 0 ELSE factor_bytes + response_bytes END) + "
+                            "(SELECT coalesce(sum(bytes), 0) FROM resources "
+                            "WHERE scene_key = ?1 AND name != ?3) FROM scenes WHERE key = ?1"));
+  s.Bind(1, key).Bind(2, int64_t{half == Half::kFactor}).Bind(3, resource);
   RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
   if (!row) return NotFoundError("scene " + key + " is not stored; PutScene first");
   return s.Int(0);
 }
 
-Status SqliteSceneStore::PutLayout(std::string_view key_view, const LayoutSummary& summary,
-                                   std::span<const StreamRef> streams) {
-  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
-  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, Half::kLayout));
+Status SqliteSceneStore::PutResource(std::string_view key_view, std::string_view resource,
+                                     const ResourceSummary& summary,
+                                     std::span<const StreamRef> streams) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKeyAndResource(key_view, resource));
+  RELIGHT_RETURN_IF_ERROR(ValidateStreams(streams, Half::kResource));
   const std::string key(key_view);
-  const int64_t layout_bytes = BytesOfKind(streams, StreamKind::kLayout);
+  const int64_t bytes = BytesOfKind(streams, StreamKind::kResource);
+  auto mark = [&](sqlite3* db, uint64_t manifest) -> Status {
+    RELIGHT_ASSIGN_OR_RETURN(
+        Stmt ins, Stmt::Prepare(db, std::string("INSERT INTO resources(") + kResourceColumns +
+                                        ") VALUES(?, ?, ?, ?, ?, ?)"));
+    ins.Bind(1, key).Bind(2, resource).Bind(3, int64_t{summary.format_version});
+    ins.Bind(4, std::bit_cast<int64_t>(summary.version)).Bind(5, bytes);
+    ins.Bind(6, std::bit_cast<int64_t>(manifest));
+    return ins.Run("insert resource");
+  };
+  return ReplaceHalf(key, Half::kResource, resource, streams, bytes, nullptr, mark);
+}
 
+Status SqliteSceneStore::DeleteResource(std::string_view key_view, std::string_view resource) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKeyAndResource(key_view, resource));
+  const std::string key(key_view);
   MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
-  int64_t seq;
-  {
-    MutexLock l(&mu_);
-    seq = next_seq_++;
-  }
-  const int64_t now = NowUnixMs();
   return InWriteTxn(db, options_.hooks, key, [&]() -> Status {
     write_mu_.AssertHeld();  // the caller's lock, held across InWriteTxn
     RELIGHT_RETURN_IF_ERROR(ApplyTouchesLocked());
-    RELIGHT_ASSIGN_OR_RETURN(const int64_t other_halves, BytesBesidesLocked(key, Half::kLayout));
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, Half::kLayout));
-    RELIGHT_RETURN_IF_ERROR(EvictForLocked(key, other_halves + layout_bytes));
-    RELIGHT_ASSIGN_OR_RETURN(const uint64_t manifest, WriteHalfLocked(key, streams));
-    RELIGHT_ASSIGN_OR_RETURN(
-        Stmt up, Stmt::Prepare(db,
-                               "UPDATE scenes SET has_layout = 1, layout_bytes = ?, "
-                               "layout_format = ?, layout_version = ?, layout_manifest = ?, "
-                               "last_used_unix_ms = ?, lru_seq = ? WHERE key = ?"));
-    up.Bind(1, layout_bytes).Bind(2, int64_t{summary.format_version});
-    up.Bind(3, std::bit_cast<int64_t>(summary.version));
-    up.Bind(4, std::bit_cast<int64_t>(manifest)).Bind(5, now).Bind(6, seq).Bind(7, key);
-    return up.Run("mark layout");
+    {
+      RELIGHT_ASSIGN_OR_RETURN(
+          Stmt s, Stmt::Prepare(db,
+                                "SELECT (SELECT count(*) FROM scenes WHERE key = ?1), "
+                                "(SELECT count(*) FROM resources WHERE scene_key = ?1 AND "
+                                "name = ?2)"));
+      s.Bind(1, key).Bind(2, resource);
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find resource"));
+      if (!row || s.Int(0) == 0) return NotFoundError("scene " + key + " is not stored");
+      if (s.Int(1) == 0) {
+        return NotFoundError("scene " + key + " has no resource " + std::string(resource));
+      }
+    }
+    return DeleteLocked(key, Half::kResource, resource);
   });
 }
 
-Status SqliteSceneStore::Quarantine(const std::string& key, Half half, const Status& why) {
+Status SqliteSceneStore::Quarantine(const std::string& key, Half half, std::string_view resource,
+                                    const Status& why) {
   MutexLock w(&write_mu_);
   sqlite3* db = writer_->db();
   return InWriteTxn(db, nullptr, key, [&]() -> Status {
@@ -635,13 +715,14 @@ Status SqliteSceneStore::Quarantine(const std::string& key, Half half, const Sta
       RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("find scene"));
       if (!row) return NotFoundError("scene " + key + " is not stored");
     }
-    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, half));
+    RELIGHT_RETURN_IF_ERROR(DeleteLocked(key, half, resource));
     RELIGHT_ASSIGN_OR_RETURN(
         Stmt s, Stmt::Prepare(db, "INSERT INTO quarantine(key, unix_ms, reason) VALUES(?, ?, ?)"));
     s.Bind(1, key).Bind(2, NowUnixMs());
-    const char* what = half == Half::kFactor   ? "factor dropped: "
-                       : half == Half::kLayout ? "layout dropped: "
-                                               : "record dropped: ";
+    const std::string what = half == Half::kFactor ? "factor dropped: "
+                             : half == Half::kResource
+                                 ? "resource " + std::string(resource) + " dropped: "
+                                 : "record dropped: ";
     s.Bind(3, what + why.ToString());
     return s.Run("log quarantine");
   });
@@ -649,57 +730,77 @@ Status SqliteSceneStore::Quarantine(const std::string& key, Half half, const Sta
 
 Status SqliteSceneStore::DropFactor(std::string_view key, const Status& reason) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
-  return Quarantine(std::string(key), Half::kFactor, reason);
+  return Quarantine(std::string(key), Half::kFactor, "", reason);
 }
 
-Status SqliteSceneStore::DropLayout(std::string_view key, const Status& reason) {
-  RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
-  return Quarantine(std::string(key), Half::kLayout, reason);
+Status SqliteSceneStore::DropResource(std::string_view key, std::string_view resource,
+                                      const Status& reason) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKeyAndResource(key, resource));
+  return Quarantine(std::string(key), Half::kResource, resource, reason);
 }
 
 Status SqliteSceneStore::DropRecord(std::string_view key, const Status& reason) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
-  return Quarantine(std::string(key), Half::kScene, reason);
+  return Quarantine(std::string(key), Half::kScene, "", reason);
 }
 
 namespace {
 
 StatusOr<std::optional<Row>> ReadRow(sqlite3* db, std::string_view key) {
-  RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, std::string("SELECT ") + kInfoColumns +
-                                                         " FROM scenes WHERE key = ?"));
+  std::optional<Row> out;
+  {
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s, Stmt::Prepare(db, std::string("SELECT ") + kInfoColumns +
+                                                           " FROM scenes WHERE key = ?"));
+    s.Bind(1, key);
+    RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("read scene row"));
+    if (!row) return out;
+    out = Row{
+        InfoFromRow(s), std::bit_cast<uint64_t>(s.Int(13)), std::bit_cast<uint64_t>(s.Int(14)), {}};
+  }
+  RELIGHT_ASSIGN_OR_RETURN(
+      Stmt s, Stmt::Prepare(db, std::string("SELECT ") + kResourceColumns +
+                                    " FROM resources WHERE scene_key = ? ORDER BY name"));
   s.Bind(1, key);
-  RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("read scene row"));
-  if (!row) return std::optional<Row>();
-  return std::optional<Row>(Row{InfoFromRow(s), std::bit_cast<uint64_t>(s.Int(13)),
-                                std::bit_cast<uint64_t>(s.Int(14)),
-                                std::bit_cast<uint64_t>(s.Int(19))});
+  for (;;) {
+    RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("read resource rows"));
+    if (!row) break;
+    AddResource(&out->info, ResourceFromRow(s));
+    out->resource_manifests.push_back(std::bit_cast<uint64_t>(s.Int(5)));
+  }
+  return out;
 }
 
-// The stream rows of a half, checked against the row's manifest and byte
-// counts before any chunk is read.
-StatusOr<std::vector<internal::StreamInfo>> ListHalf(sqlite3* db, const Row& row, Half half) {
+// The stream rows of a half (with Half::kResource: of the row's resource
+// `resource`, an index into info.resources), checked against the row's
+// manifest and byte counts before any chunk is read.
+StatusOr<std::vector<internal::StreamInfo>> ListHalf(sqlite3* db, const Row& row, Half half,
+                                                     std::size_t resource = 0) {
+  const SceneInfo& i = row.info;
+  const ResourceInfo* res = half == Half::kResource ? &i.resources[resource] : nullptr;
   RELIGHT_ASSIGN_OR_RETURN(std::vector<internal::StreamInfo> streams,
-                           internal::ListStreams(db, row.info.key, half));
-  const uint64_t want = half == Half::kFactor   ? row.factor_manifest
-                        : half == Half::kLayout ? row.layout_manifest
-                                                : row.scene_manifest;
+                           internal::ListStreams(db, i.key, half, res ? res->name : ""));
+  const uint64_t want = half == Half::kFactor     ? row.factor_manifest
+                        : half == Half::kResource ? row.resource_manifests[resource]
+                                                  : row.scene_manifest;
+  const std::string name = half == Half::kFactor     ? "factor"
+                           : half == Half::kResource ? "resource " + res->name
+                                                     : "scene";
   if (internal::ManifestChecksum(streams) != want) {
-    const char* name = half == Half::kFactor   ? "factor"
-                       : half == Half::kLayout ? "layout"
-                                               : "scene";
-    return DataLossError(std::string(name) + " streams do not match the record's manifest");
+    return DataLossError(name + " streams do not match the record's manifest");
   }
   int64_t bytes[5] = {0, 0, 0, 0, 0};
   for (const internal::StreamInfo& s : streams) {
-    if (s.kind < 0 || s.kind > 4) return DataLossError("stream " + s.role + " has a bad kind");
+    if (s.kind < 0 || s.kind > 4 || (res != nullptr) != (s.kind == 4)) {
+      return DataLossError("stream " + s.role + " of the " + name + " has a bad kind " +
+                           std::to_string(s.kind));
+    }
     bytes[s.kind] += s.size_bytes;
   }
-  const SceneInfo& i = row.info;
-  const bool sizes_ok =
-      half == Half::kFactor   ? bytes[2] == i.factor_bytes && bytes[3] == i.response_bytes
-      : half == Half::kLayout ? bytes[4] == i.layout_bytes
-                              : bytes[0] == i.scene_bytes && bytes[1] == i.patch_bytes;
-  if (!sizes_ok) return DataLossError("stream sizes disagree with the scene row");
+  const bool sizes_ok = half == Half::kFactor
+                            ? bytes[2] == i.factor_bytes && bytes[3] == i.response_bytes
+                        : res != nullptr ? bytes[4] == res->bytes
+                                         : bytes[0] == i.scene_bytes && bytes[1] == i.patch_bytes;
+  if (!sizes_ok) return DataLossError(name + " stream sizes disagree with the record's row");
   return streams;
 }
 
@@ -753,10 +854,42 @@ StatusOr<StoredScene> SqliteSceneStore::GetScene(std::string_view key_view) {
         return out;
       });
   if (!result.ok() && result.status().code() == StatusCode::kDataLoss) {
-    (void)Quarantine(key, Half::kScene, result.status());  // best effort
+    (void)Quarantine(key, Half::kScene, "", result.status());  // best effort
     return result.status().WithContext("scene " + key + " (dropped; upload it again)");
   }
   return result;
+}
+
+Status SqliteSceneStore::ReadStreamsInto(
+    Conn& conn, const std::string& key, std::span<const internal::StreamInfo> streams,
+    const std::function<StatusOr<void*>(const internal::StreamInfo&)>& allocate) {
+  // Helpers for the large streams: idle pooled connections, each with a
+  // snapshot taken now, just after this one's (ReadStream falls back to
+  // `conn` for anything a newer snapshot shows differently).
+  int64_t largest = 0;
+  for (const internal::StreamInfo& s : streams) largest = std::max(largest, s.size_bytes);
+  std::vector<std::unique_ptr<ReadLease>> helper_leases;
+  std::vector<sqlite3*> helpers;
+  if (largest >= internal::kParallelReadMinChunks * options_.chunk_bytes) {
+    while (static_cast<int>(helpers.size()) + 1 < read_threads_) {
+      StatusOr<Conn*> c = AcquireReader(/*wait=*/false);
+      if (!c.ok() || *c == nullptr) break;  // fewer helpers, not an error
+      auto lease = std::make_unique<ReadLease>(this, *c);
+      if (!lease->BeginSnapshot().ok()) break;
+      helpers.push_back(lease->conn().db());
+      helper_leases.push_back(std::move(lease));
+    }
+  }
+  for (const internal::StreamInfo& s : streams) {
+    RELIGHT_ASSIGN_OR_RETURN(void* dest, allocate(s));
+    if (dest == nullptr) return InternalError("the sink gave no memory for " + s.role);
+    internal::ChunkObserver obs;
+    if (options_.hooks != nullptr) {
+      obs = [this, &key, &s](int64_t seq) { options_.hooks->AfterChunkRead(key, s.role, seq); };
+    }
+    RELIGHT_RETURN_IF_ERROR(internal::ReadStream(conn.db(), s, dest, obs, helpers));
+  }
+  return OkStatus();
 }
 
 Status SqliteSceneStore::GetFactor(std::string_view key_view, FactorSink& sink) {
@@ -765,75 +898,89 @@ Status SqliteSceneStore::GetFactor(std::string_view key_view, FactorSink& sink) 
   // ReadPinned wants a value; the streams land in the sink's memory.
   StatusOr<bool> result = ReadPinned<bool>(key, [&](Conn& conn, const Row& row) -> StatusOr<bool> {
     if (!row.info.has_factor) return NotFoundError("scene " + key + " has no stored factor");
-    sqlite3* db = conn.db();
     RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
-                             ListHalf(db, row, Half::kFactor));
+                             ListHalf(conn.db(), row, Half::kFactor));
     RELIGHT_RETURN_IF_ERROR(sink.Begin(row.info));
-    // Helpers for the large streams: idle pooled connections, each with a
-    // snapshot taken now, just after this one's (ReadStream falls back to
-    // `db` for anything a newer snapshot shows differently).
-    int64_t largest = 0;
-    for (const internal::StreamInfo& s : streams) largest = std::max(largest, s.size_bytes);
-    std::vector<std::unique_ptr<ReadLease>> helper_leases;
-    std::vector<sqlite3*> helpers;
-    if (largest >= internal::kParallelReadMinChunks * options_.chunk_bytes) {
-      while (static_cast<int>(helpers.size()) + 1 < read_threads_) {
-        StatusOr<Conn*> c = AcquireReader(/*wait=*/false);
-        if (!c.ok() || *c == nullptr) break;  // fewer helpers, not an error
-        auto lease = std::make_unique<ReadLease>(this, *c);
-        if (!lease->BeginSnapshot().ok()) break;
-        helpers.push_back(lease->conn().db());
-        helper_leases.push_back(std::move(lease));
-      }
-    }
-    for (const internal::StreamInfo& s : streams) {
-      RELIGHT_ASSIGN_OR_RETURN(void* dest, sink.Allocate(s.role, static_cast<StreamKind>(s.kind),
-                                                         static_cast<uint64_t>(s.size_bytes)));
-      if (dest == nullptr) return InternalError("factor sink gave no memory for " + s.role);
-      internal::ChunkObserver obs;
-      if (options_.hooks != nullptr) {
-        obs = [this, &key, &s](int64_t seq) { options_.hooks->AfterChunkRead(key, s.role, seq); };
-      }
-      RELIGHT_RETURN_IF_ERROR(internal::ReadStream(db, s, dest, obs, helpers));
-    }
+    RELIGHT_RETURN_IF_ERROR(ReadStreamsInto(conn, key, streams, [&](const internal::StreamInfo& s) {
+      return sink.Allocate(s.role, static_cast<StreamKind>(s.kind),
+                           static_cast<uint64_t>(s.size_bytes));
+    }));
     return true;
   });
   if (result.ok()) return OkStatus();
   if (result.status().code() == StatusCode::kDataLoss) {
-    (void)Quarantine(key, Half::kFactor, result.status());  // best effort
+    (void)Quarantine(key, Half::kFactor, "", result.status());  // best effort
     return result.status().WithContext("factor of scene " + key + " (dropped; refactor it)");
   }
   return result.status();
 }
 
-StatusOr<StoredLayout> SqliteSceneStore::GetLayout(std::string_view key_view) {
-  RELIGHT_RETURN_IF_ERROR(ValidateKey(key_view));
+Status SqliteSceneStore::GetResource(std::string_view key_view, std::string_view resource,
+                                     ResourceSink& sink) {
+  RELIGHT_RETURN_IF_ERROR(ValidateKeyAndResource(key_view, resource));
   const std::string key(key_view);
-  StatusOr<StoredLayout> result =
-      ReadPinned<StoredLayout>(key, [&](Conn& conn, const Row& row) -> StatusOr<StoredLayout> {
-        if (!row.info.has_layout) return NotFoundError("scene " + key + " has no stored layout");
-        sqlite3* db = conn.db();
-        RELIGHT_ASSIGN_OR_RETURN(const std::vector<internal::StreamInfo> streams,
-                                 ListHalf(db, row, Half::kLayout));
-        StoredLayout out;
-        out.info = row.info;
-        out.summary.format_version = row.info.layout_format;
-        out.summary.version = row.info.layout_version;
-        RELIGHT_ASSIGN_OR_RETURN(out.streams,
-                                 ReadStreamsToStrings(db, streams, options_.hooks, key));
-        return out;
-      });
-  if (!result.ok() && result.status().code() == StatusCode::kDataLoss) {
-    (void)Quarantine(key, Half::kLayout, result.status());  // best effort
-    return result.status().WithContext("layout of scene " + key + " (dropped; put it again)");
+  StatusOr<bool> result = ReadPinned<bool>(key, [&](Conn& conn, const Row& row) -> StatusOr<bool> {
+    const std::vector<ResourceInfo>& all = row.info.resources;
+    const auto it = std::find_if(all.begin(), all.end(),
+                                 [&](const ResourceInfo& r) { return r.name == resource; });
+    if (it == all.end()) {
+      return NotFoundError("scene " + key + " has no resource " + std::string(resource));
+    }
+    RELIGHT_ASSIGN_OR_RETURN(
+        const std::vector<internal::StreamInfo> streams,
+        ListHalf(conn.db(), row, Half::kResource, static_cast<std::size_t>(it - all.begin())));
+    RELIGHT_RETURN_IF_ERROR(sink.Begin(row.info, it->summary));
+    RELIGHT_RETURN_IF_ERROR(ReadStreamsInto(conn, key, streams, [&](const internal::StreamInfo& s) {
+      return sink.Allocate(s.role, static_cast<uint64_t>(s.size_bytes));
+    }));
+    return true;
+  });
+  if (result.ok()) return OkStatus();
+  if (result.status().code() == StatusCode::kDataLoss) {
+    (void)Quarantine(key, Half::kResource, resource, result.status());  // best effort
+    return result.status().WithContext("resource " + std::string(resource) + " of scene " + key +
+                                       " (dropped; put it again)");
   }
-  return result;
+  return result.status();
+}
+
+namespace {
+
+// A ResourceSink that reads every stream into a string.
+class StringSink final : public ResourceSink {
+ public:
+  explicit StringSink(StoredResource* out) : out_(out) {}
+  Status Begin(const SceneInfo& info, const ResourceSummary& summary) override {
+    out_->info = info;
+    out_->summary = summary;
+    return OkStatus();
+  }
+  StatusOr<void*> Allocate(std::string_view role, uint64_t size) override {
+    std::string& bytes = out_->streams[std::string(role)];
+    bytes.assign(static_cast<std::size_t>(size), '\0');
+    return static_cast<void*>(bytes.data());  // never nullptr, even when empty
+  }
+
+ private:
+  StoredResource* out_;
+};
+
+}  // namespace
+
+StatusOr<StoredResource> SqliteSceneStore::GetResource(std::string_view key,
+                                                       std::string_view resource) {
+  StoredResource out;
+  out.name = std::string(resource);
+  StringSink sink(&out);
+  RELIGHT_RETURN_IF_ERROR(GetResource(key, resource, sink));
+  return out;
 }
 
 StatusOr<SceneInfo> SqliteSceneStore::Stat(std::string_view key) {
   RELIGHT_RETURN_IF_ERROR(ValidateKey(key));
   RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
   ReadLease lease(this, conn);
+  RELIGHT_RETURN_IF_ERROR(lease.Begin());  // the row and its resources from one snapshot
   RELIGHT_ASSIGN_OR_RETURN(const std::optional<Row> row, ReadRow(conn->db(), key));
   if (!row) return NotFoundError("scene " + std::string(key) + " is not stored");
   std::optional<SceneInfo> info = row->info;
@@ -846,14 +993,33 @@ StatusOr<SceneInfo> SqliteSceneStore::Stat(std::string_view key) {
 StatusOr<std::vector<SceneInfo>> SqliteSceneStore::List() {
   RELIGHT_ASSIGN_OR_RETURN(Conn * conn, AcquireReader());
   ReadLease lease(this, conn);
+  RELIGHT_RETURN_IF_ERROR(lease.Begin());  // the rows and their resources from one snapshot
   std::vector<std::pair<int64_t, SceneInfo>> rows;
   {
     RELIGHT_ASSIGN_OR_RETURN(
-        Stmt s, Stmt::Prepare(conn->db(), std::string("SELECT ") + kInfoColumns + " FROM scenes"));
+        Stmt s, Stmt::Prepare(conn->db(),
+                              std::string("SELECT ") + kInfoColumns + " FROM scenes ORDER BY key"));
     for (;;) {
       RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list scenes"));
       if (!row) break;
       rows.emplace_back(s.Int(11), InfoFromRow(s));
+    }
+  }
+  {
+    // Both in key order: one merge pass gives each row its resources.
+    RELIGHT_ASSIGN_OR_RETURN(Stmt s,
+                             Stmt::Prepare(conn->db(), std::string("SELECT ") + kResourceColumns +
+                                                           " FROM resources ORDER BY "
+                                                           "scene_key, name"));
+    std::size_t at = 0;
+    for (;;) {
+      RELIGHT_ASSIGN_OR_RETURN(const bool row, s.Step("list resources"));
+      if (!row) break;
+      const std::string owner = s.Text(0);
+      while (at < rows.size() && rows[at].second.key < owner) ++at;
+      if (at < rows.size() && rows[at].second.key == owner) {
+        AddResource(&rows[at].second, ResourceFromRow(s));
+      }
     }
   }
   {
@@ -872,6 +1038,11 @@ StatusOr<std::vector<SceneInfo>> SqliteSceneStore::List() {
   out.reserve(rows.size());
   for (auto& r : rows) out.push_back(std::move(r.second));
   return out;
+}
+
+StatusOr<std::vector<ResourceInfo>> SqliteSceneStore::ListResources(std::string_view key) {
+  RELIGHT_ASSIGN_OR_RETURN(SceneInfo info, Stat(key));
+  return std::move(info.resources);
 }
 
 Status SqliteSceneStore::Delete(std::string_view key_view) {

@@ -3,11 +3,11 @@
 // Layout and guarantees (docs/storage.md): WAL mode, 64 KiB pages; every
 // stream is split into chunk rows of about 1 MiB, each with an XXH3-64
 // checksum, and every stream carries a checksum over its chunks' checksums;
-// each half of a record (scene, factor, layout) carries a manifest checksum
-// over its streams; a half
-// is written in one BEGIN IMMEDIATE transaction, so after a crash it is whole
-// or absent. Reads stream chunk rows straight into the destinations the
-// caller's FactorSink allocates (sqlite3_blob_read into a HugeBuffer; no
+// each half of a record (scene, factor, each resource) carries a manifest
+// checksum over its streams; a half is written in one BEGIN IMMEDIATE
+// transaction, so after a crash it is whole or absent. Reads stream chunk
+// rows straight into the destinations the caller's FactorSink or
+// ResourceSink allocates (sqlite3_blob_read into a HugeBuffer, say; no
 // second full copy) and verify every checksum before returning OK.
 //
 // Thread safety: thread-safe (see SceneStore). One write connection guarded by
@@ -26,6 +26,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -41,12 +42,13 @@ struct sqlite3;
 namespace relight::storage {
 namespace internal {
 enum class Half : int;  // storage/chunked_stream.h
+struct StreamInfo;      // storage/chunked_stream.h
 }  // namespace internal
 
 // Observation points inside the store, for tests and benchmarks (crash
 // injection, readers racing writers, timing). Called on the thread doing the
-// work: AfterChunkRead of a factor's large arrays may run on several reading
-// threads at once (Options::read_threads). A read hook runs with no store
+// work: AfterChunkRead of a large stream of a factor or resource may run on
+// several reading threads at once (Options::read_threads). A read hook runs with no store
 // lock held. A write hook runs inside
 // the write transaction, holding only the writer lock: it may read from the
 // store (a read never needs the writer unless it finds damage), but must not
@@ -80,7 +82,7 @@ class SqliteSceneStore final : public SceneStore {
     int64_t chunk_bytes = int64_t{1} << 20;  // chunk row payload size
     int busy_timeout_ms = 5000;              // waits on another writer/process
     int max_readers = 8;                     // read connections in the pool
-    // Threads that read one factor's large arrays: the caller's plus helpers
+    // Threads that read one factor's (or resource's) large streams: the caller's plus helpers
     // on idle pooled connections (never more than are idle or can be opened
     // under max_readers; a busy pool just means fewer). 0 = the number of
     // hardware threads, at most 4; 1 = no helpers.
@@ -108,7 +110,7 @@ class SqliteSceneStore final : public SceneStore {
   int read_threads() const { return read_threads_; }
 
   // The schema version this binary writes (PRAGMA user_version).
-  static constexpr int kSchemaVersion = 5;
+  static constexpr int kSchemaVersion = 6;
 
   // The FactorSummary::format_version the schema 4 migration gives factor
   // halves written before it (schemas 2 and 3), whose streams were laid out
@@ -119,17 +121,21 @@ class SqliteSceneStore final : public SceneStore {
                   std::span<const StreamRef> streams) override;
   Status PutFactor(std::string_view key, const FactorSummary& summary,
                    std::span<const StreamRef> streams) override;
-  Status PutLayout(std::string_view key, const LayoutSummary& summary,
-                   std::span<const StreamRef> streams) override;
+  Status PutResource(std::string_view key, std::string_view resource,
+                     const ResourceSummary& summary, std::span<const StreamRef> streams) override;
   StatusOr<StoredScene> GetScene(std::string_view key) override;
   Status GetFactor(std::string_view key, FactorSink& sink) override;
-  StatusOr<StoredLayout> GetLayout(std::string_view key) override;
+  StatusOr<StoredResource> GetResource(std::string_view key, std::string_view resource) override;
+  Status GetResource(std::string_view key, std::string_view resource, ResourceSink& sink) override;
   Status DropFactor(std::string_view key, const Status& reason) override;
-  Status DropLayout(std::string_view key, const Status& reason) override;
+  Status DropResource(std::string_view key, std::string_view resource,
+                      const Status& reason) override;
   Status DropRecord(std::string_view key, const Status& reason) override;
   StatusOr<SceneInfo> Stat(std::string_view key) override;
   StatusOr<std::vector<SceneInfo>> List() override;
+  StatusOr<std::vector<ResourceInfo>> ListResources(std::string_view key) override;
   Status Delete(std::string_view key) override;
+  Status DeleteResource(std::string_view key, std::string_view resource) override;
   StatusOr<int64_t> TotalBytes() override;
 
   // Writes pending last-used times (reads record them in memory, so a reader
@@ -172,24 +178,47 @@ class SqliteSceneStore final : public SceneStore {
   Status ApplyTouchesLocked() REQUIRES(write_mu_) EXCLUDES(mu_);
   Status EvictForLocked(const std::string& keep, int64_t incoming_bytes) REQUIRES(write_mu_)
       EXCLUDES(mu_);
-  // Deletes one half of `key`: the factor or layout half (the row stays,
-  // without it), or with Half::kScene the whole record (a record without its
-  // scene half does not exist).
-  Status DeleteLocked(const std::string& key, internal::Half half) REQUIRES(write_mu_);
-  // Drops a damaged half (kScene: the record) after a failed read, logging
-  // why (takes write_mu_). NOT_FOUND if the record is absent.
-  Status Quarantine(const std::string& key, internal::Half half, const Status& why)
-      EXCLUDES(write_mu_);
-  // The bytes `key`'s record keeps besides its `half` (kFactor or kLayout):
-  // what the budget must hold with the half about to be written. NOT_FOUND
-  // without a scene half. REQUIRES: inside a transaction.
-  StatusOr<int64_t> BytesBesidesLocked(const std::string& key, internal::Half half)
+  // Deletes one half of `key`: the factor half (the row stays, without it),
+  // the resource `resource` (Half::kResource), or with Half::kScene the whole
+  // record, every resource included (a record without its scene half does
+  // not exist).
+  Status DeleteLocked(const std::string& key, internal::Half half, std::string_view resource = {})
       REQUIRES(write_mu_);
-  // Writes the streams of one half and returns its manifest checksum.
+  // Drops a damaged half (kScene: the record; kResource: the resource
+  // `resource`) after a failed read, logging why (takes write_mu_).
+  // NOT_FOUND if the record is absent.
+  Status Quarantine(const std::string& key, internal::Half half, std::string_view resource,
+                    const Status& why) EXCLUDES(write_mu_);
+  // The bytes `key`'s record keeps besides its `half` (kFactor, or kResource
+  // `resource`): what the budget must hold with the half about to be
+  // written. NOT_FOUND without a scene half. REQUIRES: inside a transaction.
+  StatusOr<int64_t> BytesBesidesLocked(const std::string& key, internal::Half half,
+                                       std::string_view resource) REQUIRES(write_mu_);
+  // Writes the streams of one half (of the resource `resource`; "" for the
+  // scene and factor halves) and returns its manifest checksum.
   // REQUIRES: inside a transaction.
-  StatusOr<uint64_t> WriteHalfLocked(const std::string& key, std::span<const StreamRef> streams)
-      REQUIRES(write_mu_);
-  // The shared frame of GetScene and GetFactor: pins `key` (eviction skips
+  StatusOr<uint64_t> WriteHalfLocked(const std::string& key, std::string_view resource,
+                                     std::span<const StreamRef> streams) REQUIRES(write_mu_);
+  // The write frame PutFactor and PutResource share: in one write
+  // transaction (takes write_mu_), applies pending touches, finds the bytes
+  // the record keeps besides the half (NOT_FOUND without a scene half), runs
+  // `check` (may be empty), deletes the stored half, makes room for `bytes`
+  // (EvictForLocked, never `key`), writes `streams`, runs `mark` with their
+  // manifest to record the half in the row, and records the use. Any error
+  // rolls it all back. The callbacks get the write connection.
+  Status ReplaceHalf(const std::string& key, internal::Half half, std::string_view resource,
+                     std::span<const StreamRef> streams, int64_t bytes,
+                     const std::function<Status(sqlite3* db)>& check,
+                     const std::function<Status(sqlite3* db, uint64_t manifest)>& mark)
+      EXCLUDES(write_mu_);
+  // Reads `streams` (listed on `conn`, inside its read transaction) into the
+  // destinations `allocate` returns, a stream's chunks on several threads
+  // when it is large (helpers on idle pooled connections; GetFactor and
+  // GetResource). `allocate` returning nullptr is INTERNAL.
+  Status ReadStreamsInto(
+      Conn& conn, const std::string& key, std::span<const internal::StreamInfo> streams,
+      const std::function<StatusOr<void*>(const internal::StreamInfo&)>& allocate) EXCLUDES(mu_);
+  // The shared frame of GetScene, GetFactor and GetResource: pins `key` (eviction skips
   // it), opens a read transaction on a pooled connection, checks the scene
   // row exists (NOT_FOUND otherwise), runs read(conn, row), unpins, and
   // records the use when the read succeeded.

@@ -500,17 +500,18 @@ Status PutLayout(storage::SceneStore& store, std::string_view key, uint64_t vers
   }
   const std::string meta_bytes = meta.SerializeAsString();
   const StreamRef streams[] = {
-      StreamOf(std::string(kLayoutMetaRole), StreamKind::kLayout, meta_bytes),
-      StreamOf(std::string(kLayoutResponsesRole), StreamKind::kLayout, responses.data(),
+      StreamOf(std::string(kLayoutMetaRole), StreamKind::kResource, meta_bytes),
+      StreamOf(std::string(kLayoutResponsesRole), StreamKind::kResource, responses.data(),
                responses.size() * sizeof(float))};
-  return store.PutLayout(key, storage::LayoutSummary{kLayoutFormat, version}, streams);
+  return store.PutResource(key, kLayoutResource, storage::ResourceSummary{kLayoutFormat, version},
+                           streams);
 }
 
 StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key,
                                  int num_patches) {
-  RELIGHT_ASSIGN_OR_RETURN(storage::StoredLayout stored, store.GetLayout(key));
+  RELIGHT_ASSIGN_OR_RETURN(storage::StoredResource stored, store.GetResource(key, kLayoutResource));
   auto drop = [&](const Status& why) {
-    (void)store.DropLayout(key, why);  // best effort: the caller gets the error either way
+    (void)store.DropResource(key, kLayoutResource, why);  // best effort: the error is returned
     return why;
   };
   if (stored.summary.format_version != kLayoutFormat) {

@@ -96,8 +96,13 @@ Status PutFactor(storage::SceneStore& store, std::string_view key,
 //   RESOURCE_EXHAUSTED when the destination buffers cannot be allocated.
 StatusOr<StoredFactor> GetFactor(storage::SceneStore& store, std::string_view key);
 
-// LayoutSummary::format_version of the layout half this binary writes and
-// reads (docs/storage.md, "The layout half"); any other reads as absent.
+// The resource that holds a scene's luminaire layout and its responses
+// (streams "layout/meta": StoredLayout; "layout/responses": the float32 LE
+// responses).
+inline constexpr std::string_view kLayoutResource = "layout";
+
+// ResourceSummary::format_version of the layout resource this binary writes
+// and reads (docs/storage.md, "Resources"); any other reads as absent.
 inline constexpr uint32_t kLayoutFormat = 1;
 
 // One luminaire of a layout and its unit responses (n direct illuminances,
@@ -120,18 +125,18 @@ struct StoredLayout {
   std::vector<StoredLuminaire> luminaires;  // in the order written
 };
 
-// Writes the layout half of `key` (version and luminaires with their
-// responses), replacing any stored layout, durably. Errors: INVALID_ARGUMENT
-// if a response does not have num_patches (x 3) values; those of
-// SceneStore::PutLayout.
+// Writes the layout of `key` (version and luminaires with their responses)
+// as resource kLayoutResource, replacing any stored layout, durably; the
+// resource's version is `version`. Errors: INVALID_ARGUMENT if a response
+// does not have num_patches (x 3) values; those of SceneStore::PutResource.
 Status PutLayout(storage::SceneStore& store, std::string_view key, uint64_t version,
                  int num_patches, std::span<const LuminaireRecordRef> luminaires);
 
-// Reads the layout half of `key` for a scene of `num_patches` patches.
+// Reads the layout of `key` for a scene of `num_patches` patches.
 // Errors: NOT_FOUND if there is none (or it is of a format this binary does
 // not read: dropped, like a factor of an unknown format); DATA_LOSS if
-// storage found damage or the streams are inconsistent (the layout half is
-// dropped; the scene and its factor stay).
+// storage found damage or the streams are inconsistent (the layout resource
+// is dropped; the scene, its factor and its other resources stay).
 StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key, int num_patches);
 
 // The scalar type of a stored factor, from its row (kFloat without one).

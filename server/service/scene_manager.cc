@@ -455,7 +455,8 @@ void SceneManager::FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& 
   e.created_unix_ms = info.created_unix_ms;
   e.factor_bytes = static_cast<uint64_t>(info.factor_bytes);
   e.factor_stored = true;
-  e.layout_version = info.layout_version;
+  const storage::ResourceInfo* layout = storage::FindResource(info, record::kLayoutResource);
+  e.layout_version = layout != nullptr ? layout->summary.version : 0;
 }
 
 void SceneManager::EvictLocked(const std::string& keep) {

@@ -139,6 +139,78 @@ std::vector<EmitterResponse> Responses(int n, int count) {
   return out;
 }
 
+// --- Resource halves: helpers ---------------------------------------------
+
+// Deterministic bytes of `size` for a resource stream.
+std::string ResourceBytes(std::size_t size, uint64_t seed) {
+  std::string out(size, '\0');
+  uint64_t x = seed * 0x9e3779b97f4a7c15ull + 1;
+  for (char& c : out) {
+    x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+    c = static_cast<char>(x);
+  }
+  return out;
+}
+
+// A resource half: "layout" and one "response/<k>" per response, each `size`
+// bytes (every resource made here has these roles, so roles repeat across
+// the resources of a record).
+struct Resource {
+  std::string name;
+  ResourceSummary summary;
+  std::map<std::string, std::string, std::less<>> streams;
+  Status Put(SceneStore& store, std::string_view key) const {
+    std::vector<StreamRef> refs;
+    for (const auto& [role, bytes] : streams)
+      refs.push_back(StreamOf(role, StreamKind::kResource, bytes));
+    return store.PutResource(key, name, summary, refs);
+  }
+  int64_t bytes() const {
+    int64_t n = 0;
+    for (const auto& [role, b] : streams) n += static_cast<int64_t>(b.size());
+    return n;
+  }
+};
+
+Resource MakeResource(std::string name, uint64_t version, int responses, std::size_t size,
+                      uint64_t seed) {
+  Resource r;
+  r.name = std::move(name);
+  r.summary = {3, version};
+  r.streams["layout"] = ResourceBytes(size, seed);
+  for (int k = 0; k < responses; ++k) {
+    r.streams["response/" + std::to_string(k)] = ResourceBytes(size, seed * 31 + uint64_t(k));
+  }
+  return r;
+}
+
+// The resource want.name of `key` reads back as `want`, and the row says so.
+void ExpectResource(SceneStore& store, std::string_view key, const Resource& want) {
+  auto got = store.GetResource(key, want.name);
+  ASSERT_TRUE(got.ok()) << got.status().ToString();
+  EXPECT_EQ(got->name, want.name);
+  EXPECT_EQ(got->summary.version, want.summary.version);
+  EXPECT_EQ(got->summary.format_version, want.summary.format_version);
+  const ResourceInfo* info = FindResource(got->info, want.name);
+  ASSERT_NE(info, nullptr) << want.name;
+  EXPECT_EQ(info->summary.version, want.summary.version);
+  EXPECT_EQ(info->summary.format_version, want.summary.format_version);
+  EXPECT_EQ(info->bytes, want.bytes());
+  EXPECT_TRUE(got->streams == want.streams)
+      << "streams of resource " << want.name << " of " << key << " differ";
+}
+
+// The names of the resources of `key`, by name.
+std::vector<std::string> ResourceNames(SceneStore& store, std::string_view key) {
+  std::vector<std::string> out;
+  auto list = store.ListResources(key);
+  EXPECT_TRUE(list.ok()) << list.status().ToString();
+  if (list.ok()) {
+    for (const ResourceInfo& r : *list) out.push_back(r.name);
+  }
+  return out;
+}
+
 TEST(SqliteSceneStore, RoundTripRealFloatSystemSolvesIdentically) {
   TempDir dir;
   const RadiositySystem sys = RealSystem(300, Scalar::kFloat, 11);
@@ -366,10 +438,36 @@ TEST(SqliteSceneStore, MigratesSchemaVersion1) {
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
 }
 
+// Rewrites a current file the way schema version 5 stored it: resource
+// "layout" of a record as its layout half, in the layout columns of its
+// scenes row; no resources table; kind-4 streams in a role namespace of
+// their own (the unique index on scene_key, role, kind = 4).
+// REQUIRES: no record has another resource.
+void DowngradeToSchema5(const std::string& path) {
+  RawDb raw(path);
+  ASSERT_EQ(raw.Int("SELECT count(*) FROM resources WHERE name != 'layout'"), 0);
+  ASSERT_EQ(raw.Int("SELECT count(*) FROM streams WHERE resource NOT IN ('', 'layout')"), 0);
+  raw.Exec(
+      "ALTER TABLE scenes ADD COLUMN layout_bytes INTEGER NOT NULL DEFAULT 0; "
+      "ALTER TABLE scenes ADD COLUMN has_layout INTEGER NOT NULL DEFAULT 0; "
+      "ALTER TABLE scenes ADD COLUMN layout_format INTEGER NOT NULL DEFAULT 0; "
+      "ALTER TABLE scenes ADD COLUMN layout_version INTEGER NOT NULL DEFAULT 0; "
+      "ALTER TABLE scenes ADD COLUMN layout_manifest INTEGER NOT NULL DEFAULT 0; "
+      "UPDATE scenes SET layout_bytes = r.bytes, has_layout = 1, layout_format = r.format, "
+      "layout_version = r.version, layout_manifest = r.manifest FROM resources r "
+      "WHERE r.scene_key = scenes.key AND r.name = 'layout'; "
+      "DROP TABLE resources; "
+      "DROP INDEX streams_by_role; "
+      "ALTER TABLE streams DROP COLUMN resource; "
+      "CREATE UNIQUE INDEX streams_by_role ON streams(scene_key, role, kind = 4); "
+      "PRAGMA user_version = 5;");
+}
+
 // Rewrites a current file the way schema version 4 stored it: no layout
 // columns, and one role namespace per record (UNIQUE(scene_key, role)).
-// REQUIRES: no record has a layout half.
+// REQUIRES: no record has a resource.
 void DowngradeToSchema4(const std::string& path) {
+  DowngradeToSchema5(path);
   RawDb raw(path);
   ASSERT_EQ(raw.Int("SELECT count(*) FROM streams WHERE kind = 4"), 0);
   raw.Exec(
@@ -585,9 +683,9 @@ TEST(SqliteSceneStore, MigratesSchemaVersion3KeepingItsFactorsBitIdentical) {
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
 }
 
-// Schema 4 -> 5 adds the layout half: every scene, factor and response of a
-// schema-4 file reads back as it was, no record has a layout, and a layout
-// can then be stored, in its own role namespace.
+// Schema 4 -> 5 -> 6 adds the layout half, then resources: every scene,
+// factor and response of a schema-4 file reads back as it was, no record
+// has a resource, and one can then be stored, in its own role namespace.
 TEST(SqliteSceneStore, MigratesSchemaVersion4KeepingEverythingThenAcceptsALayout) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
@@ -613,15 +711,15 @@ TEST(SqliteSceneStore, MigratesSchemaVersion4KeepingEverythingThenAcceptsALayout
     ASSERT_TRUE(s.ok()) << s.status().ToString();
     EXPECT_EQ(s->scene_blob, scene.scene_blob);
     EXPECT_EQ(s->patch_blob, scene.patch_blob);
-    EXPECT_FALSE(s->info.has_layout);
-    EXPECT_EQ(s->info.layout_bytes, 0);
+    EXPECT_TRUE(s->info.resources.empty());
+    EXPECT_EQ(s->info.resource_bytes, 0);
     EXPECT_TRUE(GetRecord(*store, "queued").ok());
-    EXPECT_EQ(store->GetLayout("four").status().code(), StatusCode::kNotFound);
-    // "scene" is also a role of the scene half: the layout half has its own.
+    EXPECT_EQ(store->GetResource("four", "layout").status().code(), StatusCode::kNotFound);
+    // "scene" is also a role of the scene half: a resource has its own.
     const std::string layout(70'000, 'L');
-    const StreamRef streams[] = {StreamOf("scene", StreamKind::kLayout, layout)};
-    ASSERT_TRUE(store->PutLayout("four", {1, 7}, streams).ok());
-    auto l = store->GetLayout("four");
+    const StreamRef streams[] = {StreamOf("scene", StreamKind::kResource, layout)};
+    ASSERT_TRUE(store->PutResource("four", "layout", {1, 7}, streams).ok());
+    auto l = store->GetResource("four", "layout");
     ASSERT_TRUE(l.ok()) << l.status().ToString();
     EXPECT_EQ(l->streams.at("scene"), layout);
     EXPECT_EQ(l->summary.version, 7u);
@@ -633,6 +731,114 @@ TEST(SqliteSceneStore, MigratesSchemaVersion4KeepingEverythingThenAcceptsALayout
   EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
   EXPECT_EQ(raw.Int("SELECT count(*) FROM sqlite_schema WHERE name = 'streams_by_role'"), 1);
   EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+}
+
+// The tables and indexes of a file, column by column in order, to compare a
+// migrated file with a new one.
+std::string SchemaOf(const std::string& path) {
+  RawDb raw(path);
+  return raw.Text(
+      "SELECT group_concat(x, ' | ') FROM (SELECT m.type || ' ' || m.name || ': ' || "
+      "(SELECT group_concat(p.name || ' ' || p.type || ' ' || p.\"notnull\" || ' ' || "
+      "coalesce(p.dflt_value, '-') || ' ' || p.pk, ', ') FROM pragma_table_info(m.name) p) AS x "
+      "FROM sqlite_schema m WHERE m.type = 'table' UNION ALL SELECT 'index ' || m.name || ' ' || "
+      "coalesce(m.sql, '') FROM sqlite_schema m WHERE m.type = 'index' ORDER BY 1)");
+}
+
+// Schema 5 -> 6 moves every layout half into resource "layout" in place:
+// the same stream rows (ids, checksums, chunks), the same summary, bytes
+// and manifest, so it reads back bit-identically, and nothing else changes.
+// The migrated file has the tables of a new one.
+TEST(SqliteSceneStore, MigratesSchemaVersion5KeepingItsLayoutBitIdentical) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const RadiositySystem sys = FabricatedSystem<float>(900, 30, 2, 47);
+  const std::vector<EmitterResponse> resp = Responses(900, 2);
+  const SceneRecord scene = MakeRecord("five", 3 << 16, 5000, 47);
+  const Resource layout = [] {
+    Resource r = MakeResource("layout", 0xfedcba9876543210ull, 3, 150'000, 47);
+    r.streams["scene"] = "a role of the scene half too: the layout half had its own namespace";
+    return r;
+  }();
+  const Resource other = MakeResource("layout", 2, 0, 10, 48);
+  {
+    auto store = OpenOrDie(db, Opt(0, 64 << 10));
+    ASSERT_TRUE(PutRecord(*store, scene).ok());
+    ASSERT_TRUE(PutFactor(*store, "five", sys, resp).ok());
+    ASSERT_TRUE(layout.Put(*store, "five").ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("small", 10, 10, 48)).ok());
+    ASSERT_TRUE(other.Put(*store, "small").ok());
+    ASSERT_TRUE(PutRecord(*store, MakeRecord("queued", 10, 10, 49)).ok());
+  }
+  const std::string stream_rows_query =
+      "SELECT group_concat(id || ' ' || scene_key || ' ' || role || ' ' || kind || ' ' || xxh3, "
+      "', ') FROM (SELECT * FROM streams ORDER BY id)";
+  const std::string chunk_rows_query =
+      "SELECT group_concat(rowid || ' ' || stream_id || ' ' || seq || ' ' || xxh3, ', ') FROM "
+      "(SELECT rowid, * FROM chunks ORDER BY rowid)";
+  DowngradeToSchema5(db);
+  std::string streams_v5, chunks_v5;
+  int64_t manifest_v5 = 0;
+  {
+    RawDb raw(db);
+    EXPECT_EQ(raw.Int("PRAGMA user_version"), 5);
+    EXPECT_EQ(raw.Int("SELECT count(*) FROM scenes WHERE has_layout != 0"), 2);
+    EXPECT_EQ(raw.Int("SELECT layout_version FROM scenes WHERE key = 'five'"),
+              std::bit_cast<int64_t>(layout.summary.version));
+    manifest_v5 = raw.Int("SELECT layout_manifest FROM scenes WHERE key = 'five'");
+    streams_v5 = raw.Text(stream_rows_query);
+    chunks_v5 = raw.Text(chunk_rows_query);
+  }
+  {
+    auto store = OpenOrDie(db);
+    ExpectResource(*store, "five", layout);
+    ExpectResource(*store, "small", other);
+    auto info = store->Stat("five");
+    ASSERT_TRUE(info.ok()) << info.status().ToString();
+    ASSERT_EQ(info->resources.size(), 1u);
+    EXPECT_EQ(info->resource_bytes, layout.bytes());
+    EXPECT_EQ(info->total_bytes(),
+              (3 << 16) + 5000 + info->factor_bytes + info->response_bytes + layout.bytes());
+    EXPECT_TRUE(store->Stat("queued")->resources.empty());
+    auto got = GetFactor(*store, "five");
+    ASSERT_TRUE(got.ok()) << got.status().ToString();
+    ExpectSame(sys, got->system);
+    ASSERT_EQ(got->responses.size(), 2u);
+    EXPECT_EQ(got->responses[1].radiosity, resp[1].radiosity);
+    auto s = GetRecord(*store, "five");
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    EXPECT_EQ(s->scene_blob, scene.scene_blob);
+    EXPECT_EQ(s->patch_blob, scene.patch_blob);
+    EXPECT_TRUE(store->QuarantineLog()->empty());
+  }
+  {
+    RawDb raw(db);
+    EXPECT_EQ(raw.Int("PRAGMA user_version"), SqliteSceneStore::kSchemaVersion);
+    EXPECT_EQ(raw.Text("PRAGMA integrity_check"), "ok");
+    // The same rows, untouched; only the resource column is new.
+    EXPECT_EQ(raw.Text(stream_rows_query), streams_v5);
+    EXPECT_EQ(raw.Text(chunk_rows_query), chunks_v5);
+    EXPECT_EQ(raw.Int("SELECT count(*) FROM streams WHERE kind = 4 AND resource != 'layout'"), 0);
+    EXPECT_EQ(raw.Int("SELECT count(*) FROM streams WHERE kind != 4 AND resource != ''"), 0);
+    EXPECT_EQ(raw.Int("SELECT manifest FROM resources WHERE scene_key = 'five'"), manifest_v5);
+    EXPECT_EQ(raw.Int("SELECT count(*) FROM pragma_table_info('scenes') WHERE name LIKE "
+                      "'%layout%'"),
+              0);
+  }
+  {
+    TempDir fresh;
+    { auto store = OpenOrDie(fresh.File("cache.db")); }
+    const std::string want = SchemaOf(fresh.File("cache.db"));
+    EXPECT_NE(want.find("table resources: scene_key TEXT 1"), std::string::npos) << want;
+    EXPECT_NE(want.find("resource TEXT 1 '' 0"), std::string::npos) << want;
+    EXPECT_EQ(SchemaOf(db), want);
+  }
+  // And it goes on: a second resource beside the migrated layout.
+  auto store = OpenOrDie(db);
+  const Resource calc = MakeResource("calc/desk", 1, 1, 1000, 49);
+  ASSERT_TRUE(calc.Put(*store, "five").ok());
+  ExpectResource(*store, "five", layout);
+  ExpectResource(*store, "five", calc);
 }
 
 // Two streams of the same size swapped (each with its own intact checksums)
@@ -964,86 +1170,40 @@ TEST(SqliteSceneStore, ReadersDuringAWriteSeeTheOldOrTheNewFactorNeverAMix) {
   EXPECT_EQ(SystemFingerprint(GetFactor(*store, "k")->system), f2);
 }
 
-// --- The layout half ------------------------------------------------------
+// --- Resource halves ------------------------------------------------------
 
-// Deterministic bytes of `size` for a layout stream.
-std::string LayoutBytes(std::size_t size, uint64_t seed) {
-  std::string out(size, '\0');
-  uint64_t x = seed * 0x9e3779b97f4a7c15ull + 1;
-  for (char& c : out) {
-    x ^= x << 13, x ^= x >> 7, x ^= x << 17;
-    c = static_cast<char>(x);
-  }
-  return out;
-}
-
-// A layout half: "layout" and one "response/<k>" per response, each `size`
-// bytes.
-struct Layout {
-  LayoutSummary summary;
-  std::map<std::string, std::string, std::less<>> streams;
-  Status Put(SceneStore& store, std::string_view key) const {
-    std::vector<StreamRef> refs;
-    for (const auto& [role, bytes] : streams)
-      refs.push_back(StreamOf(role, StreamKind::kLayout, bytes));
-    return store.PutLayout(key, summary, refs);
-  }
-  int64_t bytes() const {
-    int64_t n = 0;
-    for (const auto& [role, b] : streams) n += static_cast<int64_t>(b.size());
-    return n;
-  }
-};
-
-Layout MakeLayout(uint64_t version, int responses, std::size_t size, uint64_t seed) {
-  Layout l;
-  l.summary = {3, version};
-  l.streams["layout"] = LayoutBytes(size, seed);
-  for (int k = 0; k < responses; ++k) {
-    l.streams["response/" + std::to_string(k)] = LayoutBytes(size, seed * 31 + uint64_t(k));
-  }
-  return l;
-}
-
-void ExpectLayout(SceneStore& store, std::string_view key, const Layout& want) {
-  auto got = store.GetLayout(key);
-  ASSERT_TRUE(got.ok()) << got.status().ToString();
-  EXPECT_EQ(got->summary.version, want.summary.version);
-  EXPECT_EQ(got->summary.format_version, want.summary.format_version);
-  EXPECT_EQ(got->info.layout_version, want.summary.version);
-  EXPECT_EQ(got->info.layout_bytes, want.bytes());
-  EXPECT_TRUE(got->streams == want.streams) << "layout streams of " << key << " differ";
-}
-
-TEST(SqliteSceneStore, LayoutRoundTripsAndIsReplacedAsAWhole) {
+TEST(SqliteSceneStore, ResourceRoundTripsAndIsReplacedAsAWhole) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   auto store = OpenOrDie(db, Opt(0, 64 << 10));
   const SceneRecord scene = MakeRecord("lit", 5000, 7000, 60);
   ASSERT_TRUE(PutRecord(*store, scene).ok());
-  const Layout v1 = MakeLayout(1, 3, 200'000, 60);  // 4 streams of 4 chunks each
+  const Resource v1 = MakeResource("layout", 1, 3, 200'000, 60);  // 4 streams of 4 chunks each
   ASSERT_TRUE(v1.Put(*store, "lit").ok());
-  ExpectLayout(*store, "lit", v1);
+  ExpectResource(*store, "lit", v1);
   auto info = store->Stat("lit");
   ASSERT_TRUE(info.ok());
-  EXPECT_TRUE(info->has_layout);
-  EXPECT_EQ(info->layout_version, 1u);
-  EXPECT_EQ(info->layout_format, 3u);
-  EXPECT_EQ(info->layout_bytes, v1.bytes());
+  ASSERT_EQ(info->resources.size(), 1u);
+  EXPECT_EQ(info->resources[0].name, "layout");
+  EXPECT_EQ(info->resources[0].summary.version, 1u);
+  EXPECT_EQ(info->resources[0].summary.format_version, 3u);
+  EXPECT_EQ(info->resources[0].bytes, v1.bytes());
+  EXPECT_EQ(info->resource_bytes, v1.bytes());
   EXPECT_EQ(info->total_bytes(), 12'000 + v1.bytes());
   EXPECT_EQ(*store->TotalBytes(), info->total_bytes());
   EXPECT_NE(info->ToString().find("layout version 1"), std::string::npos) << info->ToString();
 
   // Replaced as a whole: a stream of v1 that v2 lacks is gone with its chunks.
-  Layout v2 = MakeLayout(0xfedcba9876543210ull, 1, 90'000, 61);  // all 64 bits kept
+  Resource v2 = MakeResource("layout", 0xfedcba9876543210ull, 1, 90'000, 61);  // all 64 bits
   v2.streams["scene"] = "a role of the scene half too";
   ASSERT_TRUE(v2.Put(*store, "lit").ok());
-  ExpectLayout(*store, "lit", v2);
+  ExpectResource(*store, "lit", v2);
   auto list = store->List();
   ASSERT_TRUE(list.ok());
   ASSERT_EQ(list->size(), 1u);
-  EXPECT_EQ((*list)[0].layout_version, 0xfedcba9876543210ull);
-  EXPECT_EQ((*list)[0].layout_bytes, v2.bytes());
+  ASSERT_EQ((*list)[0].resources.size(), 1u);
+  EXPECT_EQ((*list)[0].resources[0].summary.version, 0xfedcba9876543210ull);
+  EXPECT_EQ((*list)[0].resource_bytes, v2.bytes());
   {
     RawDb raw(db);
     EXPECT_EQ(raw.Int("SELECT count(*) FROM streams WHERE kind = 4"), 3);
@@ -1056,66 +1216,155 @@ TEST(SqliteSceneStore, LayoutRoundTripsAndIsReplacedAsAWhole) {
   EXPECT_EQ(s->scene_blob, scene.scene_blob);
   EXPECT_EQ(s->patch_blob, scene.patch_blob);
 
-  // Survives a reopen; an empty layout half is a layout half.
+  // Survives a reopen; an empty resource is a resource.
   store.reset();
   store = OpenOrDie(db);
-  ExpectLayout(*store, "lit", v2);
-  Layout empty;
+  ExpectResource(*store, "lit", v2);
+  Resource empty;
+  empty.name = "layout";
   empty.summary = {3, 9};
   ASSERT_TRUE(empty.Put(*store, "lit").ok());
-  ExpectLayout(*store, "lit", empty);
-  EXPECT_TRUE(store->Stat("lit")->has_layout);
+  ExpectResource(*store, "lit", empty);
+  EXPECT_EQ(store->Stat("lit")->resources.size(), 1u);
   EXPECT_EQ(*store->TotalBytes(), 12'000);
 }
 
-TEST(SqliteSceneStore, LayoutNotFoundAndInvalidArguments) {
+// Two resources of one record: written, listed and read separately; one is
+// replaced or deleted without its neighbour's rows being touched. Roles
+// repeat across them (each has "layout" and "response/0").
+TEST(SqliteSceneStore, ResourcesOfARecordAreIndependent) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  auto store = OpenOrDie(db, Opt(0, 16 << 10));
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 1000, 1000, 71)).ok());
+  const Resource layout = MakeResource("layout", 4, 1, 40'000, 71);
+  const Resource desk = MakeResource("calc/desk:1", 1, 1, 50'000, 72);
+  ASSERT_TRUE(layout.Put(*store, "k").ok());
+  ASSERT_TRUE(desk.Put(*store, "k").ok());
+  EXPECT_EQ(ResourceNames(*store, "k"), (std::vector<std::string>{"calc/desk:1", "layout"}));
+  ExpectResource(*store, "k", layout);
+  ExpectResource(*store, "k", desk);
+  auto info = store->Stat("k");
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->resource_bytes, layout.bytes() + desk.bytes());
+  EXPECT_EQ(*store->TotalBytes(), 2000 + layout.bytes() + desk.bytes());
+  auto list = store->List();
+  ASSERT_TRUE(list.ok());
+  ASSERT_EQ(list->size(), 1u);
+  ASSERT_EQ((*list)[0].resources.size(), 2u);
+  EXPECT_EQ((*list)[0].resources[0].name, "calc/desk:1");
+  EXPECT_EQ((*list)[0].resources[1].bytes, layout.bytes());
+  ASSERT_NE(FindResource(*info, "layout"), nullptr);
+  EXPECT_EQ(FindResource(*info, "calc/desk"), nullptr);
+
+  // desk's stream and chunk rows, which neither replacing nor deleting the
+  // layout may touch.
+  const std::string desk_rows =
+      "SELECT group_concat(s.id || ' ' || c.rowid || ' ' || c.xxh3, ', ') FROM streams s JOIN "
+      "chunks c ON c.stream_id = s.id WHERE s.resource = 'calc/desk:1' ORDER BY c.rowid";
+  const std::string before = RawDb(db).Text(desk_rows);
+  EXPECT_FALSE(before.empty());
+  const Resource layout2 = MakeResource("layout", 5, 2, 30'000, 73);
+  ASSERT_TRUE(layout2.Put(*store, "k").ok());
+  ExpectResource(*store, "k", layout2);
+  ExpectResource(*store, "k", desk);
+  EXPECT_EQ(RawDb(db).Text(desk_rows), before);
+
+  // Deleting one (the user's removal: not a quarantine) keeps the other.
+  ASSERT_TRUE(store->DeleteResource("k", "layout").ok());
+  EXPECT_EQ(store->GetResource("k", "layout").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->DeleteResource("k", "layout").code(), StatusCode::kNotFound);
+  EXPECT_EQ(ResourceNames(*store, "k"), (std::vector<std::string>{"calc/desk:1"}));
+  ExpectResource(*store, "k", desk);
+  EXPECT_EQ(RawDb(db).Text(desk_rows), before);
+  EXPECT_EQ(*store->TotalBytes(), 2000 + desk.bytes());
+  EXPECT_TRUE(store->QuarantineLog()->empty());
+  EXPECT_EQ(RawDb(db).Int("SELECT count(*) FROM streams WHERE resource = 'layout'"), 0);
+  EXPECT_EQ(RawDb(db).Int("SELECT count(*) FROM chunks WHERE stream_id NOT IN "
+                          "(SELECT id FROM streams)"),
+            0);
+  ASSERT_TRUE(store->DeleteResource("k", "calc/desk:1").ok());
+  EXPECT_TRUE(ResourceNames(*store, "k").empty());
+  EXPECT_EQ(*store->TotalBytes(), 2000);
+  EXPECT_TRUE(GetRecord(*store, "k").ok());
+}
+
+TEST(SqliteSceneStore, ResourceNotFoundAndInvalidArguments) {
   TempDir dir;
   auto store = OpenOrDie(dir.File("cache.db"));
-  const Layout l = MakeLayout(1, 1, 100, 62);
+  const Resource l = MakeResource("layout", 1, 1, 100, 62);
   EXPECT_EQ(l.Put(*store, "nobody").code(), StatusCode::kNotFound);
-  EXPECT_EQ(store->GetLayout("nobody").status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store->DropLayout("nobody", DataLossError("x")).code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->GetResource("nobody", "layout").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->DropResource("nobody", "layout", DataLossError("x")).code(),
+            StatusCode::kNotFound);
+  EXPECT_EQ(store->DeleteResource("nobody", "layout").code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->ListResources("nobody").status().code(), StatusCode::kNotFound);
   ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 10, 10, 62)).ok());
-  EXPECT_EQ(store->GetLayout("k").status().code(), StatusCode::kNotFound);  // no layout half
-  EXPECT_TRUE(store->DropLayout("k", DataLossError("x")).ok());             // none to drop
+  EXPECT_EQ(store->GetResource("k", "layout").status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(store->DropResource("k", "layout", DataLossError("x")).ok());  // none to drop
+  EXPECT_EQ(store->DeleteResource("k", "layout").code(), StatusCode::kNotFound);
+  EXPECT_TRUE(ResourceNames(*store, "k").empty());
   EXPECT_TRUE(store->Stat("k").ok());
 
   auto put = [&](std::initializer_list<StreamRef> streams) {
-    return store->PutLayout("k", {1, 1}, std::span(streams.begin(), streams.size()));
+    return store->PutResource("k", "layout", {1, 1}, std::span(streams.begin(), streams.size()));
   };
   EXPECT_EQ(put({StreamOf("layout", StreamKind::kScene, "x")}).code(),
             StatusCode::kInvalidArgument);
   EXPECT_EQ(put({StreamOf("layout", StreamKind::kResponses, "x")}).code(),
             StatusCode::kInvalidArgument);
-  EXPECT_EQ(put({StreamOf("layout", StreamKind::kLayout, "x"),
-                 StreamOf("layout", StreamKind::kLayout, "y")})
+  EXPECT_EQ(put({StreamOf("layout", StreamKind::kResource, "x"),
+                 StreamOf("layout", StreamKind::kResource, "y")})
                 .code(),
             StatusCode::kInvalidArgument);
-  EXPECT_EQ(put({StreamOf("bad role", StreamKind::kLayout, "x")}).code(),
+  EXPECT_EQ(put({StreamOf("bad role", StreamKind::kResource, "x")}).code(),
             StatusCode::kInvalidArgument);
-  EXPECT_EQ(put({StreamOf("", StreamKind::kLayout, "x")}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(put({StreamOf("", StreamKind::kResource, "x")}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(put({StreamOf("x", static_cast<StreamKind>(5), "x")}).code(),
             StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->PutLayout("bad key", {}, {}).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->GetLayout("bad key").status().code(), StatusCode::kInvalidArgument);
-  // Layout streams belong to no other half.
-  const StreamRef layout_stream[] = {StreamOf("x", StreamKind::kLayout, "x")};
-  EXPECT_EQ(store->PutScene("k2", "", layout_stream).code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->PutFactor("k", {}, layout_stream).code(), StatusCode::kInvalidArgument);
-  EXPECT_FALSE(store->Stat("k")->has_layout);
-  EXPECT_EQ(store->QuarantineLog()->size(), 1u);  // the DropLayout above
+  EXPECT_EQ(store->PutResource("bad key", "layout", {}, {}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->GetResource("bad key", "layout").status().code(), StatusCode::kInvalidArgument);
+  // Names: 1 to 200 of [0-9A-Za-z._:/-].
+  const StreamRef one[] = {StreamOf("r", StreamKind::kResource, "x")};
+  for (const std::string& bad :
+       {std::string(), std::string(201, 'a'), std::string("calc/a b"), std::string("calc\\a"),
+        std::string("caf\xc3\xa9"), std::string("a\0b", 3), std::string("x'y")}) {
+    EXPECT_EQ(store->PutResource("k", bad, {}, one).code(), StatusCode::kInvalidArgument) << bad;
+    EXPECT_EQ(store->GetResource("k", bad).status().code(), StatusCode::kInvalidArgument) << bad;
+    EXPECT_EQ(store->DropResource("k", bad, DataLossError("x")).code(),
+              StatusCode::kInvalidArgument)
+        << bad;
+    EXPECT_EQ(store->DeleteResource("k", bad).code(), StatusCode::kInvalidArgument) << bad;
+  }
+  const std::string longest = "calc/" + std::string(195, 'z');
+  for (const std::string& good : {longest, std::string("Az09._:/-")}) {
+    ASSERT_TRUE(store->PutResource("k", good, {}, one).ok()) << good;
+    EXPECT_TRUE(store->GetResource("k", good).ok()) << good;
+  }
+  // Resource streams belong to no other half.
+  const StreamRef resource_stream[] = {StreamOf("x", StreamKind::kResource, "x")};
+  EXPECT_EQ(store->PutScene("k2", "", resource_stream).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->PutFactor("k", {}, resource_stream).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->Stat("k")->resources.size(), 2u);
+  EXPECT_EQ(store->QuarantineLog()->size(), 1u);  // the DropResource above
 }
 
-// A record with all three halves, for the tests below.
+// A record with all three kinds of halves (two resources), for the tests
+// below.
 struct Lit {
   RadiositySystem sys = FabricatedSystem<float>(400, 10, 1, 63);
   std::vector<EmitterResponse> resp = Responses(400, 1);
   SceneRecord scene = MakeRecord("lit", 3000, 3000, 63);
-  Layout layout = MakeLayout(5, 2, 150'000, 63);
+  Resource layout = MakeResource("layout", 5, 2, 150'000, 63);
+  Resource desk = MakeResource("calc/desk", 1, 1, 100'000, 64);  // the same roles as layout's
   void Put(SceneStore& store) const {
     ASSERT_TRUE(PutRecord(store, scene).ok());
     ASSERT_TRUE(PutFactor(store, "lit", sys, resp).ok());
     ASSERT_TRUE(layout.Put(store, "lit").ok());
+    ASSERT_TRUE(desk.Put(store, "lit").ok());
+  }
+  const Resource& Other(const std::string& name) const {
+    return name == layout.name ? desk : layout;
   }
   // The scene and factor halves read back intact.
   void ExpectSceneAndFactor(SceneStore& store) const {
@@ -1130,48 +1379,51 @@ struct Lit {
   }
 };
 
-// Expects the layout half of "lit" dropped by a read that found damage, and
-// only it.
-void ExpectOnlyLayoutDropped(SqliteSceneStore& store, const Lit& lit, const std::string& why) {
-  auto got = store.GetLayout("lit");
+// Expects the resource `dropped` of "lit" dropped by a read that found
+// damage, and only it.
+void ExpectOnlyResourceDropped(SqliteSceneStore& store, const Lit& lit, const Resource& dropped,
+                               const std::string& why) {
+  auto got = store.GetResource("lit", dropped.name);
   EXPECT_EQ(got.status().code(), StatusCode::kDataLoss) << got.status().ToString();
-  EXPECT_EQ(store.GetLayout("lit").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store.GetResource("lit", dropped.name).status().code(), StatusCode::kNotFound);
+  const Resource& other = lit.Other(dropped.name);
   auto info = store.Stat("lit");
   ASSERT_TRUE(info.ok());
-  EXPECT_FALSE(info->has_layout);
-  EXPECT_EQ(info->layout_bytes, 0);
-  EXPECT_EQ(info->layout_version, 0u);
+  EXPECT_EQ(FindResource(*info, dropped.name), nullptr);
+  EXPECT_EQ(info->resource_bytes, other.bytes());
   EXPECT_TRUE(info->has_factor);
   EXPECT_EQ(*store.TotalBytes(), info->total_bytes());
   lit.ExpectSceneAndFactor(store);
+  ExpectResource(store, "lit", other);
   auto log = store.QuarantineLog();
   ASSERT_TRUE(log.ok());
   ASSERT_EQ(log->size(), 1u);
   EXPECT_EQ((*log)[0].key, "lit");
-  EXPECT_EQ((*log)[0].reason.rfind("layout dropped: ", 0), 0u) << (*log)[0].reason;
+  EXPECT_EQ((*log)[0].reason.rfind("resource " + dropped.name + " dropped: ", 0), 0u)
+      << (*log)[0].reason;
   EXPECT_NE((*log)[0].reason.find(why), std::string::npos) << (*log)[0].reason;
-  // A layout can be stored again.
-  ASSERT_TRUE(lit.layout.Put(store, "lit").ok());
-  ExpectLayout(store, "lit", lit.layout);
+  // It can be stored again.
+  ASSERT_TRUE(dropped.Put(store, "lit").ok());
+  ExpectResource(store, "lit", dropped);
 }
 
-TEST(SqliteSceneStore, DamagedLayoutChunkIsDataLossAndDropsOnlyTheLayout) {
+TEST(SqliteSceneStore, DamagedResourceChunkIsDataLossAndDropsOnlyThatResource) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   const Lit lit;
   auto store = OpenOrDie(db, Opt(0, 64 << 10));
   lit.Put(*store);
   {
-    RawDb raw(db);  // one byte of chunk 1 of a layout stream, its checksums left as they were
+    RawDb raw(db);  // one byte of chunk 1 of desk's stream, its checksums left as they were
     raw.Exec(
         "UPDATE chunks SET data = substr(data, 1, 99) || x'00' || substr(data, 101) "
-        "WHERE seq = 1 AND stream_id = (SELECT id FROM streams WHERE kind = 4 AND "
-        "role = 'response/1')");
+        "WHERE seq = 1 AND stream_id = (SELECT id FROM streams WHERE resource = 'calc/desk' AND "
+        "role = 'response/0')");
   }
-  ExpectOnlyLayoutDropped(*store, lit, "checksum");
+  ExpectOnlyResourceDropped(*store, lit, lit.desk, "checksum");
 }
 
-TEST(SqliteSceneStore, DroppedLayoutStreamIsDataLossAndDropsOnlyTheLayout) {
+TEST(SqliteSceneStore, DroppedResourceStreamIsDataLossAndDropsOnlyThatResource) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   const Lit lit;
@@ -1180,53 +1432,87 @@ TEST(SqliteSceneStore, DroppedLayoutStreamIsDataLossAndDropsOnlyTheLayout) {
   {
     RawDb raw(db);  // a whole stream gone, consistently: only the manifest notices
     raw.Exec(
-        "DELETE FROM chunks WHERE stream_id = (SELECT id FROM streams WHERE kind = 4 AND "
-        "role = 'response/0'); "
-        "DELETE FROM streams WHERE kind = 4 AND role = 'response/0';");
+        "DELETE FROM chunks WHERE stream_id = (SELECT id FROM streams WHERE resource = 'layout' "
+        "AND role = 'response/0'); "
+        "DELETE FROM streams WHERE resource = 'layout' AND role = 'response/0';");
   }
-  ExpectOnlyLayoutDropped(*store, lit, "manifest");
+  ExpectOnlyResourceDropped(*store, lit, lit.layout, "manifest");
 }
 
-TEST(SqliteSceneStore, LayoutManifestMismatchIsDataLossAndDropsOnlyTheLayout) {
+TEST(SqliteSceneStore, StreamMovedBetweenResourcesIsDataLossForBoth) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const Lit lit;
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  lit.Put(*store);
+  // desk's response/0 relabelled as layout's response/2 (intact chunks and
+  // checksums): both manifests notice.
+  RawDb(db).Exec(
+      "UPDATE streams SET resource = 'layout', role = 'response/2' WHERE resource = 'calc/desk' "
+      "AND role = 'response/0'");
+  EXPECT_EQ(store->GetResource("lit", "layout").status().code(), StatusCode::kDataLoss);
+  EXPECT_EQ(store->GetResource("lit", "calc/desk").status().code(), StatusCode::kDataLoss);
+  EXPECT_TRUE(store->Stat("lit")->resources.empty());
+  lit.ExpectSceneAndFactor(*store);
+  EXPECT_EQ(RawDb(db).Int("SELECT count(*) FROM streams WHERE kind = 4"), 0);
+}
+
+TEST(SqliteSceneStore, ResourceManifestMismatchIsDataLossAndDropsOnlyThatResource) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   const Lit lit;
   auto store = OpenOrDie(db, Opt(0, 64 << 10));
   lit.Put(*store);
   RawDb(db).Exec(  // its lowest bit flipped
-      "UPDATE scenes SET layout_manifest = CASE WHEN layout_manifest & 1 "
-      "THEN layout_manifest - 1 ELSE layout_manifest + 1 END");
-  ExpectOnlyLayoutDropped(*store, lit, "manifest");
+      "UPDATE resources SET manifest = CASE WHEN manifest & 1 THEN manifest - 1 "
+      "ELSE manifest + 1 END WHERE name = 'layout'");
+  ExpectOnlyResourceDropped(*store, lit, lit.layout, "manifest");
 }
 
-TEST(SqliteSceneStore, FactorChangesKeepTheLayoutAndDeleteRemovesIt) {
+TEST(SqliteSceneStore, ResourceRowBytesMismatchIsDataLoss) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   const Lit lit;
   auto store = OpenOrDie(db, Opt(0, 64 << 10));
   lit.Put(*store);
-  // Replacing the factor keeps the layout.
+  RawDb(db).Exec("UPDATE resources SET bytes = bytes - 1 WHERE name = 'calc/desk'");
+  ExpectOnlyResourceDropped(*store, lit, lit.desk, "sizes");
+}
+
+TEST(SqliteSceneStore, FactorChangesKeepTheResourcesAndDeleteRemovesThem) {
+  TempDir dir;
+  const std::string db = dir.File("cache.db");
+  const Lit lit;
+  auto store = OpenOrDie(db, Opt(0, 64 << 10));
+  lit.Put(*store);
+  const int64_t resources = lit.layout.bytes() + lit.desk.bytes();
+  // Replacing the factor keeps the resources.
   ASSERT_TRUE(PutFactor(*store, "lit", lit.sys, {}).ok());
-  ExpectLayout(*store, "lit", lit.layout);
-  // Dropping the factor keeps the layout.
+  ExpectResource(*store, "lit", lit.layout);
+  ExpectResource(*store, "lit", lit.desk);
+  // Dropping the factor keeps them.
   ASSERT_TRUE(store->DropFactor("lit", DataLossError("inconsistent")).ok());
   EXPECT_FALSE(store->Stat("lit")->has_factor);
-  ExpectLayout(*store, "lit", lit.layout);
-  EXPECT_EQ(*store->TotalBytes(), 6000 + lit.layout.bytes());
-  // Dropping the layout keeps the factor.
+  ExpectResource(*store, "lit", lit.layout);
+  ExpectResource(*store, "lit", lit.desk);
+  EXPECT_EQ(*store->TotalBytes(), 6000 + resources);
+  // Dropping a resource keeps the factor and the other resource.
   ASSERT_TRUE(PutFactor(*store, "lit", lit.sys, lit.resp).ok());
   ASSERT_TRUE(
-      store->DropLayout("lit", FailedPreconditionError("layout format 3 is not read")).ok());
-  EXPECT_EQ(store->GetLayout("lit").status().code(), StatusCode::kNotFound);
+      store->DropResource("lit", "layout", FailedPreconditionError("format 3 is not read")).ok());
+  EXPECT_EQ(store->GetResource("lit", "layout").status().code(), StatusCode::kNotFound);
   lit.ExpectSceneAndFactor(*store);
+  ExpectResource(*store, "lit", lit.desk);
   auto log = store->QuarantineLog();
   ASSERT_TRUE(log.ok());
   ASSERT_EQ(log->size(), 2u);
-  EXPECT_NE((*log)[1].reason.find("layout dropped: "), std::string::npos) << (*log)[1].reason;
-  // Delete and DropRecord remove every half, layout included.
+  EXPECT_NE((*log)[1].reason.find("resource layout dropped: "), std::string::npos)
+      << (*log)[1].reason;
+  // Delete and DropRecord remove every half, every resource included.
   ASSERT_TRUE(lit.layout.Put(*store, "lit").ok());
   ASSERT_TRUE(store->Delete("lit").ok());
-  EXPECT_EQ(store->GetLayout("lit").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->GetResource("lit", "layout").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(RawDb(db).Int("SELECT count(*) FROM resources"), 0);
   lit.Put(*store);
   ASSERT_TRUE(store->DropRecord("lit", DataLossError("unparsable")).ok());
   EXPECT_EQ(store->Stat("lit").status().code(), StatusCode::kNotFound);
@@ -1234,74 +1520,140 @@ TEST(SqliteSceneStore, FactorChangesKeepTheLayoutAndDeleteRemovesIt) {
   RawDb raw(db);
   EXPECT_EQ(raw.Int("SELECT count(*) FROM streams"), 0);
   EXPECT_EQ(raw.Int("SELECT count(*) FROM chunks"), 0);
+  EXPECT_EQ(raw.Int("SELECT count(*) FROM resources"), 0);
 }
 
-TEST(SqliteSceneStore, LayoutBytesCountAgainstTheBudget) {
+TEST(SqliteSceneStore, ResourceBytesCountAgainstTheBudget) {
   TempDir dir;
   auto store = OpenOrDie(dir.File("cache.db"), Opt(300'000, 64 << 10));
   for (const char* k : {"a", "b"}) {
     ASSERT_TRUE(PutRecord(*store, MakeRecord(k, 25'000, 25'000, 64)).ok());
   }
-  const Layout big = MakeLayout(1, 1, 80'000, 64);  // 160 KB
-  ASSERT_TRUE(big.Put(*store, "a").ok());           // 210 + 50 KB
+  const Resource big = MakeResource("layout", 1, 1, 80'000, 64);  // 160 KB
+  ASSERT_TRUE(big.Put(*store, "a").ok());                         // 210 + 50 KB
   EXPECT_EQ(*store->TotalBytes(), 260'000);
   // b's layout pushes past the budget: a, least recently used, is evicted
-  // with its layout; never b itself.
+  // with its resources; never b itself.
   ASSERT_TRUE(big.Put(*store, "b").ok());
   EXPECT_EQ(store->Stat("a").status().code(), StatusCode::kNotFound);
-  ExpectLayout(*store, "b", big);
+  ExpectResource(*store, "b", big);
   EXPECT_EQ(*store->TotalBytes(), 210'000);
-  // Other halves' writes count the layout too: a factor that does not fit
-  // beside it, and a record that alone exceeds the budget, are refused.
+  // Other halves' writes count the resources too: a factor that does not fit
+  // beside them, and a record that alone exceeds the budget, are refused.
   ASSERT_TRUE(PutRecord(*store, MakeRecord("c", 25'000, 25'000, 65)).ok());
   ASSERT_TRUE(GetRecord(*store, "b").ok());  // c is now the least recently used
   ASSERT_TRUE(PutFactor(*store, "b", FabricatedSystem<float>(200, 0, 1, 64), {}).ok());  // ~80 KB
   EXPECT_EQ(store->Stat("c").status().code(), StatusCode::kNotFound);
   EXPECT_LE(*store->TotalBytes(), 300'000);
-  const Layout huge = MakeLayout(2, 0, 260'000, 66);
+  const Resource huge = MakeResource("layout", 2, 0, 260'000, 66);
   EXPECT_EQ(huge.Put(*store, "b").code(), StatusCode::kResourceExhausted);
-  ExpectLayout(*store, "b", big);  // the previous layout stays
+  ExpectResource(*store, "b", big);  // the previous layout stays
   EXPECT_TRUE(store->Stat("b")->has_factor);
+  // A second resource counts with the first: replacing one frees its old
+  // bytes only.
+  const int64_t before = *store->TotalBytes();
+  const auto room = static_cast<std::size_t>(300'000 - before);
+  const Resource desk = MakeResource("calc/desk", 1, 0, room, 67);  // exactly fits
+  ASSERT_TRUE(desk.Put(*store, "b").ok());
+  EXPECT_EQ(*store->TotalBytes(), 300'000);
+  const Resource desk_more = MakeResource("calc/desk", 2, 0, room + 1, 67);
+  EXPECT_EQ(desk_more.Put(*store, "b").code(), StatusCode::kResourceExhausted);
+  ExpectResource(*store, "b", desk);
+  const Resource small = MakeResource("layout", 3, 0, 1000, 68);
+  ASSERT_TRUE(small.Put(*store, "b").ok());
+  ASSERT_TRUE(desk_more.Put(*store, "b").ok());  // fits beside the smaller layout
+  ExpectResource(*store, "b", small);
+  ExpectResource(*store, "b", desk_more);
+  EXPECT_EQ(*store->TotalBytes(), store->Stat("b")->total_bytes());
 }
 
-TEST(SqliteSceneStore, FailedLayoutWriteKeepsThePreviousLayout) {
+TEST(SqliteSceneStore, FailedResourceWriteKeepsThePreviousResource) {
   TempDir dir;
   const std::string db = dir.File("cache.db");
   auto store = OpenOrDie(db, Opt(0, 1 << 20, 12 << 20));
   ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 1000, 1000, 67)).ok());
-  const Layout v1 = MakeLayout(1, 1, 1 << 20, 67);
+  const Resource v1 = MakeResource("layout", 1, 1, 1 << 20, 67);
   ASSERT_TRUE(v1.Put(*store, "k").ok());
   // Disk full half way through v2 (16 MB against a 12 MB file cap).
-  const Layout v2 = MakeLayout(2, 3, 4 << 20, 68);
+  const Resource v2 = MakeResource("layout", 2, 3, 4 << 20, 68);
   const Status full = v2.Put(*store, "k");
   EXPECT_EQ(full.code(), StatusCode::kResourceExhausted) << full.ToString();
-  ExpectLayout(*store, "k", v1);
-  EXPECT_EQ(store->Stat("k")->layout_version, 1u);
+  ExpectResource(*store, "k", v1);
+  EXPECT_EQ(store->Stat("k")->resources.at(0).summary.version, 1u);
   EXPECT_EQ(RawDb(db).Text("PRAGMA integrity_check"), "ok");
   // A smaller v2 fits.
-  const Layout small = MakeLayout(2, 1, 2 << 20, 69);
+  const Resource small = MakeResource("layout", 2, 1, 2 << 20, 69);
   ASSERT_TRUE(small.Put(*store, "k").ok());
-  ExpectLayout(*store, "k", small);
+  ExpectResource(*store, "k", small);
 }
 
-// Readers of the layout during a PutLayout see the old or the new layout,
+// Readers of a resource during its PutResource see the old or the new one,
 // never a mix.
-TEST(SqliteSceneStore, ReaderDuringALayoutWriteSeesTheOldLayout) {
+TEST(SqliteSceneStore, ReaderDuringAResourceWriteSeesTheOldResource) {
   TempDir dir;
   OnceHooks hooks;
   hooks.role = "response/0";
   auto store = OpenOrDie(dir.File("cache.db"), Opt(0, 16 << 10, 0, &hooks));
   ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 10, 10, 70)).ok());
-  const Layout v1 = MakeLayout(1, 2, 100'000, 70), v2 = MakeLayout(2, 2, 100'000, 71);
+  const Resource v1 = MakeResource("layout", 1, 2, 100'000, 70);
+  const Resource v2 = MakeResource("layout", 2, 2, 100'000, 71);
   ASSERT_TRUE(v1.Put(*store, "k").ok());
   bool checked = false;
   hooks.on_write = [&] {  // inside the write transaction of v2
-    ExpectLayout(*store, "k", v1);
+    ExpectResource(*store, "k", v1);
     checked = true;
   };
   ASSERT_TRUE(v2.Put(*store, "k").ok());
   EXPECT_TRUE(checked);
-  ExpectLayout(*store, "k", v2);
+  ExpectResource(*store, "k", v2);
+}
+
+// A ResourceSink that reads into one buffer per role, or fails with `fail`.
+class BufferSink : public ResourceSink {
+ public:
+  Status fail;
+  ResourceSummary summary;
+  std::map<std::string, std::vector<char>, std::less<>> streams;
+  Status Begin(const SceneInfo&, const ResourceSummary& s) override {
+    summary = s;
+    return fail;
+  }
+  StatusOr<void*> Allocate(std::string_view role, uint64_t size) override {
+    std::vector<char>& b = streams[std::string(role)];
+    b.resize(size + 1);  // never empty: a valid address
+    return static_cast<void*>(b.data());
+  }
+};
+
+// The sink form reads a large stream straight into the caller's memory, on
+// several threads; a sink's error other than DATA_LOSS drops nothing, its
+// DATA_LOSS drops the resource.
+TEST(SqliteSceneStore, ResourceSinkReadsLargeStreamsInParallelAndItsErrorsAreReturned) {
+  TempDir dir;
+  Options o = Opt(0, 16 << 10);
+  o.read_threads = 3;
+  auto store = OpenOrDie(dir.File("cache.db"), o);
+  ASSERT_TRUE(PutRecord(*store, MakeRecord("k", 10, 10, 75)).ok());
+  const Resource r = MakeResource("calc/big", 7, 1, 1 << 20, 75);  // 64 chunks per stream
+  ASSERT_TRUE(r.Put(*store, "k").ok());
+  BufferSink sink;
+  ASSERT_TRUE(store->GetResource("k", "calc/big", sink).ok());
+  EXPECT_EQ(sink.summary.version, 7u);
+  ASSERT_EQ(sink.streams.size(), 2u);
+  for (const auto& [role, bytes] : r.streams) {
+    const std::vector<char>& got = sink.streams.at(role);
+    ASSERT_EQ(got.size(), bytes.size() + 1);
+    EXPECT_EQ(std::memcmp(got.data(), bytes.data(), bytes.size()), 0) << role;
+  }
+  BufferSink unimplemented;
+  unimplemented.fail = Status(StatusCode::kUnimplemented, "format 7");
+  EXPECT_EQ(store->GetResource("k", "calc/big", unimplemented).code(), StatusCode::kUnimplemented);
+  ExpectResource(*store, "k", r);
+  BufferSink damaged;
+  damaged.fail = DataLossError("inconsistent");
+  EXPECT_EQ(store->GetResource("k", "calc/big", damaged).code(), StatusCode::kDataLoss);
+  EXPECT_EQ(store->GetResource("k", "calc/big").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store->QuarantineLog()->size(), 1u);
 }
 
 }  // namespace
