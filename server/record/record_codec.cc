@@ -1,7 +1,10 @@
 #include "server/record/record_codec.h"
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <new>
 #include <set>
@@ -555,6 +558,269 @@ StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view ke
     out.luminaires.push_back(std::move(l));
   }
   return out;
+}
+
+namespace {
+
+constexpr std::string_view kCalcPrefix = "calc/";
+constexpr std::string_view kCalcMetaRole = "calc/meta";
+constexpr std::string_view kCalcFactorsRole = "calc/factors";
+
+bool IsFinite(double v) { return std::isfinite(v); }
+
+// What is inconsistent in a calculation object's parts, or "" if nothing:
+// the checks PutCalcObject refuses and GetCalcObject drops for.
+std::string CalcInconsistency(const engine::CalcGrid& grid, std::span<const int32_t> columns,
+                              std::size_t num_factors, int num_patches) {
+  const std::size_t m = grid.points.size();
+  if (grid.area_m2.size() != m) {
+    return "has " + std::to_string(grid.area_m2.size()) + " areas for " + std::to_string(m) +
+           " points";
+  }
+  if (!grid.cell.empty() && grid.cell.size() != m) {
+    return "has " + std::to_string(grid.cell.size()) + " cells for " + std::to_string(m) +
+           " points";
+  }
+  if (grid.nu < 0 || grid.nv < 0) return "has a negative cell count";
+  for (std::size_t k = 0; k < columns.size(); ++k) {
+    if (columns[k] < 0 || columns[k] >= num_patches) {
+      return "has column " + std::to_string(columns[k]) + " outside the " +
+             std::to_string(num_patches) + " patches";
+    }
+    if (k > 0 && columns[k] <= columns[k - 1]) {
+      return "has columns not in ascending order (" + std::to_string(columns[k - 1]) + ", " +
+             std::to_string(columns[k]) + ")";
+    }
+  }
+  if (num_factors != static_cast<uint64_t>(m) * columns.size()) {
+    return "has " + std::to_string(num_factors) + " factors for " + std::to_string(m) +
+           " points x " + std::to_string(columns.size()) + " columns";
+  }
+  for (std::size_t i = 0; i < m; ++i) {
+    const engine::CalcPoint& p = grid.points[i];
+    if (!relight::IsFinite(p.position_m) || !relight::IsFinite(p.normal) ||
+        !IsFinite(grid.area_m2[i]) || grid.area_m2[i] < 0) {
+      return "has a non-finite point, normal or area (point " + std::to_string(i) + ")";
+    }
+    if (std::abs(Length(p.normal) - 1) > 1e-6) {
+      return "has a normal that is not unit (point " + std::to_string(i) + ", length " +
+             std::to_string(Length(p.normal)) + ")";
+    }
+  }
+  if (!IsFinite(grid.spacing_m) || !IsFinite(grid.cell_u_m) || !IsFinite(grid.cell_v_m) ||
+      !relight::IsFinite(grid.origin_m) || !relight::IsFinite(grid.u_dir) ||
+      !relight::IsFinite(grid.v_dir)) {
+    return "has a non-finite spacing or frame";
+  }
+  return "";
+}
+
+void AddVec(google::protobuf::RepeatedField<double>* to, Vec3 v) {
+  to->Add(v.x);
+  to->Add(v.y);
+  to->Add(v.z);
+}
+
+Vec3 VecAt(const google::protobuf::RepeatedField<double>& from, int i) {
+  return {from[i], from[i + 1], from[i + 2]};
+}
+
+// Receives a calculation object's streams: the factors straight into the
+// record's vector, the meta into a string; then checks and decodes them.
+class CalcObjectReader final : public storage::ResourceSink {
+ public:
+  Status Begin(const storage::SceneInfo& info, const storage::ResourceSummary& summary) override {
+    (void)info;
+    format_ = summary.format_version;
+    if (format_ != kCalcObjectFormat) {
+      return Status(StatusCode::kUnimplemented,
+                    "calculation object format version " + std::to_string(format_) +
+                        " (this binary reads " + std::to_string(kCalcObjectFormat) + ")");
+    }
+    return OkStatus();
+  }
+
+  StatusOr<void*> Allocate(std::string_view role, uint64_t size) override {
+    try {
+      if (role == kCalcFactorsRole) {
+        if (size % sizeof(float) != 0) return DataLossError("factors stream has a partial float");
+        // Value-initialized (one pass of zeros), then read over in place.
+        out_.factors.resize(size / sizeof(float));
+        has_factors_ = true;
+        return NonNull(out_.factors.data());
+      }
+      std::string& s = small_[std::string(role)];
+      s.resize(size);
+      return NonNull(s.data());
+    } catch (const std::bad_alloc&) {
+      return ResourceExhaustedError("out of memory for stream " + std::string(role) + " (" +
+                                    std::to_string(size) + " bytes)");
+    }
+  }
+
+  // After a successful read: the record, or DATA_LOSS naming what is wrong.
+  StatusOr<CalcObjectRecord> Finish(std::string_view name, int num_patches) {
+    auto meta_it = small_.find(kCalcMetaRole);
+    if (meta_it == small_.end() || !has_factors_) {
+      return DataLossError("lacks its meta or factors stream");
+    }
+    if (small_.size() != 1) return DataLossError("has streams its meta does not describe");
+    internal::StoredCalcObject meta;
+    if (!meta.ParseFromString(meta_it->second)) return DataLossError("meta does not parse");
+    if (meta.format_version() != format_) {
+      return DataLossError("meta is of format " + std::to_string(meta.format_version()) +
+                           ", its row says " + std::to_string(format_));
+    }
+    if (meta.object().name() != name) {
+      return DataLossError("meta names object \"" + meta.object().name() + "\"");
+    }
+    if (meta.num_patches() != num_patches) {
+      return DataLossError("is of " + std::to_string(meta.num_patches()) +
+                           " patches, the scene has " + std::to_string(num_patches));
+    }
+    const int n3 = meta.positions_m_size();
+    const int m = n3 / 3;
+    if (n3 % 3 != 0 || meta.normals_size() != n3 || meta.areas_m2_size() != m ||
+        (meta.cells_size() != 0 && meta.cells_size() != m) || meta.frame_size() != 9) {
+      return DataLossError(
+          "has " + std::to_string(n3) + " position, " + std::to_string(meta.normals_size()) +
+          " normal, " + std::to_string(meta.areas_m2_size()) + " area, " +
+          std::to_string(meta.cells_size()) + " cell and " + std::to_string(meta.frame_size()) +
+          " frame values (3, 3, 1, 0 or 1 per point, and 9)");
+    }
+    if (meta.factors_bytes() != out_.factors.size() * sizeof(float)) {
+      return DataLossError("factors stream has " +
+                           std::to_string(out_.factors.size() * sizeof(float)) +
+                           " bytes, its meta says " + std::to_string(meta.factors_bytes()));
+    }
+    if (meta.nu() > static_cast<uint32_t>(std::numeric_limits<int>::max()) ||
+        meta.nv() > static_cast<uint32_t>(std::numeric_limits<int>::max())) {
+      return DataLossError("has a cell count out of range");
+    }
+    engine::CalcGrid& g = out_.grid;
+    g.points.resize(static_cast<std::size_t>(m));
+    for (int i = 0; i < m; ++i) {
+      g.points[static_cast<std::size_t>(i)] = {VecAt(meta.positions_m(), 3 * i),
+                                               VecAt(meta.normals(), 3 * i)};
+    }
+    g.area_m2.assign(meta.areas_m2().begin(), meta.areas_m2().end());
+    g.cell.assign(meta.cells().begin(), meta.cells().end());
+    g.nu = static_cast<int>(meta.nu());
+    g.nv = static_cast<int>(meta.nv());
+    g.spacing_m = meta.spacing_m();
+    g.cell_u_m = meta.cell_u_m();
+    g.cell_v_m = meta.cell_v_m();
+    g.origin_m = VecAt(meta.frame(), 0);
+    g.u_dir = VecAt(meta.frame(), 3);
+    g.v_dir = VecAt(meta.frame(), 6);
+    out_.columns.assign(meta.columns().begin(), meta.columns().end());
+    if (const std::string why =
+            CalcInconsistency(g, out_.columns, out_.factors.size(), num_patches);
+        !why.empty()) {
+      return DataLossError(why);
+    }
+    out_.object = std::move(*meta.mutable_object());
+    return std::move(out_);
+  }
+
+ private:
+  void* NonNull(void* p) { return p != nullptr ? p : &empty_; }
+
+  uint32_t format_ = 0;
+  CalcObjectRecord out_;
+  bool has_factors_ = false;
+  std::map<std::string, std::string, std::less<>> small_;
+  char empty_ = 0;
+};
+
+}  // namespace
+
+std::string CalcObjectResource(std::string_view object_name) {
+  return std::string(kCalcPrefix) + std::string(object_name);
+}
+
+Status PutCalcObject(storage::SceneStore& store, std::string_view key, int num_patches,
+                     const CalcObjectRecord& record) {
+  const std::string& name = record.object.name();
+  const engine::CalcGrid& g = record.grid;
+  if (const std::string why =
+          CalcInconsistency(g, record.columns, record.factors.size(), num_patches);
+      !why.empty()) {
+    return InvalidArgumentError("calculation object " + name + " " + why);
+  }
+  internal::StoredCalcObject meta;
+  meta.set_format_version(kCalcObjectFormat);
+  meta.set_num_patches(num_patches);
+  *meta.mutable_object() = record.object;
+  meta.mutable_positions_m()->Reserve(static_cast<int>(3 * g.points.size()));
+  meta.mutable_normals()->Reserve(static_cast<int>(3 * g.points.size()));
+  for (const engine::CalcPoint& p : g.points) {
+    AddVec(meta.mutable_positions_m(), p.position_m);
+    AddVec(meta.mutable_normals(), p.normal);
+  }
+  meta.mutable_areas_m2()->Add(g.area_m2.begin(), g.area_m2.end());
+  meta.mutable_cells()->Add(g.cell.begin(), g.cell.end());
+  meta.set_nu(static_cast<uint32_t>(g.nu));
+  meta.set_nv(static_cast<uint32_t>(g.nv));
+  meta.set_spacing_m(g.spacing_m);
+  meta.set_cell_u_m(g.cell_u_m);
+  meta.set_cell_v_m(g.cell_v_m);
+  AddVec(meta.mutable_frame(), g.origin_m);
+  AddVec(meta.mutable_frame(), g.u_dir);
+  AddVec(meta.mutable_frame(), g.v_dir);
+  meta.mutable_columns()->Add(record.columns.begin(), record.columns.end());
+  meta.set_factors_bytes(record.factors.size() * sizeof(float));
+  const std::string meta_bytes = meta.SerializeAsString();
+  const StreamRef streams[] = {
+      StreamOf(std::string(kCalcMetaRole), StreamKind::kResource, meta_bytes),
+      StreamOf(std::string(kCalcFactorsRole), StreamKind::kResource, record.factors.data(),
+               record.factors.size() * sizeof(float))};
+  return store.PutResource(key, CalcObjectResource(name),
+                           storage::ResourceSummary{kCalcObjectFormat, kCalcObjectVersion},
+                           streams);
+}
+
+StatusOr<CalcObjectRecord> GetCalcObject(storage::SceneStore& store, std::string_view key,
+                                         std::string_view object_name, int num_patches) {
+  const std::string resource = CalcObjectResource(object_name);
+  CalcObjectReader reader;
+  const Status read = store.GetResource(key, resource, reader);
+  StatusOr<CalcObjectRecord> out =
+      read.ok() ? reader.Finish(object_name, num_patches) : StatusOr<CalcObjectRecord>(read);
+  if (out.ok()) return out;
+  const Status& why = out.status();
+  const std::string what =
+      "calculation object " + std::string(object_name) + " of scene " + std::string(key);
+  if (why.code() == StatusCode::kUnimplemented) {  // another format: a cache miss
+    (void)store.DropResource(key, resource, why);  // best effort: a miss either way
+    return NotFoundError(what + " is in an unsupported format (" + why.message() +
+                         "); dropped, compute it again");
+  }
+  if (why.code() == StatusCode::kDataLoss && read.ok()) {  // intact bytes, inconsistent parts
+    const Status st = DataLossError("stored " + what + " " + why.message());
+    (void)store.DropResource(key, resource, st);
+    return st.WithContext("dropped; compute it again");
+  }
+  // Storage's own DATA_LOSS (damage, or the reader's in Allocate) has dropped
+  // the object already.
+  return why.code() == StatusCode::kDataLoss ? why.WithContext(what) : why;
+}
+
+StatusOr<std::vector<std::string>> ListCalcObjects(storage::SceneStore& store,
+                                                   std::string_view key) {
+  RELIGHT_ASSIGN_OR_RETURN(const std::vector<storage::ResourceInfo> resources,
+                           store.ListResources(key));
+  std::vector<std::string> out;
+  for (const storage::ResourceInfo& r : resources) {
+    if (r.name.starts_with(kCalcPrefix)) out.push_back(r.name.substr(kCalcPrefix.size()));
+  }
+  std::sort(out.begin(), out.end());  // already by name; kept sorted whatever the store does
+  return out;
+}
+
+Status DeleteCalcObject(storage::SceneStore& store, std::string_view key,
+                        std::string_view object_name) {
+  return store.DeleteResource(key, CalcObjectResource(object_name));
 }
 
 }  // namespace relight::record

@@ -1,9 +1,10 @@
 // The record codec: the one serialization of a stored scene record, used by
 // the pipeline (which writes records) and by the restart and load paths
 // (which read them). It turns a scene (the uploaded scene and its options),
-// its mesh, its factored system and its emitter-group responses into the
-// streams of a storage::SceneStore record, and back (docs/storage.md,
-// "Stream roles" and "Factor formats").
+// its mesh, its factored system and its emitter-group responses, its
+// luminaire layout and its calculation objects into the streams of a
+// storage::SceneStore record, and back (docs/storage.md, "Stream roles" and
+// "Factor formats").
 //
 // Structured data is protobuf (relight/internal/stored.proto): the scene,
 // the mesh, the factor metadata with the responses index. The large payloads
@@ -14,9 +15,10 @@
 // can.
 //
 // Reading verifies what storage cannot: that the streams are a consistent
-// system of a format this binary reads. A factor half that storage read
-// intact but that fails these checks is dropped from the store (with the
-// reason in its quarantine log), so it is recomputed and never served.
+// system (layout, calculation object) of a format this binary reads. A
+// factor half or resource that storage read intact but that fails these
+// checks is dropped from the store (with the reason in its quarantine log),
+// so it is recomputed and never served.
 //
 // Thread safety: free functions without shared state; safe to call from
 // many threads at once (the store is thread-safe).
@@ -30,6 +32,7 @@
 
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
+#include "server/engine/calc_grid.h"
 #include "server/engine/mesher.h"
 #include "server/engine/radiosity_system.h"
 #include "server/record/conversions.h"
@@ -138,6 +141,69 @@ Status PutLayout(storage::SceneStore& store, std::string_view key, uint64_t vers
 // storage found damage or the streams are inconsistent (the layout resource
 // is dropped; the scene, its factor and its other resources stay).
 StatusOr<StoredLayout> GetLayout(storage::SceneStore& store, std::string_view key, int num_patches);
+
+// --- Calculation objects ---------------------------------------------------
+//
+// Resource "calc/<name>" (streams "calc/meta": StoredCalcObject; "calc/factors":
+// the float32 LE factors), one per calculation object of a scene, so that
+// adding or replacing one object never rewrites the others' (possibly
+// hundreds of MB of) factors. The resource's version is always
+// kCalcObjectVersion: an object is replaced as a whole and identified by its
+// name and content (the object as given is stored with it), not by a
+// revision.
+inline constexpr uint32_t kCalcObjectFormat = 1;
+inline constexpr uint64_t kCalcObjectVersion = 1;
+
+struct CalcObjectRecord {
+  v1::CalcObject object;         // as given by the client
+  engine::CalcGrid grid;         // the resolved points (explicit point sets: area_m2 all 0, no
+                                 // cells, nu = nv = 0)
+  std::vector<int32_t> columns;  // ascending patch indices, each < num_patches
+  std::vector<float> factors;    // grid.points.size() x columns.size(), point-major
+};
+
+// "calc/" + object_name.
+std::string CalcObjectResource(std::string_view object_name);
+
+// Writes the calculation object record.object.name() of `key` (of a scene
+// of `num_patches` patches), replacing any stored object of that name as a
+// whole, durably; the other objects are untouched. The factors are written
+// from record.factors in place (no copy). Errors (nothing is written):
+//   INVALID_ARGUMENT if the record is inconsistent (what GetCalcObject
+//     checks: per-point sizes, columns ascending and below num_patches, the
+//     factors' count, finite points, unit normals) or the name does not
+//     make a valid resource name;
+//   those of SceneStore::PutResource (NOT_FOUND without the scene half).
+Status PutCalcObject(storage::SceneStore& store, std::string_view key, int num_patches,
+                     const CalcObjectRecord& record);
+
+// Reads the calculation object `object_name` of `key` for a scene of
+// `num_patches` patches; the factors are read straight into the returned
+// vector (no second copy). Errors (nothing is returned):
+//   NOT_FOUND if the record or the object is absent, or the object is of a
+//     format this binary does not read (a cache miss: it is dropped, with
+//     the reason in the quarantine log, so it will be recomputed);
+//   DATA_LOSS if storage found damage, or the streams are inconsistent: a
+//     stream missing or extra, meta that does not parse, another format in
+//     the meta than in the row, another object name or patch count, wrong
+//     per-point sizes (3 positions and 3 normals, 1 area, 0 or 1 cell per
+//     point; 9 frame values), columns not ascending or out of range,
+//     factors not points x columns, a non-finite point or area, a normal
+//     not unit within 1e-6. The message names what is wrong and the object
+//     is dropped (the scene, its factor and the other resources stay);
+//   RESOURCE_EXHAUSTED if the factors cannot be allocated.
+StatusOr<CalcObjectRecord> GetCalcObject(storage::SceneStore& store, std::string_view key,
+                                         std::string_view object_name, int num_patches);
+
+// The names of the calculation objects stored for `key`, sorted. Reads no
+// blob. NOT_FOUND if the record is absent.
+StatusOr<std::vector<std::string>> ListCalcObjects(storage::SceneStore& store,
+                                                   std::string_view key);
+
+// Removes the calculation object `object_name` of `key` (the user removed
+// it). NOT_FOUND if the record or the object is absent.
+Status DeleteCalcObject(storage::SceneStore& store, std::string_view key,
+                        std::string_view object_name);
 
 // The scalar type of a stored factor, from its row (kFloat without one).
 engine::Scalar ScalarOf(const storage::SceneInfo& info);

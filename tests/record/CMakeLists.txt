@@ -1,1 +1,3 @@
 relight_test(record_codec_test record_codec_test.cc LIBS relight_record relight_storage_testing)
+relight_test(record_calc_object_codec_test calc_object_codec_test.cc
+  LIBS relight_record relight_storage_testing)
