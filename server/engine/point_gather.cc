@@ -10,6 +10,7 @@
 #include <new>
 #include <thread>
 
+#include "server/common/check.h"
 #include "server/engine/blas.h"
 #include "server/engine/form_factors.h"
 #include "server/engine/jitter.h"
@@ -325,22 +326,69 @@ StatusOr<std::vector<float>> ComputePointFactors(const EmbreeScene& scene, const
   return f;
 }
 
+std::vector<int32_t> SeenColumns(std::span<const float> factors, int num_points,
+                                 int num_patches) {
+  CHECK_EQ(factors.size(), std::size_t(num_points) * std::size_t(num_patches));
+  std::vector<uint8_t> seen(std::size_t(num_patches), 0);
+  for (int i = 0; i < num_points; ++i) {
+    const float* row = factors.data() + std::size_t(i) * std::size_t(num_patches);
+    for (int j = 0; j < num_patches; ++j) seen[std::size_t(j)] |= row[j] != 0.0f;
+  }
+  std::vector<int32_t> columns;
+  for (int j = 0; j < num_patches; ++j) {
+    if (seen[std::size_t(j)]) columns.push_back(j);
+  }
+  return columns;
+}
+
+void KeepColumns(std::vector<float>* factors, int num_points, int num_patches,
+                 std::span<const int32_t> columns) {
+  CHECK_EQ(factors->size(), std::size_t(num_points) * std::size_t(num_patches));
+  for (std::size_t k = 0; k < columns.size(); ++k) {
+    CHECK(columns[k] >= 0 && columns[k] < num_patches && (k == 0 || columns[k - 1] < columns[k]));
+  }
+  const std::size_t n = std::size_t(num_patches), kept = columns.size();
+  float* f = factors->data();
+  // Row i moves to i * kept <= i * n, and within a row column k to k <=
+  // columns[k]: every read is at or after every earlier write.
+  for (std::size_t i = 0; i < std::size_t(num_points); ++i) {
+    const float* from = f + i * n;
+    float* to = f + i * kept;
+    for (std::size_t k = 0; k < kept; ++k) to[k] = from[columns[k]];
+  }
+  factors->resize(std::size_t(num_points) * kept);
+  factors->shrink_to_fit();
+}
+
+Status GatherInto(std::span<const float> factors, int num_points, int num_columns,
+                  std::span<const float> values, int width, std::span<float> out) {
+  if (num_points < 0 || num_columns < 0 || width < 1 ||
+      factors.size() != std::size_t(num_points) * std::size_t(num_columns) ||
+      values.size() != std::size_t(width) * std::size_t(num_columns) ||
+      out.size() != std::size_t(width) * std::size_t(num_points)) {
+    return InvalidArgumentError("gather: " + std::to_string(factors.size()) + " factors, " +
+                                std::to_string(values.size()) + " values and " +
+                                std::to_string(out.size()) + " outputs do not fit " +
+                                std::to_string(num_points) + " points x " +
+                                std::to_string(num_columns) + " patches x " +
+                                std::to_string(width));
+  }
+  if (num_points == 0) return OkStatus();
+  if (num_columns == 0) {
+    std::fill(out.begin(), out.end(), 0.0f);
+    return OkStatus();
+  }
+  // Column-major view: E^T (width x m) = V^T (width x k, ld width) x F^T
+  // (k x m, ld k), the row-major F read as its transpose.
+  blas::Ops<float>::gemm('N', 'N', width, num_points, num_columns, 1.0f, values.data(), width,
+                         factors.data(), num_columns, 0.0f, out.data(), width);
+  return OkStatus();
+}
+
 StatusOr<std::vector<float>> GatherIlluminance(std::span<const float> factors, int num_points,
                                                int num_patches, std::span<const float> radiosity) {
-  if (num_points < 0 || num_patches < 0 ||
-      factors.size() != std::size_t(num_points) * std::size_t(num_patches) ||
-      radiosity.size() != 3 * std::size_t(num_patches)) {
-    return InvalidArgumentError("gather: " + std::to_string(factors.size()) + " factors and " +
-                                std::to_string(radiosity.size()) + " radiosity values do not fit " +
-                                std::to_string(num_points) + " points x " +
-                                std::to_string(num_patches) + " patches");
-  }
-  std::vector<float> e(3 * std::size_t(num_points), 0.0f);
-  if (num_points == 0 || num_patches == 0) return e;
-  // Column-major view: E^T (3 x m) = B^T (3 x n, ld 3) x F^T (n x m, ld n),
-  // the row-major F read as its transpose.
-  blas::Ops<float>::gemm('N', 'N', 3, num_points, num_patches, 1.0f, radiosity.data(), 3,
-                         factors.data(), num_patches, 0.0f, e.data(), 3);
+  std::vector<float> e(3 * std::size_t(std::max(num_points, 0)), 0.0f);
+  RELIGHT_RETURN_IF_ERROR(GatherInto(factors, num_points, num_patches, radiosity, 3, e));
   return e;
 }
 

@@ -78,11 +78,29 @@ StatusOr<std::vector<float>> ComputePointFactors(const EmbreeScene& scene, const
                                                  const JobHooks& hooks = {},
                                                  PointFactorStats* stats = nullptr);
 
-// The gather E = F B: `factors` the row-major num_points x num_patches
-// matrix of ComputePointFactors, `radiosity` num_patches RGB triples
-// (patch-major, lm/m^2); returns num_points RGB triples of illuminance (lux,
-// point-major), by one single-precision GEMM. INVALID_ARGUMENT when the
-// sizes disagree.
+// The columns (patches) of a row-major num_points x num_patches factor
+// matrix that some point sees (a non-zero factor), ascending. Points never
+// see the patches behind them (a work plane, the floor below it), so keeping
+// only these columns shrinks the matrix a gather reads, exactly.
+std::vector<int32_t> SeenColumns(std::span<const float> factors, int num_points, int num_patches);
+
+// Keeps `columns` (ascending, from SeenColumns) of the row-major num_points x
+// num_patches matrix *factors, in place: it becomes num_points x
+// columns.size(), row-major, and its memory is released to fit.
+// REQUIRES: sizes agree and columns ascending and < num_patches (CHECKed).
+void KeepColumns(std::vector<float>* factors, int num_points, int num_patches,
+                 std::span<const int32_t> columns);
+
+// The gather E = F V: `factors` the row-major num_points x num_columns
+// matrix (of ComputePointFactors, or after KeepColumns), `values`
+// num_columns rows of `width` floats each (row k: the quantity of column k's
+// patch; width 3: its radiosity r g b, lm/m^2); writes num_points rows of
+// `width` floats (lux, point-major) into `out`, by one single-precision GEMM.
+// INVALID_ARGUMENT when the sizes disagree.
+Status GatherInto(std::span<const float> factors, int num_points, int num_columns,
+                  std::span<const float> values, int width, std::span<float> out);
+
+// GatherInto for RGB radiosity of every patch (width 3), returning E.
 StatusOr<std::vector<float>> GatherIlluminance(std::span<const float> factors, int num_points,
                                                int num_patches, std::span<const float> radiosity);
 

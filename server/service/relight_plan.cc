@@ -200,9 +200,18 @@ void PlanOwn(const ServedScene& s, const ServedLayout* layout, RelightPlan* plan
 }  // namespace
 
 StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const ServedLayout* layout,
-                                  const v1::RelightRequest& req) {
+                                  const v1::RelightRequest& req, const ServedCalculations* calcs) {
   RelightPlan plan;
   plan.layout = layout;
+  if (calcs != nullptr) CHECK_EQ(calcs->layout_version, layout != nullptr ? layout->version : 0);
+  for (int k = 0; k < req.calculations_size(); ++k) {
+    const ServedCalcObject* o = calcs != nullptr ? calcs->Find(req.calculations(k)) : nullptr;
+    if (o == nullptr) {
+      return NotFoundError("calculations[" + std::to_string(k) + "]: calculation object \"" +
+                           req.calculations(k) + "\" is not in scene " + s.id);
+    }
+    plan.calculations.push_back(o);
+  }
   switch (req.emission_case()) {
     case v1::RelightRequest::kDense:
       RELIGHT_RETURN_IF_ERROR(PlanDense(s, req.dense(), &plan));
@@ -258,6 +267,9 @@ namespace {
 
 bool IsZero(const engine::Rgb& k) { return k[0] == 0 && k[1] == 0 && k[2] == 0; }
 
+// The photometric value Y of a linear Rec. 709 triple.
+float Luma(const float* v) { return 0.2126f * v[0] + 0.7152f * v[1] + 0.0722f * v[2]; }
+
 // out += k .* in over n RGB triples (k per channel): the hot loop of every
 // combination (a relight with 48 circuit levels reads 48 responses). The
 // build's -O2 leaves it scalar, so it is written in GCC/Clang vector
@@ -290,6 +302,36 @@ void AddScaled(std::span<float> out, const std::vector<float>& in, const engine:
     axpy(i + 20, k2);
   }
   for (; i < m; ++i) o[i] += k[i % 3] * r[i];
+}
+
+// out += k .* (in[i], in[i], in[i]) for each of m points: `in` one value per
+// point (a white direct illuminance), `out` m RGB triples. Vectorized like
+// AddScaled: 4 points (12 floats, 3 vectors) a step.
+void AddScaledWhite(std::span<float> out, const std::vector<float>& in, const engine::Rgb& k) {
+  CHECK_EQ(3 * in.size(), out.size());
+  using V4 = float __attribute__((vector_size(16)));
+  float* o = out.data();
+  const float* r = in.data();
+  const std::size_t m = in.size();
+  const V4 k0 = {k[0], k[1], k[2], k[0]}, k1 = {k[1], k[2], k[0], k[1]},
+           k2 = {k[2], k[0], k[1], k[2]};
+  auto axpy = [&](std::size_t at, const V4& kv, const V4& v) {
+    V4 x;
+    std::memcpy(&x, o + at, sizeof x);
+    x += kv * v;
+    std::memcpy(o + at, &x, sizeof x);
+  };
+  std::size_t i = 0;
+  for (; i + 4 <= m; i += 4) {
+    const V4 a = {r[i], r[i], r[i], r[i + 1]}, b = {r[i + 1], r[i + 1], r[i + 2], r[i + 2]},
+             c = {r[i + 2], r[i + 3], r[i + 3], r[i + 3]};
+    axpy(3 * i, k0, a);
+    axpy(3 * i + 4, k1, b);
+    axpy(3 * i + 8, k2, c);
+  }
+  for (; i < m; ++i) {
+    for (std::size_t c = 0; c < 3; ++c) o[3 * i + c] += k[c] * r[i];
+  }
 }
 
 void AddLuminaireRadiosity(const RelightPlan& plan, std::span<float> b) {
@@ -340,7 +382,7 @@ void AppendIncident(const RelightPlan& plan, const std::vector<float>& values,
     out[3 * k] = v[0];
     out[3 * k + 1] = v[1];
     out[3 * k + 2] = v[2];
-    lum[k] = 0.2126f * v[0] + 0.7152f * v[1] + 0.0722f * v[2];
+    lum[k] = Luma(v);
   }
 }
 
@@ -358,8 +400,87 @@ void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s, std::s
   AddLuminaireRadiosity(plan, b);
 }
 
-void FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<float> radiosity,
-                     v1::RelightResponse* response) {
+namespace {
+
+// One calculation object's illuminance for the plan's answer, `radiosity`
+// the final n x 3 (luminaires included).
+Status AnswerCalculation(const RelightPlan& plan, const ServedCalcObject& o,
+                         std::span<const float> radiosity, v1::CalcResult* out) {
+  const CalcGeometry& g = *o.geometry;
+  const std::size_t m = static_cast<std::size_t>(g.num_points());
+  out->set_name(g.spec().name());
+  out->mutable_e()->Resize(static_cast<int>(3 * m), 0.0f);
+  out->mutable_e_direct()->Resize(static_cast<int>(3 * m), 0.0f);
+  const std::span<float> e(out->mutable_e()->mutable_data(), 3 * m);
+  const std::span<float> ed(out->mutable_e_direct()->mutable_data(), 3 * m);
+  if (plan.path == RelightPlan::Path::kGroupResponses) {
+    for (std::size_t q = 0; q < plan.group_scales.size(); ++q) {
+      if (IsZero(plan.group_scales[q])) continue;
+      AddScaled(e, g.group_total[q], plan.group_scales[q]);
+      AddScaled(ed, g.group_direct[q], plan.group_scales[q]);
+    }
+  } else {
+    // E = F [B | E_own] over the seen columns: one GEMM, width 6. B here
+    // already holds the luminaires' radiosity; their direct light follows.
+    const std::size_t k = g.columns().size();
+    thread_local std::vector<float> values, gathered;
+    values.resize(6 * k);
+    gathered.resize(6 * m);
+    for (std::size_t r = 0; r < k; ++r) {
+      const std::size_t j = 3 * static_cast<std::size_t>(g.columns()[r]);
+      std::memcpy(&values[6 * r], &radiosity[j], 3 * sizeof(float));
+      std::memcpy(&values[6 * r + 3], &plan.emission[j], 3 * sizeof(float));
+    }
+    RELIGHT_RETURN_IF_ERROR(engine::GatherInto(g.factors(), g.num_points(), static_cast<int>(k),
+                                               values, 6, gathered));
+    for (std::size_t i = 0; i < m; ++i) {
+      std::memcpy(&e[3 * i], &gathered[6 * i], 3 * sizeof(float));
+      std::memcpy(&ed[3 * i], &gathered[6 * i + 3], 3 * sizeof(float));
+    }
+  }
+  // The luminaires: on the group path their whole point response; on the
+  // solve path their radiosity is in B already, so only their direct light.
+  const bool combined = plan.path == RelightPlan::Path::kGroupResponses;
+  for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
+    if (IsZero(plan.luminaire_scales[l])) continue;
+    const PointResponse& r = *o.luminaires[l];
+    if (combined) {
+      AddScaled(e, r.total, plan.luminaire_scales[l]);
+    } else {
+      AddScaledWhite(e, r.direct, plan.luminaire_scales[l]);
+    }
+    AddScaledWhite(ed, r.direct, plan.luminaire_scales[l]);
+  }
+  out->mutable_lux()->Resize(static_cast<int>(m), 0.0f);
+  out->mutable_lux_direct()->Resize(static_cast<int>(m), 0.0f);
+  float* lux = out->mutable_lux()->mutable_data();
+  float* lux_direct = out->mutable_lux_direct()->mutable_data();
+  for (std::size_t i = 0; i < m; ++i) {
+    lux[i] = Luma(&e[3 * i]);
+    lux_direct[i] = Luma(&ed[3 * i]);
+  }
+  StatusOr<engine::IlluminanceStats> st =
+      engine::ComputeIlluminanceStats(std::span<const float>(lux, m), g.weight);
+  if (!st.ok()) {
+    return InvalidArgumentError("calculation object \"" + g.spec().name() +
+                                "\": the illuminance overflows (" + st.status().message() + ")");
+  }
+  v1::IlluminanceStats* stats = out->mutable_stats();
+  stats->set_em(st->em);
+  stats->set_emin(st->emin);
+  stats->set_emax(st->emax);
+  stats->set_u0(st->u0);
+  stats->set_emin_over_emax(st->emin_over_emax);
+  double area = 0;
+  for (double a : g.grid().area_m2) area += a;
+  stats->set_area_m2(area);
+  return OkStatus();
+}
+
+}  // namespace
+
+Status FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<float> radiosity,
+                       v1::RelightResponse* response) {
   CHECK_EQ(radiosity.size(), 3 * Index(s.num_patches()));
   if (plan.layout != nullptr) response->set_layout_version(plan.layout->version);
   if (plan.incident) {
@@ -372,6 +493,10 @@ void FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<fl
                    response->mutable_incident_lux_direct());
   }
   if (plan.path == RelightPlan::Path::kTriangularSolve) AddLuminaireRadiosity(plan, radiosity);
+  for (const ServedCalcObject* o : plan.calculations) {
+    RELIGHT_RETURN_IF_ERROR(
+        AnswerCalculation(plan, *o, radiosity, response->add_calculations()));
+  }
   if (plan.patch_subset.empty()) {
     response->set_num_patches(static_cast<uint32_t>(s.num_patches()));
   } else {
@@ -395,6 +520,7 @@ void FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<fl
     const std::vector<float> v = engine::PatchToVertexValues(s.mesh, radiosity, 3);
     response->mutable_vertex_radiosity()->Add(v.begin(), v.end());
   }
+  return OkStatus();
 }
 
 }  // namespace relight::service

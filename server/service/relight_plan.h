@@ -19,6 +19,12 @@
 // luminaire's unit response times its level on either path, and the
 // incident illuminance (RelightRequest.incident) is combined the same way.
 //
+// Calculation objects (RelightRequest.calculations): on the group path their
+// illuminance is combined from the objects' group and luminaire point
+// responses like the radiosity; on the solve path the solved radiosity and
+// the emission are gathered through the object's factors (one GEMM) and the
+// luminaires' point responses added (served_calculations.h).
+//
 // Lifetime: a plan points into its request, its scene and its layout; all
 // must outlive it. A plan is a value; moving it keeps those views valid.
 #pragma once
@@ -30,6 +36,7 @@
 #include "relight/v1/relight.pb.h"
 #include "server/common/status.h"
 #include "server/engine/radiosity_system.h"
+#include "server/service/served_calculations.h"
 #include "server/service/served_layout.h"
 #include "server/service/served_scene.h"
 
@@ -58,15 +65,20 @@ struct RelightPlan {
   // Empty when no luminaire is on; else one per luminaire of `layout`: the
   // per-channel factor of its unit response (level x multiplier x colour).
   std::vector<engine::Rgb> luminaire_scales;
+  // The calculation objects to answer, in the request's order (views of the
+  // calculations the request was planned with, made for `layout`).
+  std::vector<const ServedCalcObject*> calculations;
 };
 
-// Plans `request` for `scene` with its luminaire `layout` (nullptr: none).
+// Plans `request` for `scene` with its luminaire `layout` and calculation
+// objects `calcs` (nullptr: none; REQUIRES: made for `layout`, CHECKed).
 // Errors name the element: INVALID_ARGUMENT for wrong lengths, patch indices
 // out of range (emission or patch_subset), negative or non-finite values, no
-// emission at all; NOT_FOUND for an unknown group, circuit, luminaire or
-// surface name.
+// emission at all; NOT_FOUND for an unknown group, circuit, luminaire,
+// surface or calculation object name.
 StatusOr<RelightPlan> PlanRelight(const ServedScene& scene, const ServedLayout* layout,
-                                  const v1::RelightRequest& request);
+                                  const v1::RelightRequest& request,
+                                  const ServedCalculations* calcs = nullptr);
 
 // Where the radiosity of all n patches (n x 3, patch-major) is to be written:
 // the response's own radiosity buffer (sized here) when the plan has no patch
@@ -84,9 +96,10 @@ void CombineGroupResponses(const RelightPlan& plan, const ServedScene& scene,
 // Completes the response once `radiosity` (what RadiosityOutput returned)
 // holds the answer of the plan's path (on kTriangularSolve: the solve of
 // plan.emission alone, to which the luminaires are added here): incident
-// illuminance, the patch subset, per-vertex values, num_patches,
-// layout_version.
-void FinishRadiosity(const RelightPlan& plan, const ServedScene& scene, std::span<float> radiosity,
+// illuminance, the calculation objects, the patch subset, per-vertex values,
+// num_patches, layout_version. Errors: INVALID_ARGUMENT when a calculation
+// object's illuminance overflows to infinity (emission near FLT_MAX).
+Status FinishRadiosity(const RelightPlan& plan, const ServedScene& scene, std::span<float> radiosity,
                      v1::RelightResponse* response);
 
 }  // namespace relight::service

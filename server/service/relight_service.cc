@@ -179,8 +179,9 @@ grpc::ServerUnaryReactor* RelightService::DeleteScene(grpc::CallbackServerContex
   return reactor;
 }
 
-// Layout edits run a direct pass and solves, and both RPCs may load a
-// factor: on the control pool, never on gRPC's threads.
+// Layout and calculation edits run direct passes, solves and gathers, and
+// every one of these RPCs may load a factor: on the control pool, never on
+// gRPC's threads.
 grpc::ServerUnaryReactor* RelightService::UpdateLayout(grpc::CallbackServerContext* ctx,
                                                        const v1::UpdateLayoutRequest* request,
                                                        v1::LayoutStatus* response) {
@@ -202,6 +203,33 @@ grpc::ServerUnaryReactor* RelightService::GetLayout(grpc::CallbackServerContext*
   boost::asio::post(control_, [this, request, reactor, response] {
     StatusOr<v1::LayoutStatus> status =
         manager_->GetLayout(request->scene_id(), request->include_photometry());
+    if (status.ok()) *response = std::move(*status);
+    reactor->Finish(ToGrpcStatus(status.status()));
+  });
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* RelightService::UpdateCalculations(
+    grpc::CallbackServerContext* ctx, const v1::UpdateCalculationsRequest* request,
+    v1::CalculationsStatus* response) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
+  boost::asio::post(control_, [this, request, reactor, response] {
+    StatusOr<v1::CalculationsStatus> status = manager_->UpdateCalculations(*request);
+    if (status.ok()) *response = std::move(*status);
+    reactor->Finish(ToGrpcStatus(status.status()));
+  });
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* RelightService::GetCalculations(grpc::CallbackServerContext* ctx,
+                                                          const v1::GetCalculationsRequest* request,
+                                                          v1::CalculationsStatus* response) {
+  grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+  if (RejectUnauthorized(ctx, reactor)) return reactor;
+  boost::asio::post(control_, [this, request, reactor, response] {
+    StatusOr<v1::CalculationsStatus> status =
+        manager_->GetCalculations(request->scene_id(), request->include_points());
     if (status.ok()) *response = std::move(*status);
     reactor->Finish(ToGrpcStatus(status.status()));
   });
@@ -424,7 +452,7 @@ struct RelightService::Call {
   Clock::time_point received = Clock::now();
   Answered answered;
   std::shared_ptr<const ServedScene> scene;    // set once acquired
-  std::shared_ptr<const ServedLayout> layout;  // the version this call answers with
+  SceneManager::Lighting lighting;             // the versions this call answers with
   RelightPlan plan;
   std::vector<float> scratch;  // the full radiosity when only a subset is sent
 };
@@ -433,7 +461,7 @@ void RelightService::HandleRelight(const v1::RelightRequest* request, v1::Religh
                                    Clock::time_point deadline, Answered answered) {
   relight_requests_.fetch_add(1, std::memory_order_relaxed);
   auto call = std::make_shared<Call>(Call{
-      request, response, deadline, Clock::now(), std::move(answered), nullptr, nullptr, {}, {}});
+      request, response, deadline, Clock::now(), std::move(answered), nullptr, {}, {}, {}});
   call->scene = manager_->TryAcquireResident(request->scene_id());
   if (call->scene) {
     Answer(std::move(call));
@@ -455,8 +483,9 @@ void RelightService::HandleRelight(const v1::RelightRequest* request, v1::Religh
 void RelightService::Answer(std::shared_ptr<Call> call) {
   // The layout served now: an edit finishing meanwhile is seen by the next
   // request (RelightResponse.layout_version says which one answered).
-  call->layout = manager_->CurrentLayout(call->scene->id);
-  StatusOr<RelightPlan> plan = PlanRelight(*call->scene, call->layout.get(), *call->request);
+  call->lighting = manager_->CurrentLighting(call->scene->id);
+  StatusOr<RelightPlan> plan = PlanRelight(*call->scene, call->lighting.layout.get(),
+                                           *call->request, call->lighting.calcs.get());
   if (!plan.ok()) {
     Complete(*call, plan.status());
     return;
@@ -470,19 +499,18 @@ void RelightService::Answer(std::shared_ptr<Call> call) {
     CombineGroupResponses(call->plan, scene, radiosity);
     call->response->set_path(v1::GROUP_RESPONSES);
     call->response->set_batch_size(1);
-    FinishRadiosity(call->plan, scene, radiosity, call->response);
-    Complete(*call, OkStatus());
+    Complete(*call, FinishRadiosity(call->plan, scene, radiosity, call->response));
     return;
   }
   // The batcher reads the emission where the plan found it and writes the
   // radiosity where RadiosityOutput put it; `call` keeps both alive.
   const std::span<const float> emission = call->plan.emission;
   batcher_->Submit(scene.system, emission, radiosity, call->deadline,
-                   [this, call, radiosity](const Status& status, int batch_size) {
+                   [this, call, radiosity](Status status, int batch_size) {
                      if (status.ok()) {
                        call->response->set_path(v1::TRIANGULAR_SOLVE);
                        call->response->set_batch_size(static_cast<uint32_t>(batch_size));
-                       FinishRadiosity(call->plan, *call->scene, radiosity, call->response);
+                       status = FinishRadiosity(call->plan, *call->scene, radiosity, call->response);
                      }
                      Complete(*call, status);
                    });

@@ -93,6 +93,12 @@ class RelightService final : public v1::Relight::CallbackService {
   grpc::ServerUnaryReactor* GetLayout(grpc::CallbackServerContext* ctx,
                                       const v1::GetLayoutRequest* request,
                                       v1::LayoutStatus* response) override;
+  grpc::ServerUnaryReactor* UpdateCalculations(grpc::CallbackServerContext* ctx,
+                                               const v1::UpdateCalculationsRequest* request,
+                                               v1::CalculationsStatus* response) override;
+  grpc::ServerUnaryReactor* GetCalculations(grpc::CallbackServerContext* ctx,
+                                            const v1::GetCalculationsRequest* request,
+                                            v1::CalculationsStatus* response) override;
 
   // OK when ctx carries the configured bearer token (or none is configured).
   Status Authorize(const grpc::CallbackServerContext* ctx) const;

@@ -9,6 +9,9 @@
 #include <algorithm>
 #include <cstdio>
 #include <limits>
+#include <map>
+#include <optional>
+#include <set>
 
 #include "server/common/log.h"
 #include "server/engine/content_hash.h"
@@ -460,13 +463,14 @@ void SceneManager::FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& 
 }
 
 void SceneManager::EvictLocked(const std::string& keep) {
-  // Layouts stay in memory (they are small next to a factor, and needed to
-  // answer as soon as the factor is back), but count against the budget, so
-  // factors make room for them.
+  // Layouts and calculation objects stay in memory (needed to answer as
+  // soon as the factor is back), but count against the budget, so factors
+  // make room for them.
   uint64_t resident = 0;
   for (const auto& [id, e] : entries_) {
     if (e.served) resident += e.served->resident_bytes();
     if (e.layout) resident += e.layout->resident_bytes();
+    if (e.calcs) resident += e.calcs->resident_bytes();
   }
   while (resident > options_.memory_budget_bytes) {
     Entry* victim = nullptr;
@@ -526,48 +530,116 @@ void SceneManager::LoadLayoutIfNeeded(const ServedScene& scene) {
     RELIGHT_LOG("scene %s: stored layout unusable, served without one: %s", scene.id.c_str(),
                 stored.status().ToString().c_str());
   }
+  std::shared_ptr<const ServedCalculations> calcs = LoadCalculations(scene, layout.get());
   MutexLock lock(&mu_);
   auto it = entries_.find(scene.id);
   if (it == entries_.end() || it->second.layout_loaded) return;  // deleted, or an edit won
   Entry& e = it->second;
   e.layout_loaded = true;
   e.layout = std::move(layout);
+  e.calcs = std::move(calcs);
   e.layout_version = e.layout ? e.layout->version : 0;
   e.num_luminaires = e.layout ? static_cast<uint32_t>(e.layout->luminaires.size()) : 0;
 }
 
-std::shared_ptr<const ServedLayout> SceneManager::CurrentLayout(const std::string& id) const {
+std::shared_ptr<const ServedCalculations> SceneManager::LoadCalculations(
+    const ServedScene& scene, const ServedLayout* layout) {
+  StatusOr<std::vector<std::string>> names = record::ListCalcObjects(*store_, scene.id);
+  if (!names.ok()) {
+    RELIGHT_LOG("scene %s: cannot list stored calculation objects, served without them: %s",
+                scene.id.c_str(), names.status().ToString().c_str());
+    return nullptr;
+  }
+  if (names->empty()) return nullptr;
+  StatusOr<engine::EmbreeScene> occluders = InvalidArgumentError("not built");
+  if (StatusOr<const engine::EmbreeDevice*> device = Embree(); device.ok()) {
+    occluders = engine::EmbreeScene::BuildFromMesh(**device, scene.mesh);
+  } else {
+    occluders = device.status();
+  }
+  if (!occluders.ok()) {
+    RELIGHT_LOG("scene %s: no Embree scene for the calculation objects: %s", scene.id.c_str(),
+                occluders.status().ToString().c_str());
+    return nullptr;
+  }
+  auto calcs = std::make_shared<ServedCalculations>();
+  calcs->layout_version = layout != nullptr ? layout->version : 0;
+  CalcEditReport report;
+  for (const std::string& name : *names) {
+    StatusOr<record::CalcObjectRecord> stored =
+        record::GetCalcObject(*store_, scene.id, name, scene.num_patches());
+    StatusOr<std::shared_ptr<const CalcGeometry>> geometry =
+        stored.ok() ? CalcGeometryFromStored(scene, std::move(*stored))
+                    : StatusOr<std::shared_ptr<const CalcGeometry>>(stored.status());
+    StatusOr<std::shared_ptr<const ServedCalcObject>> object =
+        geometry.ok() ? ForLayout(*occluders, *geometry, layout, nullptr, &report)
+                      : StatusOr<std::shared_ptr<const ServedCalcObject>>(geometry.status());
+    if (!object.ok()) {
+      RELIGHT_LOG("scene %s: stored calculation object \"%s\" unusable, served without it: %s",
+                  scene.id.c_str(), name.c_str(), object.status().ToString().c_str());
+      continue;
+    }
+    calcs->objects.push_back(std::move(*object));
+  }
+  std::sort(calcs->objects.begin(), calcs->objects.end(),
+            [](const auto& a, const auto& b) { return a->name() < b->name(); });
+  RELIGHT_LOG("scene %s: %zu calculation object(s) loaded (%u point responses, direct %.1f ms)",
+              scene.id.c_str(), calcs->objects.size(), report.responses, 1e3 * report.direct_s);
+  return calcs;
+}
+
+SceneManager::Lighting SceneManager::CurrentLighting(const std::string& id) const {
   MutexLock lock(&mu_);
   auto it = entries_.find(id);
-  return it == entries_.end() ? nullptr : it->second.layout;
+  if (it == entries_.end()) return {};
+  return {it->second.layout, it->second.calcs};
+}
+
+StatusOr<std::shared_ptr<Mutex>> SceneManager::EditLock(const std::string& id) {
+  MutexLock lock(&mu_);
+  if (entries_.count(id) == 0) return NotFoundError("unknown scene " + id);
+  std::shared_ptr<Mutex>& m = layout_locks_[id];
+  if (!m) m = std::make_shared<Mutex>();
+  return m;
 }
 
 StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequest& request) {
   const Clock::time_point t0 = Clock::now();
   const std::string& id = request.scene_id();
-  std::shared_ptr<Mutex> edit_mu;
-  {
-    MutexLock lock(&mu_);
-    if (entries_.count(id) == 0) return NotFoundError("unknown scene " + id);
-    std::shared_ptr<Mutex>& m = layout_locks_[id];
-    if (!m) m = std::make_shared<Mutex>();
-    edit_mu = m;
-  }
+  RELIGHT_ASSIGN_OR_RETURN(const std::shared_ptr<Mutex> edit_mu, EditLock(id));
   MutexLock edit(edit_mu.get());
   RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
-  const std::shared_ptr<const ServedLayout> current = CurrentLayout(id);
+  const Lighting lighting = CurrentLighting(id);
+  const std::shared_ptr<const ServedLayout>& current = lighting.layout;
   LayoutEditReport report;
   std::vector<std::size_t> todo;
   RELIGHT_ASSIGN_OR_RETURN(
       std::shared_ptr<ServedLayout> next,
       EditLayout(current.get(), request, options_.layout_limits, &todo, &report));
-  if (!todo.empty()) {
+  const bool has_calcs = lighting.calcs != nullptr && !lighting.calcs->objects.empty();
+  std::optional<engine::EmbreeScene> occluders;
+  if (!todo.empty() || has_calcs) {
     RELIGHT_ASSIGN_OR_RETURN(const engine::EmbreeDevice* device, Embree());
-    RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene occluders,
-                             engine::EmbreeScene::BuildFromMesh(*device, scene->mesh));
+    RELIGHT_ASSIGN_OR_RETURN(occluders, engine::EmbreeScene::BuildFromMesh(*device, scene->mesh));
+  }
+  if (!todo.empty()) {
     std::vector<ServedLuminaire*> pending;
     for (std::size_t k : todo) pending.push_back(&next->luminaires[k]);
-    RELIGHT_RETURN_IF_ERROR(ComputeResponses(*scene, occluders, pending, &report));
+    RELIGHT_RETURN_IF_ERROR(ComputeResponses(*scene, *occluders, pending, &report));
+  }
+  // The calculation objects' point responses for the new version (those of
+  // unchanged luminaires are kept).
+  std::shared_ptr<ServedCalculations> next_calcs;
+  CalcEditReport calc_report;
+  if (has_calcs) {
+    next_calcs = std::make_shared<ServedCalculations>();
+    next_calcs->layout_version = next->version;
+    for (const auto& o : lighting.calcs->objects) {
+      RELIGHT_ASSIGN_OR_RETURN(
+          std::shared_ptr<const ServedCalcObject> object,
+          ForLayout(*occluders, o->geometry, next.get(), o.get(), &calc_report));
+      next_calcs->objects.push_back(std::move(object));
+    }
   }
   std::vector<record::LuminaireRecordRef> refs;
   for (const ServedLuminaire& l : next->luminaires) {
@@ -585,6 +657,7 @@ StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequ
       [&](Entry& e) {
         mu_.AssertHeld();  // Update runs this under mu_
         e.layout = served;
+        e.calcs = next_calcs;
         e.layout_loaded = true;
         e.layout_version = served->version;
         e.num_luminaires = static_cast<uint32_t>(served->luminaires.size());
@@ -594,8 +667,8 @@ StatusOr<v1::LayoutStatus> SceneManager::UpdateLayout(const v1::UpdateLayoutRequ
   v1::LayoutStatus status = ToLayoutStatus(id, served.get(), false);
   status.set_recomputed(report.recomputed);
   status.set_reused(report.reused);
-  status.set_direct_s(report.direct_s);
-  status.set_solve_s(report.solve_s);
+  status.set_direct_s(report.direct_s + calc_report.direct_s);
+  status.set_solve_s(report.solve_s + calc_report.gather_s);
   status.set_direct_pairs(report.shadow_rays);
   status.set_total_s(Seconds(Clock::now() - t0));
   RELIGHT_LOG(
@@ -618,7 +691,138 @@ StatusOr<const engine::EmbreeDevice*> SceneManager::Embree() {
 
 StatusOr<v1::LayoutStatus> SceneManager::GetLayout(const std::string& id, bool include_photometry) {
   RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
-  return ToLayoutStatus(id, CurrentLayout(id).get(), include_photometry);
+  return ToLayoutStatus(id, CurrentLighting(id).layout.get(), include_photometry);
+}
+
+StatusOr<v1::CalculationsStatus> SceneManager::UpdateCalculations(
+    const v1::UpdateCalculationsRequest& request) {
+  const Clock::time_point t0 = Clock::now();
+  const std::string& id = request.scene_id();
+  RELIGHT_ASSIGN_OR_RETURN(const std::shared_ptr<Mutex> edit_mu, EditLock(id));
+  MutexLock edit(edit_mu.get());
+  RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
+  const Lighting lighting = CurrentLighting(id);
+  const ServedCalculations* current = lighting.calcs.get();
+  const CalcLimits& limits = options_.calc_limits;
+
+  // Validate everything before computing or storing anything.
+  std::map<std::string, std::shared_ptr<const ServedCalcObject>> next;
+  if (current != nullptr) {
+    for (const auto& o : current->objects) next[o->name()] = o;
+  }
+  std::set<std::string> removed;
+  for (int k = 0; k < request.remove_size(); ++k) {
+    const std::string& name = request.remove(k);
+    if (next.count(name) == 0 || !removed.insert(name).second) {
+      return NotFoundError("remove[" + std::to_string(k) + "]: calculation object \"" + name +
+                           "\" is not in scene " + id);
+    }
+  }
+  struct Todo {
+    const v1::CalcObject* spec;
+    engine::CalcGrid grid;
+  };
+  std::vector<Todo> todo;
+  std::set<std::string> given;
+  const uint64_t n = static_cast<uint64_t>(scene->num_patches());
+  for (int k = 0; k < request.put_size(); ++k) {
+    const v1::CalcObject& spec = request.put(k);
+    const std::string where = "put[" + std::to_string(k) + "] \"" + spec.name() + "\"";
+    if (!given.insert(spec.name()).second) {
+      return InvalidArgumentError(where + ": name is given twice");
+    }
+    if (removed.count(spec.name()) != 0) {
+      return InvalidArgumentError(where + ": name is both put and removed");
+    }
+    RELIGHT_ASSIGN_OR_RETURN(engine::CalcGrid grid, ResolveCalcObject(spec, where, *scene, limits));
+    auto it = next.find(spec.name());
+    if (it != next.end() &&
+        it->second->geometry->spec().SerializeAsString() == spec.SerializeAsString()) {
+      continue;  // unchanged: keep it
+    }
+    // The dense factors exist once before their unseen columns go.
+    const uint64_t bytes = grid.points.size() * n * sizeof(float);
+    if (bytes > options_.memory_budget_bytes) {
+      return ResourceExhaustedError(where + ": " + std::to_string(grid.points.size()) +
+                                    " points x " + std::to_string(n) + " patches need " +
+                                    std::to_string(bytes) + " bytes of factors, over the " +
+                                    "memory budget of " +
+                                    std::to_string(options_.memory_budget_bytes));
+    }
+    todo.push_back({&spec, std::move(grid)});
+  }
+  for (const std::string& name : removed) next.erase(name);
+  std::size_t count = next.size();
+  for (const Todo& t : todo) count += next.count(t.spec->name()) == 0 ? 1 : 0;
+  if (count > static_cast<std::size_t>(limits.max_objects)) {
+    return InvalidArgumentError("scene " + id + " would have " + std::to_string(count) +
+                                " calculation objects, more than the limit of " +
+                                std::to_string(limits.max_objects));
+  }
+
+  CalcEditReport report;
+  std::vector<std::shared_ptr<const ServedCalcObject>> made;
+  if (!todo.empty()) {
+    RELIGHT_ASSIGN_OR_RETURN(const engine::EmbreeDevice* device, Embree());
+    RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene occluders,
+                             engine::EmbreeScene::BuildFromMesh(*device, scene->mesh));
+    for (Todo& t : todo) {
+      RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const CalcGeometry> geometry,
+                               ComputeCalcGeometry(*scene, occluders, *t.spec, std::move(t.grid),
+                                                   options_.point_factors));
+      RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedCalcObject> object,
+                               ForLayout(occluders, std::move(geometry),
+                                         lighting.layout.get(), nullptr, &report));
+      made.push_back(std::move(object));
+      ++report.recomputed;
+    }
+  }
+  // Durable before served: each new object, then the removals.
+  for (const auto& o : made) {
+    if (Status s = record::PutCalcObject(*store_, id, scene->num_patches(), o->geometry->record);
+        !s.ok()) {
+      return s.WithContext("scene " + id + ": cannot store calculation object \"" + o->name() +
+                           "\"");
+    }
+  }
+  for (const std::string& name : removed) {
+    if (Status s = record::DeleteCalcObject(*store_, id, name); !s.ok()) {
+      return s.WithContext("scene " + id + ": cannot remove calculation object \"" + name + "\"");
+    }
+  }
+  for (auto& o : made) next[o->name()] = std::move(o);
+  std::shared_ptr<ServedCalculations> served;
+  if (!next.empty()) {
+    served = std::make_shared<ServedCalculations>();
+    served->layout_version = lighting.layout != nullptr ? lighting.layout->version : 0;
+    for (auto& [name, o] : next) served->objects.push_back(std::move(o));
+  }
+  const bool live = Update(
+      id,
+      [&](Entry& e) {
+        mu_.AssertHeld();  // Update runs this under mu_
+        e.calcs = served;
+      },
+      false);
+  if (!live) return NotFoundError("scene " + id + " was deleted during the calculations update");
+  {
+    MutexLock lock(&mu_);
+    EvictLocked(id);
+  }
+  v1::CalculationsStatus status = ToCalculationsStatus(id, served.get(), false);
+  status.set_recomputed(report.recomputed);
+  status.set_total_s(Seconds(Clock::now() - t0));
+  RELIGHT_LOG("scene %s: %zu calculation object(s): %u computed (%u point responses, direct "
+              "%.1f ms), %zu removed, %.1f ms in all",
+              id.c_str(), served ? served->objects.size() : 0, report.recomputed,
+              report.responses, 1e3 * report.direct_s, removed.size(), 1e3 * status.total_s());
+  return status;
+}
+
+StatusOr<v1::CalculationsStatus> SceneManager::GetCalculations(const std::string& id,
+                                                               bool include_points) {
+  RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedScene> scene, Acquire(id));
+  return ToCalculationsStatus(id, CurrentLighting(id).calcs.get(), include_points);
 }
 
 StatusOr<uint64_t> SceneManager::Subscribe(const std::string& id, Watcher fn) {
@@ -707,6 +911,7 @@ SceneManager::Stats SceneManager::stats() const {
       s.resident_bytes += e.served->resident_bytes();
     }
     if (e.layout) s.resident_bytes += e.layout->resident_bytes();
+    if (e.calcs) s.resident_bytes += e.calcs->resident_bytes();
   }
   return s;
 }

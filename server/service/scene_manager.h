@@ -21,6 +21,13 @@
 //     durably and then served; the factor is never recomputed. A layout is
 //     loaded with its scene's factor and stays in memory when the factor is
 //     evicted.
+//   UpdateCalculations: adds, replaces and removes a READY scene's
+//     calculation objects (points and grids; their own resources, not part
+//     of the id): a new or changed object gets its point-to-patch factors
+//     and every luminaire's point response, is stored durably and then
+//     served. A layout edit recomputes the point responses of the
+//     luminaires it changed. Layout and calculations are published together
+//     (CurrentLighting), and their edits share the scene's edit lock.
 // On Create, every stored scene is registered: READY (loaded on first use) if
 // its factor is stored, else re-queued from its stored source.
 //
@@ -56,6 +63,7 @@
 #include "server/engine/embree_scene.h"
 #include "server/engine/factor_hooks.h"
 #include "server/record/record_codec.h"
+#include "server/service/served_calculations.h"
 #include "server/service/served_layout.h"
 #include "server/service/served_scene.h"
 #include "server/service/upload_assembler.h"
@@ -69,6 +77,8 @@ struct SceneManagerOptions {
   int max_queued_jobs = 16;  // QUEUED + running; more is RESOURCE_EXHAUSTED
   uint64_t memory_budget_bytes = uint64_t{8} << 30;  // resident factors and responses
   LayoutLimits layout_limits;
+  CalcLimits calc_limits;
+  engine::PointFactorOptions point_factors;  // num_threads 0: all
 };
 
 class SceneManager {
@@ -114,9 +124,15 @@ class SceneManager {
   // stored factor was bad and is being recomputed).
   StatusOr<std::shared_ptr<const ServedScene>> Acquire(const std::string& id) EXCLUDES(mu_);
 
-  // The scene's luminaire layout as served now: nullptr if it has none or
-  // it is not loaded (it is loaded with the factor, by Acquire). No I/O.
-  std::shared_ptr<const ServedLayout> CurrentLayout(const std::string& id) const EXCLUDES(mu_);
+  // What relights of a scene answer with: its luminaire layout and its
+  // calculation objects (made for that layout), as served now; nullptr where
+  // it has none or they are not loaded (they are loaded with the factor, by
+  // Acquire). No I/O.
+  struct Lighting {
+    std::shared_ptr<const ServedLayout> layout;
+    std::shared_ptr<const ServedCalculations> calcs;
+  };
+  Lighting CurrentLighting(const std::string& id) const EXCLUDES(mu_);
   // Edits the layout of a READY scene (served_layout.h, EditLayout) and
   // returns once the new version is durable and served; edits of one scene
   // are serialized (of different scenes, they run side by side). Errors: those of Acquire and
@@ -125,6 +141,21 @@ class SceneManager {
       EXCLUDES(mu_, embree_mu_);
   // The layout of a READY scene (loading the scene if needed).
   StatusOr<v1::LayoutStatus> GetLayout(const std::string& id, bool include_photometry)
+      EXCLUDES(mu_);
+  // Edits the calculation objects of a READY scene and returns once they
+  // are durable and served. Every object is validated before anything is
+  // computed or stored; an object given again unchanged is not recomputed.
+  // Errors: those of Acquire and ResolveCalcObject; INVALID_ARGUMENT for a
+  // name given twice, removed and put at once, or more than
+  // calc_limits.max_objects objects; NOT_FOUND for a removed name that is
+  // not there; RESOURCE_EXHAUSTED when an object's factors would not fit the
+  // memory budget; the gather's and the store's (then nothing is served
+  // differently; objects stored before a failing write stay stored and are
+  // served after a restart).
+  StatusOr<v1::CalculationsStatus> UpdateCalculations(const v1::UpdateCalculationsRequest& request)
+      EXCLUDES(mu_, embree_mu_);
+  // The calculation objects of a READY scene (loading the scene if needed).
+  StatusOr<v1::CalculationsStatus> GetCalculations(const std::string& id, bool include_points)
       EXCLUDES(mu_);
 
   // Calls `fn` with the current status and after every change (progress at
@@ -154,7 +185,8 @@ class SceneManager {
     std::shared_ptr<engine::CancellationToken> cancel;
     std::shared_ptr<const ServedScene> served;   // resident factor, if any
     std::shared_ptr<const ServedLayout> layout;  // the luminaire layout, if any and loaded
-    bool layout_loaded = false;                  // `layout` says what the store has
+    std::shared_ptr<const ServedCalculations> calcs;  // made for `layout`, if any and loaded
+    bool layout_loaded = false;  // `layout` and `calcs` say what the store has
     uint64_t layout_version = 0;                 // as stored (known before loading)
     uint32_t num_luminaires = 0;
     bool factor_stored = false;  // loadable from the store
@@ -176,10 +208,17 @@ class SceneManager {
   void RunJob(Job job) EXCLUDES(mu_);
   Status RunPipeline(Job& job, std::shared_ptr<const ServedScene>* served);
   StatusOr<std::shared_ptr<const ServedScene>> LoadFromStore(const std::string& id) EXCLUDES(mu_);
-  // Reads the stored layout of `scene` into its entry unless one is loaded
-  // already. A stored layout that is unusable is logged and dropped; the
-  // scene is served without one.
-  void LoadLayoutIfNeeded(const ServedScene& scene) EXCLUDES(mu_);
+  // Reads the stored layout and calculation objects of `scene` into its
+  // entry unless they are loaded already. A stored layout or object that is
+  // unusable is logged and dropped; the scene is served without it.
+  void LoadLayoutIfNeeded(const ServedScene& scene) EXCLUDES(mu_, embree_mu_);
+  // The stored calculation objects of `scene`, for `layout`.
+  std::shared_ptr<const ServedCalculations> LoadCalculations(const ServedScene& scene,
+                                                             const ServedLayout* layout)
+      EXCLUDES(embree_mu_);
+  // The lock that serializes layout and calculation edits of scene `id`;
+  // NOT_FOUND for an unknown scene.
+  StatusOr<std::shared_ptr<Mutex>> EditLock(const std::string& id) EXCLUDES(mu_);
   // Re-queues a READY-on-disk scene whose stored factor is unusable.
   Status RequeueFromStore(const std::string& id) EXCLUDES(mu_);
   // Makes `e` (an entry of entries_, so the caller holds mu_) the READY, not

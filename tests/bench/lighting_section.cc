@@ -156,9 +156,16 @@ struct Relights {
   uint64_t errors = 0;
 };
 
+// What a relight phase asks for besides the radiosity.
+struct Ask {
+  bool incident = false;
+  std::vector<std::string> calculations;
+  int dense_patches = 0;  // > 0: dense random emission on that many patches, no luminaires
+};
+
 // One stream, `window` requests in flight, for `seconds`: random levels for
-// the 48 circuits.
-Relights RelightPhase(client::Client& c, const std::string& id, int window, bool incident,
+// the 48 circuits (or a random dense emission).
+Relights RelightPhase(client::Client& c, const std::string& id, int window, const Ask& ask,
                       double seconds) {
   auto stream = c.OpenRelightStream();
   std::mt19937 rng(7);
@@ -168,7 +175,14 @@ Relights RelightPhase(client::Client& c, const std::string& id, int window, bool
     r.set_scene_id(id);
     r.set_request_id(k);
     r.set_encoding(v1::FLOAT_LE_BYTES);
-    r.set_incident(incident);
+    r.set_incident(ask.incident);
+    for (const std::string& name : ask.calculations) r.add_calculations(name);
+    if (ask.dense_patches > 0) {
+      auto* rgb = r.mutable_dense()->mutable_rgb();
+      rgb->Resize(3 * ask.dense_patches, 0.0f);
+      for (float& v : *rgb) v = level(rng);
+      return r;
+    }
     for (int l = 0; l < kLuminaires; ++l) {
       v1::Rgb& s = (*r.mutable_groups()->mutable_scales())["c" + std::to_string(l)];
       const float v = level(rng);
@@ -323,7 +337,9 @@ void RunLightingSection(const LightingBenchOptions& options, const Machine& mach
   Json& phases = j.Set("relight", Json::Array());
   for (bool incident : {false, true}) {
     for (int window : {1, 8}) {
-      const Relights r = RelightPhase(*c, id, window, incident, options.seconds);
+      Ask ask;
+      ask.incident = incident;
+      const Relights r = RelightPhase(*c, id, window, ask, options.seconds);
       std::printf(
           "  relight, 48 circuit levels%s, %d in flight: %8.0f /s  p50 %.3f ms  p99 %.3f "
           "ms  server %.3f ms  (%llu errors)%s\n",
@@ -340,6 +356,66 @@ void RunLightingSection(const LightingBenchOptions& options, const Machine& mach
       p.Set("errors", static_cast<std::size_t>(r.errors));
     }
   }
+
+  // A work-plane grid of 10,000 points at 0.8 m: its gather against the
+  // form-factor stage's pair rate, then relights that answer it.
+  Json& calc = j.Set("grid", Json());
+  v1::UpdateCalculationsRequest grid;
+  grid.set_scene_id(id);
+  v1::CalcObject* wp = grid.add_put();
+  wp->set_name("workplane");
+  wp->set_spacing_m(0.11);  // 110 x 91 cells over 12 x 10 m
+  wp->mutable_workplane()->set_height_m(0.8);
+  t0 = Clock::now();
+  const v1::CalculationsStatus cs = OrDie(c->UpdateCalculations(grid), "calculations");
+  const double grid_s = Seconds(t0);
+  const v1::CalcObjectStatus& g = cs.objects(0);
+  const double n = ready.num_patches();
+  const double ff_pairs_per_s = n * (n - 1) / 2 / ready.timings().form_factors_s();
+  const double gather_pairs_per_s = double(g.pairs()) / g.gather_s();
+  std::printf(
+      "  grid of %u points (%u x %u, %.2f m): ready in %.2f s (factors %.2f s, %.3g "
+      "point-patch pairs/s; form factors %.3g pairs/s), sees %u of %d patches  [target <= 15 "
+      "s]\n",
+      g.num_points(), g.nu(), g.nv(), g.spacing_m(), grid_s, g.gather_s(), gather_pairs_per_s,
+      ff_pairs_per_s, g.patches_seen(), static_cast<int>(n));
+  calc.Set("points", static_cast<std::size_t>(g.num_points()));
+  calc.Set("ready_s", grid_s);
+  calc.Set("gather_s", g.gather_s());
+  calc.Set("gather_pairs_per_s", gather_pairs_per_s);
+  calc.Set("form_factor_pairs_per_s", ff_pairs_per_s);
+  calc.Set("patches_seen", static_cast<std::size_t>(g.patches_seen()));
+  Json& grid_phases = calc.Set("relight", Json::Array());
+  auto phase = [&](const char* what, int window, const Ask& ask, const char* target) {
+    const Relights r = RelightPhase(*c, id, window, ask, options.seconds);
+    std::printf(
+        "  relight, %s, %d in flight: %8.0f /s  p50 %.3f ms  p99 %.3f ms  server %.3f ms  "
+        "(%llu errors)%s\n",
+        what, window, r.per_s, r.p50_ms, r.p99_ms, r.server_ms,
+        static_cast<unsigned long long>(r.errors), target);
+    Json& p = grid_phases.Push(Json());
+    p.Set("what", std::string(what));
+    p.Set("in_flight", window);
+    p.Set("relights_per_s", r.per_s);
+    p.Set("p50_ms", r.p50_ms);
+    p.Set("server_ms", r.server_ms);
+    p.Set("errors", static_cast<std::size_t>(r.errors));
+    return r;
+  };
+  Ask levels_grid;
+  levels_grid.calculations = {"workplane"};
+  phase("48 circuit levels + grid", 1, levels_grid, "");
+  phase("48 circuit levels + grid", 8, levels_grid, "  [target >= 2000/s]");
+  Ask dense_alone;
+  dense_alone.dense_patches = static_cast<int>(n);
+  Ask dense_with_grid = dense_alone;
+  dense_with_grid.calculations = {"workplane"};
+  const Relights dense = phase("dense emission", 1, dense_alone, "");
+  const Relights dense_grid = phase("dense emission + grid", 1, dense_with_grid, "");
+  const double ratio = dense_grid.server_ms / dense.server_ms;
+  std::printf("  dense relight with the grid / alone (server time): %.2fx  [target <= 2x]\n",
+              ratio);
+  calc.Set("dense_grid_over_dense", ratio);
   c.reset();
   server.reset();
   std::error_code ec;

@@ -9,7 +9,11 @@
 //   - the direct pass's shadow-ray rate next to Embree's own rate on the
 //     same rays (time inside rtcOccluded);
 //   - relights with 48 circuit levels on one stream, with and without the
-//     per-patch incident illuminance.
+//     per-patch incident illuminance;
+//   - a 10,000-point work-plane grid: its gather (point-patch pairs per
+//     second, next to the form-factor stage's pair rate), relights with 48
+//     circuit levels answering it, and a dense-emission relight with the
+//     grid against the dense relight alone.
 #pragma once
 
 #include "tests/bench/json_writer.h"

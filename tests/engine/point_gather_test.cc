@@ -314,6 +314,37 @@ TEST(PointGatherTest, WorkPlaneGridInAClosedRoomSeesTheWholeRoom) {
   EXPECT_LT(worst, 0.005);
   std::printf("room: %d patches x %s: %s; closure worst %.2e\n", rig.mesh.num_patches(),
               grid->ToString().c_str(), stats.ToString().c_str(), worst);
+
+  // A work plane never sees the floor below it: those columns go, and the
+  // gather over the columns kept is the gather over all.
+  const int m = static_cast<int>(grid->points.size()), n = rig.mesh.num_patches();
+  const std::vector<int32_t> seen = SeenColumns(f, m, n);
+  std::vector<uint8_t> kept(static_cast<std::size_t>(n), 0);
+  for (int32_t j : seen) kept[static_cast<std::size_t>(j)] = 1;
+  for (int j = 0; j < n; ++j) {
+    const Patch& p = rig.mesh.patches[static_cast<std::size_t>(j)];
+    if (p.centroid_m.z < 0.8) {
+      EXPECT_FALSE(kept[static_cast<std::size_t>(j)]) << "patch " << j;
+    }
+    if (p.centroid_m.z > 0.8 + 1e-6 && p.normal.z < 0) {
+      EXPECT_TRUE(kept[static_cast<std::size_t>(j)]) << "patch " << j;
+    }
+  }
+  std::vector<float> rad(3 * static_cast<std::size_t>(n));
+  for (std::size_t v = 0; v < rad.size(); ++v) rad[v] = static_cast<float>(1 + (v * 7919) % 13);
+  StatusOr<std::vector<float>> full = GatherIlluminance(f, m, n, rad);
+  ASSERT_TRUE(full.ok());
+  std::vector<float> compact = f;
+  KeepColumns(&compact, m, n, seen);
+  ASSERT_EQ(compact.size(), std::size_t(m) * seen.size());
+  std::vector<float> bk;
+  for (int32_t j : seen) {
+    bk.insert(bk.end(), &rad[3 * std::size_t(j)], &rad[3 * std::size_t(j)] + 3);
+  }
+  std::vector<float> e(3 * std::size_t(m));
+  ASSERT_TRUE(GatherInto(compact, m, static_cast<int>(seen.size()), bk, 3, e).ok());
+  for (std::size_t v = 0; v < e.size(); ++v) EXPECT_NEAR(e[v], (*full)[v], 1e-5 * (*full)[v]);
+  std::printf("work plane sees %zu of %d patches\n", seen.size(), n);
 }
 
 }  // namespace

@@ -52,7 +52,7 @@ void Run(const uint8_t* data, size_t size) {
     // The stand-in scene has no factor to gather incident light with.
     plan->incident = false;
   }
-  service::FinishRadiosity(*plan, scene, radiosity, &response);
+  if (!service::FinishRadiosity(*plan, scene, radiosity, &response).ok()) Fail("finish failed");
   const std::size_t want = request.patch_subset().empty()
                                ? static_cast<std::size_t>(scene.num_patches())
                                : static_cast<std::size_t>(request.patch_subset_size());

@@ -18,7 +18,7 @@ add_library(relight_test_protos ${test_proto_files})
 target_include_directories(relight_test_protos SYSTEM PUBLIC ${gen})
 target_link_libraries(relight_test_protos PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-add_library(relight_service_testing service_fixture.cc)
+add_library(relight_service_testing service_fixture.cc lighting_scenes.cc)
 target_include_directories(relight_service_testing PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_service_testing PUBLIC relight_service relight_client relight_testing GTest::gtest
                       PRIVATE relight_warnings)
@@ -43,3 +43,4 @@ set_tests_properties(service_taken_port PROPERTIES TIMEOUT 120)
 
 relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)
 relight_test(service_lighting_test lighting_test.cc LIBS relight_service_testing)
+relight_test(service_calculations_test calculations_test.cc LIBS relight_service_testing)
