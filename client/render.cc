@@ -60,6 +60,34 @@ engine::Scene PatchScene(const Patches& p) {
 
 float Luminance(const float* rgb) { return 0.2126f * rgb[0] + 0.7152f * rgb[1] + 0.0722f * rgb[2]; }
 
+// The camera's orthonormal frame and the image plane's scale: the ray of
+// image-plane coordinates (u, v) is forward + u right + v up, u in
+// [-tan_half * aspect, +tan_half * aspect] left to right and v in
+// [-tan_half, +tan_half] bottom to top. Render and Project share it.
+struct CameraFrame {
+  Vec3 eye, forward, right, up;
+  double tan_half = 0, aspect = 1;
+};
+
+StatusOr<CameraFrame> FrameOf(const Camera& camera, int width, int height) {
+  CameraFrame f;
+  f.eye = camera.eye;
+  f.forward = Normalize(camera.target - camera.eye);
+  f.right = Normalize(Cross(f.forward, camera.up));
+  if (!std::isfinite(f.forward.x + f.right.x + f.right.y + f.right.z) || Length(f.right) < 0.5) {
+    return InvalidArgumentError("camera: eye, target and up must not be collinear");
+  }
+  if (!(camera.vertical_fov_deg > 0 && camera.vertical_fov_deg < 179)) {
+    return InvalidArgumentError("camera: vertical field of view " +
+                                std::to_string(camera.vertical_fov_deg) +
+                                " must be in (0, 179) degrees");
+  }
+  f.up = Cross(f.right, f.forward);
+  f.tan_half = std::tan(0.5 * camera.vertical_fov_deg * std::numbers::pi / 180);
+  f.aspect = double(width) / height;
+  return f;
+}
+
 uint8_t EncodeSrgb(float v) {
   v = std::clamp(v, 0.0f, 1.0f);
   const float s = v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1.0f / 2.4f) - 0.055f;
@@ -121,20 +149,9 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
                                 " values for " + std::to_string(p.num_vertices()) +
                                 " vertices (expected 3 per vertex)");
   }
-  const Vec3 eye = camera.eye;
-  const Vec3 forward = Normalize(camera.target - eye);
-  const Vec3 right = Normalize(Cross(forward, camera.up));
-  if (!std::isfinite(forward.x + right.x + right.y + right.z) || Length(right) < 0.5) {
-    return InvalidArgumentError("camera: eye, target and up must not be collinear");
-  }
-  if (!(camera.vertical_fov_deg > 0 && camera.vertical_fov_deg < 179)) {
-    return InvalidArgumentError("camera: vertical field of view " +
-                                std::to_string(camera.vertical_fov_deg) +
-                                " must be in (0, 179) degrees");
-  }
-  const Vec3 up = Cross(right, forward);
-  const double tan_half = std::tan(0.5 * camera.vertical_fov_deg * std::numbers::pi / 180);
-  const double aspect = double(o.width) / o.height;
+  RELIGHT_ASSIGN_OR_RETURN(const CameraFrame frame, FrameOf(camera, o.width, o.height));
+  const Vec3 eye = frame.eye, forward = frame.forward, right = frame.right, up = frame.up;
+  const double tan_half = frame.tan_half, aspect = frame.aspect;
 
   RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeDevice device, engine::EmbreeDevice::Create());
   RELIGHT_ASSIGN_OR_RETURN(engine::EmbreeScene scene,
@@ -146,9 +163,11 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
   img.height = o.height;
   img.rgb.assign(3 * static_cast<std::size_t>(o.width) * static_cast<std::size_t>(o.height), 0.0f);
   img.hit.assign(static_cast<std::size_t>(o.width) * static_cast<std::size_t>(o.height), 0);
+  img.depth.assign(img.hit.size(), std::numeric_limits<float>::infinity());
 
-  // Radiance seen along a ray; false if it leaves the scene.
-  auto trace = [&](const Vec3& dir, float* out) {
+  // Radiance seen along a ray, and the distance to the patch; false if it
+  // leaves the scene.
+  auto trace = [&](const Vec3& dir, float* out, float* distance) {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     float tnear = 0;
@@ -187,6 +206,7 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
         }
         out[c] = std::max(0.0f, b) * static_cast<float>(std::numbers::inv_pi);
       }
+      *distance = rh.ray.tfar;
       return true;
     }
     return false;
@@ -198,14 +218,17 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
       for (int x = 0; x < o.width; ++x) {
         float acc[3] = {0, 0, 0};
         bool centre_hit = false;
+        float nearest = std::numeric_limits<float>::infinity();
         for (int sy = 0; sy < s; ++sy) {
           for (int sx = 0; sx < s; ++sx) {
             const double u = (2 * (x + (sx + 0.5) / s) / o.width - 1) * tan_half * aspect;
             const double v = (1 - 2 * (y + (sy + 0.5) / s) / o.height) * tan_half;
             float l[3];
-            if (trace(Normalize(forward + u * right + v * up), l)) {
+            float distance = 0;
+            if (trace(Normalize(forward + u * right + v * up), l, &distance)) {
               for (int c = 0; c < 3; ++c) acc[c] += l[c];
               centre_hit = true;
+              nearest = std::min(nearest, distance);
             }
           }
         }
@@ -214,6 +237,7 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
         for (int c = 0; c < 3; ++c)
           img.rgb[3 * px + static_cast<std::size_t>(c)] = acc[c] / float(s * s);
         img.hit[px] = centre_hit ? 1 : 0;
+        img.depth[px] = nearest;
       }
     }
   };
@@ -230,6 +254,21 @@ StatusOr<LinearImage> Render(const Patches& p, std::span<const float> patch_rgb,
   for (std::thread& th : pool) th.join();
   RELIGHT_RETURN_IF_ERROR(device.TakeError());
   return img;
+}
+
+std::optional<ProjectedPoint> Project(const Camera& camera, int width, int height, Vec3 point) {
+  if (width <= 0 || height <= 0) return std::nullopt;
+  StatusOr<CameraFrame> frame = FrameOf(camera, width, height);
+  if (!frame.ok()) return std::nullopt;
+  const Vec3 d = point - frame->eye;
+  const double z = Dot(d, frame->forward);
+  if (!(z > 0)) return std::nullopt;
+  const double u = Dot(d, frame->right) / z, v = Dot(d, frame->up) / z;
+  ProjectedPoint p;
+  p.x = (u / (frame->tan_half * frame->aspect) + 1) * 0.5 * width;
+  p.y = (1 - v / frame->tan_half) * 0.5 * height;
+  p.distance_m = Length(d);
+  return p;
 }
 
 namespace {

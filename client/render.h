@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -56,7 +57,21 @@ struct LinearImage {
   int width = 0, height = 0;
   std::vector<float> rgb;    // radiance, width * height * 3, row 0 at the top
   std::vector<uint8_t> hit;  // 1 where any of a pixel's samples sees a patch
+  // Per pixel, the distance (m) from the eye to the nearest patch front any
+  // of its samples sees; infinity where none does. Overlays test against it.
+  std::vector<float> depth;
 };
+
+// Where a point of the scene lands in a width x height picture from
+// `camera` (the same frame Render casts its rays in): x to the right and y
+// down in pixels (a pixel's centre at +0.5), and the distance from the eye.
+struct ProjectedPoint {
+  double x = 0, y = 0;
+  double distance_m = 0;
+};
+// nullopt for a point at or behind the eye's plane, or a camera whose eye,
+// target and up are collinear.
+std::optional<ProjectedPoint> Project(const Camera& camera, int width, int height, Vec3 point);
 
 // Draws the patches with `patch_rgb` (3 per patch, lm/m^2) or, when
 // options.smooth, with `vertex_rgb` (3 per vertex of the vertex map). Errors:
