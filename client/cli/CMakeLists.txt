@@ -7,6 +7,7 @@ configure_file(builtin_scenes.cc.in ${CMAKE_CURRENT_BINARY_DIR}/builtin_scenes.c
 
 add_library(relight_cli_core
   args.cc
+  calculations.cc
   commands.cc
   emission.cc
   luminaires.cc

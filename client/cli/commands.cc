@@ -16,13 +16,16 @@
 #include <sstream>
 
 #include "client/cli/args.h"
+#include "client/cli/calculations.h"
 #include "client/cli/emission.h"
 #include "client/cli/luminaires.h"
 #include "client/cli/progress.h"
 #include "client/cli/results.h"
 #include "client/cli/scene_source.h"
 #include "client/client.h"
+#include "client/illuminance_plot.h"
 #include "client/layout_file.h"
+#include "client/points_file.h"
 #include "client/render.h"
 #include "server/common/vec3.h"
 
@@ -202,6 +205,8 @@ struct Relit {
   std::vector<float> vertex_radiosity;
   // With incident: RelightResponse.incident, incident_lux, incident_lux_direct.
   std::vector<float> incident, incident_lux, incident_lux_direct;
+  // RelightResponse.calculations, one per name asked for.
+  std::vector<v1::CalcResult> calculations;
 };
 
 // What to emit: --group and --circuit levels, an --emission file, or none
@@ -226,10 +231,11 @@ StatusOr<std::vector<float>> PerPatch(const google::protobuf::RepeatedField<floa
 
 // One relight of a READY scene. A bad --group or --circuit is a usage error,
 // a bad --emission file a local one, the rest the server's. With `incident`,
-// each patch's incident illuminance comes back too.
+// each patch's incident illuminance comes back too; with `calculations`,
+// the illuminance at those calculation objects.
 std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
                                    const EmissionChoice& emission, bool per_vertex, bool incident,
-                                   Relit* r) {
+                                   Relit* r, const std::vector<std::string>& calculations = {}) {
   if ((!emission.groups.empty() || !emission.circuits.empty()) && !emission.csv.empty()) {
     return Failure{
         InvalidArgumentError(std::string(emission.groups.empty() ? "--circuit" : "--group") +
@@ -247,6 +253,7 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
   req.set_encoding(v1::FLOAT_LE_BYTES);
   req.set_per_vertex(per_vertex);
   req.set_incident(incident);
+  for (const std::string& name : calculations) req.add_calculations(name);
   if (Status s = SetEmission(emission, r->patches.num_patches, &req); !s.ok()) {
     return Failure{s, emission.csv.empty() ? kExitUsage : kExitLocalFile};
   }
@@ -278,6 +285,13 @@ std::optional<Failure> RelightOnce(Context& ctx, const std::string& id,
     r->incident_lux = std::move(*lux);
     r->incident_lux_direct = std::move(*direct);
   }
+  if (resp->calculations_size() != static_cast<int>(calculations.size())) {
+    return ServerFailure(DataLossError(
+        "the server sent " + std::to_string(resp->calculations_size()) +
+        " calculation results for " + std::to_string(calculations.size()) + " objects" +
+        (resp->calculations().empty() ? " (is relightd older than the calculation API?)" : "")));
+  }
+  r->calculations.assign(resp->calculations().begin(), resp->calculations().end());
   return std::nullopt;
 }
 
@@ -294,6 +308,24 @@ std::optional<Failure> ApplyLayout(Context& ctx, const std::string& id,
   if (!layout.ok()) return ServerFailure(layout.status());
   std::fprintf(stderr, "%s\n", LayoutUpdateLine(*layout, MsSince(t0)).c_str());
   return std::nullopt;
+}
+
+// The scene's calculation object `name` (with every point's position,
+// normal, area and cell when include_points), or NOT_FOUND naming it.
+StatusOr<v1::CalcObjectStatus> FindCalculation(client::Client& c, const std::string& id,
+                                               const std::string& name, bool include_points) {
+  RELIGHT_ASSIGN_OR_RETURN(v1::CalculationsStatus all, c.GetCalculations(id, include_points));
+  for (const v1::CalcObjectStatus& o : all.objects()) {
+    if (o.object().name() == name) return o;
+  }
+  return NotFoundError("scene " + id + " has no calculation object \"" + name +
+                       "\" (`relight grid " + id + " list` lists them)");
+}
+
+std::string LowerExtension(const std::string& path) {
+  std::string ext = std::filesystem::path(path).extension().string();
+  for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext;
 }
 
 // Each coordinate is parsed as a float: the range and rounding the camera
@@ -356,17 +388,40 @@ StatusOr<client::RenderOptions> RenderOptionsFromFlags(const Args& args) {
   return o;
 }
 
-// Renders and writes a PNG; returns the exposure used.
+// A calculation object drawn over a render (render --grid).
+struct GridOverlay {
+  const v1::CalcObjectStatus* object = nullptr;  // with its points
+  const v1::CalcResult* result = nullptr;        // checked against it
+};
+
+client::PlotStats PlotStatsOf(const v1::IlluminanceStats& s) {
+  return {s.em(), s.emin(), s.emax(), s.u0()};
+}
+
+// Renders and writes a PNG, with the overlay's false colours, legend and
+// statistics when given; returns the exposure used.
 StatusOr<float> RenderPng(const Relit& r, const client::Camera& camera,
-                          const client::RenderOptions& o, float exposure, const std::string& path) {
+                          const client::RenderOptions& o, float exposure, const std::string& path,
+                          const GridOverlay& overlay = {}) {
   const auto t0 = Clock::now();
   RELIGHT_ASSIGN_OR_RETURN(client::LinearImage img,
                            client::Render(r.patches, r.radiosity, r.vertex_radiosity, camera, o));
   if (exposure <= 0) exposure = client::AutoExposure(img);
-  RELIGHT_RETURN_IF_ERROR(
-      client::WritePng(path, img.width, img.height, client::ToneMap(img, exposure)));
-  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.9g, %.0f ms)\n", path.c_str(), img.width,
-               img.height, static_cast<double>(exposure), MsSince(t0));
+  client::RgbImage picture;
+  picture.width = img.width;
+  picture.height = img.height;
+  picture.rgb = client::ToneMap(img, exposure);
+  if (overlay.object != nullptr) {
+    const v1::CalcResult& c = *overlay.result;
+    RELIGHT_ASSIGN_OR_RETURN(
+        picture, client::OverlayIlluminance(
+                     picture, img.depth, camera, *overlay.object,
+                     std::span<const float>(c.lux().data(), static_cast<std::size_t>(c.lux_size())),
+                     PlotStatsOf(c.stats()), overlay.object->object().name() + ": illuminance"));
+  }
+  RELIGHT_RETURN_IF_ERROR(client::WritePng(path, picture.width, picture.height, picture.rgb));
+  std::fprintf(stderr, "wrote %s (%dx%d, exposure %.9g, %.0f ms)\n", path.c_str(), picture.width,
+               picture.height, static_cast<double>(exposure), MsSince(t0));
   return exposure;
 }
 
@@ -608,15 +663,242 @@ int RenderCmd(Context& ctx) {
     return Report(ctx, {check.status(), kExitUsage});
   }
   const std::string& id = ctx.args.positional[0];
+  // --grid: the object and its points first, so an unknown name costs no relight.
+  std::optional<v1::CalcObjectStatus> grid;
+  std::vector<std::string> calculations;
+  if (ctx.args.Has("grid")) {
+    StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
+    if (!scene.ok()) return Report(ctx, ServerFailure(scene.status()));
+    StatusOr<v1::CalcObjectStatus> found =
+        FindCalculation(*ctx.client, id, ctx.args.Get("grid"), /*include_points=*/true);
+    if (!found.ok()) return Report(ctx, ServerFailure(found.status()));
+    grid = std::move(*found);
+    calculations.push_back(grid->object().name());
+  }
   Relit r;
   if (auto f = RelightOnce(ctx, id, EmissionFromFlags(ctx.args), options->smooth,
-                           /*incident=*/false, &r)) {
+                           /*incident=*/false, &r, calculations)) {
     return Report(ctx, *f);
+  }
+  GridOverlay overlay;
+  if (grid) {
+    const v1::CalcResult& c = r.calculations[0];
+    if (Status s = CheckCalcResult(c, grid->object().name(), grid->positions_m_size() / 3);
+        !s.ok()) {
+      return Report(ctx, ServerFailure(s));
+    }
+    overlay = {&*grid, &c};
   }
   StatusOr<client::Camera> camera = CameraFromFlags(ctx.args, r);
   if (!camera.ok()) return Report(ctx, {camera.status(), kExitUsage});
-  StatusOr<float> used = RenderPng(r, *camera, *options, static_cast<float>(*exposure), out);
+  StatusOr<float> used =
+      RenderPng(r, *camera, *options, static_cast<float>(*exposure), out, overlay);
   if (!used.ok()) return Report(ctx, RenderFailure(used.status()));
+  if (grid) std::printf("%s\n", StatsLine(r.calculations[0].stats()).c_str());
+  return kExitOk;
+}
+
+// The illuminance at a point file's points or a stored grid's, to CSV (or,
+// for a grid, a false-colour PNG); the statistics on stdout's last line.
+int Illuminance(Context& ctx) {
+  const bool by_points = ctx.args.Has("points"), by_grid = ctx.args.Has("grid");
+  if (by_points == by_grid) {
+    return Report(ctx, {InvalidArgumentError("illuminance needs one of --points POINTS.csv and "
+                                             "--grid NAME"),
+                        kExitUsage});
+  }
+  const std::string out = ctx.args.Get("output");
+  const std::string ext = LowerExtension(out);
+  const bool png = ext == ".png";
+  if (out.empty() || !(ext == ".csv" || (by_grid && png))) {
+    const std::string want = by_grid ? "OUT.csv or OUT.png" : "OUT.csv";
+    return Report(ctx,
+                  {InvalidArgumentError(out.empty() ? "illuminance needs -o " + want
+                                                    : "-o " + out + ": expected " + want +
+                                                          (png ? " (a PNG needs --grid)" : "")),
+                   kExitUsage});
+  }
+  v1::RelightRequest req;
+  // Levels are checked before anything is read or sent; none: `own`.
+  if (Status s = SetEmission(
+          EmissionChoice{ctx.args.GetAll("group"), ctx.args.GetAll("circuit"), ""}, 0, &req);
+      !s.ok()) {
+    return Report(ctx, {s, kExitUsage});
+  }
+  v1::PointSet points;
+  if (by_points) {
+    StatusOr<v1::PointSet> read = client::ReadPointsFile(ctx.args.Get("points"));
+    if (!read.ok()) return Report(ctx, LocalFailure(read.status()));
+    points = std::move(*read);
+  }
+  const std::string& id = ctx.args.positional[0];
+  StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
+  if (!scene.ok()) return Report(ctx, ServerFailure(scene.status()));
+
+  std::string name;
+  v1::CalcObjectStatus object;  // --grid: with its points
+  if (by_points) {
+    name = client::PointSetName(points);
+    const int n = points.positions_m_size() / 3;
+    StatusOr<v1::CalculationsStatus> all = ctx.client->GetCalculations(id);
+    if (!all.ok()) return Report(ctx, ServerFailure(all.status()));
+    const bool stored =
+        std::any_of(all->objects().begin(), all->objects().end(),
+                    [&](const v1::CalcObjectStatus& o) { return o.object().name() == name; });
+    if (stored) {
+      std::fprintf(stderr, "%s: %d points, precomputed before\n", name.c_str(), n);
+    } else {
+      v1::UpdateCalculationsRequest put;
+      put.set_scene_id(id);
+      v1::CalcObject* o = put.add_put();
+      o->set_name(name);
+      *o->mutable_points() = points;
+      const auto t0 = Clock::now();
+      StatusOr<v1::CalculationsStatus> done = ctx.client->UpdateCalculations(put);
+      if (!done.ok()) return Report(ctx, ServerFailure(done.status()));
+      const auto it =
+          std::find_if(done->objects().begin(), done->objects().end(),
+                       [&](const v1::CalcObjectStatus& s) { return s.object().name() == name; });
+      if (it == done->objects().end()) {
+        return Report(ctx, ServerFailure(DataLossError("the server's answer lacks " + name)));
+      }
+      std::fprintf(stderr,
+                   "%s: %d points precomputed in %.1f ms (server: gather %.3f s, direct %.3f s, "
+                   "%llu pairs)\n",
+                   name.c_str(), n, MsSince(t0), it->gather_s(), it->direct_s(),
+                   static_cast<unsigned long long>(it->pairs()));
+    }
+  } else {
+    name = ctx.args.Get("grid");
+    StatusOr<v1::CalcObjectStatus> found =
+        FindCalculation(*ctx.client, id, name, /*include_points=*/true);
+    if (!found.ok()) return Report(ctx, ServerFailure(found.status()));
+    object = std::move(*found);
+    if (object.positions_m_size() != 3 * static_cast<int>(object.num_points())) {
+      return Report(ctx, ServerFailure(DataLossError(
+                             "the server sent " + std::to_string(object.positions_m_size()) +
+                             " coordinates for the " + std::to_string(object.num_points()) +
+                             " points of " + name)));
+    }
+    if (png && (object.nu() == 0 || object.nv() == 0)) {
+      return Report(ctx, {InvalidArgumentError(name + " is a point set, not a grid: a PNG needs "
+                                                      "a grid's cells (write OUT.csv)"),
+                          kExitUsage});
+    }
+  }
+  const google::protobuf::RepeatedField<double>& positions =
+      by_points ? points.positions_m() : object.positions_m();
+  const int n = positions.size() / 3;
+
+  req.set_scene_id(id);
+  req.set_encoding(v1::FLOAT_LE_BYTES);
+  req.add_patch_subset(0);  // the radiosity is not wanted: one patch's, not every one's
+  req.add_calculations(name);
+  const auto t0 = Clock::now();
+  StatusOr<v1::RelightResponse> resp = ctx.client->Solve(req, std::chrono::seconds(120));
+  if (!resp.ok()) return Report(ctx, ServerFailure(resp.status()));
+  std::fprintf(stderr, "relit %s at %s (%d points) in %.1f ms (server %.2f ms, %s)\n", id.c_str(),
+               name.c_str(), n, MsSince(t0), resp->server_ms(),
+               v1::SolvePath_Name(resp->path()).c_str());
+  if (resp->calculations_size() != 1) {
+    return Report(
+        ctx, ServerFailure(DataLossError(
+                 "the server sent " + std::to_string(resp->calculations_size()) +
+                 " calculation results for 1 object" +
+                 (resp->calculations().empty() ? " (is relightd older than the calculation API?)"
+                                               : ""))));
+  }
+  const v1::CalcResult& result = resp->calculations(0);
+  if (Status s = CheckCalcResult(result, name, n); !s.ok()) return Report(ctx, ServerFailure(s));
+  if (png) {
+    StatusOr<client::GridValues> values = client::GridValuesOf(
+        object,
+        std::span<const float>(result.lux().data(), static_cast<std::size_t>(result.lux_size())));
+    if (!values.ok()) return Report(ctx, ServerFailure(values.status()));
+    StatusOr<client::RgbImage> plot =
+        client::IlluminancePlot(*values, PlotStatsOf(result.stats()), name + ": illuminance");
+    if (!plot.ok()) return Report(ctx, {plot.status(), kExitFailed});
+    if (Status s = client::WritePng(out, plot->width, plot->height, plot->rgb); !s.ok()) {
+      return Report(ctx, LocalFailure(s));
+    }
+    const client::PlotLayout layout =
+        client::LayoutFor(values->nu, values->nv, client::StatsText(PlotStatsOf(result.stats())));
+    std::fprintf(stderr, "wrote %s (%dx%d, %d x %d cells of %d px)\n", out.c_str(), plot->width,
+                 plot->height, values->nu, values->nv, layout.cell_px);
+  } else {
+    if (Status s = WriteIlluminanceCsv(
+            out,
+            std::span<const double>(positions.data(), static_cast<std::size_t>(positions.size())),
+            result);
+        !s.ok()) {
+      return Report(ctx, LocalFailure(s));
+    }
+    std::fprintf(stderr, "wrote %s (%d points)\n", out.c_str(), n);
+  }
+  std::printf("%s\n", StatsLine(result.stats()).c_str());
+  return kExitOk;
+}
+
+// The scene's calculation grids: add a work plane, list, remove.
+int Grid(Context& ctx) {
+  const std::string& id = ctx.args.positional[0];
+  const std::string& action = ctx.args.positional[1];
+  auto usage = [&](const std::string& what) {
+    return Report(ctx, {InvalidArgumentError(what), kExitUsage});
+  };
+  if (action == "list") {
+    for (const char* flag : {"workplane", "area", "spacing", "name", "up"}) {
+      if (ctx.args.Has(flag)) return usage(std::string("grid list takes no --") + flag);
+    }
+    StatusOr<v1::CalculationsStatus> all = ctx.client->GetCalculations(id);
+    if (!all.ok()) return Report(ctx, ServerFailure(all.status()));
+    std::printf("%s", CalculationsTable(*all).c_str());
+    return kExitOk;
+  }
+  if (action != "add" && action != "remove") {
+    return usage("grid " + action + ": expected add, list or remove");
+  }
+  const std::string name = ctx.args.Get("name");
+  if (name.empty()) return usage("grid " + action + " needs --name NAME");
+  v1::UpdateCalculationsRequest req;
+  req.set_scene_id(id);
+  if (action == "remove") {
+    for (const char* flag : {"workplane", "area", "spacing", "up"}) {
+      if (ctx.args.Has(flag)) return usage(std::string("grid remove takes no --") + flag);
+    }
+    req.add_remove(name);
+  } else {
+    if (!ctx.args.Has("workplane")) return usage("grid add needs --workplane HEIGHT");
+    StatusOr<double> height = ctx.args.GetDouble("workplane", 0, -1e6, 1e6);
+    if (!height.ok()) return usage(height.status().message());
+    StatusOr<v1::UpAxis> up = ParseWorkPlaneUp(ctx.args.Get("up", "z"));
+    if (!up.ok()) return usage(up.status().message());
+    StatusOr<double> spacing = ctx.args.GetDouble("spacing", 0, 1e-6, 1e6);
+    if (!spacing.ok()) return usage(spacing.status().message());
+    v1::CalcObject* o = req.add_put();
+    o->set_name(name);
+    o->set_spacing_m(*spacing);
+    v1::WorkPlane* w = o->mutable_workplane();
+    w->set_height_m(*height);
+    w->set_up(*up);
+    if (ctx.args.Has("area")) {
+      StatusOr<std::vector<double>> area = ParseArea(ctx.args.Get("area"), *up);
+      if (!area.ok()) return usage(area.status().message());
+      for (double v : *area) w->add_area(v);
+    }
+  }
+  StatusOr<v1::SceneStatus> scene = ReadyScene(*ctx.client, id);
+  if (!scene.ok()) return Report(ctx, ServerFailure(scene.status()));
+  const auto t0 = Clock::now();
+  StatusOr<v1::CalculationsStatus> done = ctx.client->UpdateCalculations(req);
+  if (!done.ok()) return Report(ctx, ServerFailure(done.status()));
+  if (action == "remove") {
+    std::fprintf(stderr, "removed %s from %s\n", name.c_str(), id.c_str());
+    return kExitOk;
+  }
+  StatusOr<std::string> line = GridAddLine(*done, name, MsSince(t0));
+  if (!line.ok()) return Report(ctx, ServerFailure(DataLossError(line.status().message())));
+  std::printf("%s\n", line->c_str());
   return kExitOk;
 }
 
@@ -816,8 +1098,70 @@ const std::vector<Command>& Commands() {
        "luminaire is on. A scene named like \"Cornell box\" defaults to the box's published "
        "camera, others\n"
        "to a front view that frames the whole scene.",
-       Concat(Concat({{"output", "OUT.png", "output image", 'o'}}, RenderFlags()), EmissionFlags()),
+       Concat(Concat({{"output", "OUT.png", "output image", 'o'},
+                      {"grid", "NAME",
+                       "overlay this calculation grid's illuminance (false colours, isolux lines, "
+                       "legend, statistics)"}},
+                     RenderFlags()),
+              EmissionFlags()),
        1, 1, RenderCmd},
+      {"illuminance",
+       "illuminance (lux) at points or on a grid, to CSV or a false-colour PNG",
+       "SCENE (--points POINTS.csv | --grid NAME) [--circuit NAME=LEVEL ...] [--group "
+       "NAME=SCALE ...] -o OUT.csv|OUT.png",
+       "Relights the scene and writes the illuminance at calculation points to OUT.csv: the "
+       "header\n"
+       "x,y,z,e_direct,e_indirect,e,e_r,e_g,e_b (metres; lux: e_direct, e_indirect and e are Y, "
+       "e_r e_g e_b\n"
+       "the total per channel), one line per point in order. --points POINTS.csv has the header "
+       "x,y,z,nx,ny,nz\n"
+       "(metres, the unit normal whose planar illuminance is measured); the set is stored on the "
+       "server as\n"
+       "points-HASH (16 hex digits of its exact numbers) and precomputed once: a rerun with the "
+       "same file\n"
+       "reuses it. --grid NAME takes a grid of `relight grid SCENE add`; with OUT.png it draws a "
+       "false-colour\n"
+       "plot with a legend in lux, isolux lines and the statistics. Emission as for solve, "
+       "without --emission:\n"
+       "with no --circuit and no --group every luminaire and emitting surface is on at nominal "
+       "output. The\n"
+       "last line of standard output is \"Em=E Emin=E Emax=E U0=U\" (printf %.6g, area-weighted "
+       "for grids).",
+       {{"points", "POINTS.csv", "points and normals, header x,y,z,nx,ny,nz"},
+        {"grid", "NAME", "a stored calculation grid (relight grid SCENE list)"},
+        {"output", "OUT", "output file: .csv (any object) or .png (a grid)", 'o'},
+        EmissionFlags()[0],
+        EmissionFlags()[1]},
+       1,
+       1,
+       Illuminance},
+      {"grid",
+       "add, list or remove a scene's calculation grids",
+       "SCENE add --workplane HEIGHT [--area A0,B0,A1,B1] [--spacing P] [--up x|y|z] --name NAME "
+       "| SCENE list | SCENE remove --name NAME",
+       "add: stores a horizontal work plane HEIGHT metres up the --up axis (default z) as the "
+       "calculation\n"
+       "object NAME (replacing one of that name) and prints what the server precomputed: \"grid "
+       "NAME: N points,\n"
+       "NU x NV cells of U x V m (spacing P m, A m^2) in T ms (server: gather G s, direct D s, K "
+       "pairs, S patches\n"
+       "seen)\". --area is the rectangle in the two other axes in the order x, y, z (x,y for up "
+       "z; x,z for up y;\n"
+       "y,z for up x; default: the scene's bounding box); --spacing the point spacing (default "
+       "the EN 12464-1\n"
+       "rule 0.2 x 5^log10(d) m, d the longer side). Points sit at the cell centres, half a cell "
+       "in from the\n"
+       "border. list: a header, then one line per object: NAME KIND POINTS SPACING_M AREA_M2 "
+       "CELLS PLACE.\n"
+       "remove: deletes the object NAME.",
+       {{"workplane", "HEIGHT", "add: the work plane's height in metres"},
+        {"area", "A0,B0,A1,B1", "add: the rectangle (default: the scene's bounding box)"},
+        {"spacing", "P", "add: point spacing in metres (default: EN 12464-1)"},
+        {"up", "AXIS", "add: the scene's up axis, x, y or z (default z)"},
+        {"name", "NAME", "the object's name: 1-128 of A-Z a-z 0-9 . _ : -"}},
+       2,
+       2,
+       Grid},
       {"luminaires",
        "list a scene's luminaires, or replace them from a layout CSV",
        "SCENE [LAYOUT.csv [--up AXIS]]",

@@ -186,23 +186,26 @@ Status WriteResults(const std::string& path, const Results& r) {
     std::cout.flush();
     return std::cout ? OkStatus() : UnavailableError("cannot write standard output");
   }
+  switch (format) {
+    case ResultFormat::kCsv:
+      return WriteFileAtomically(path, [&](std::ostream& out) { WriteCsv(out, r); });
+    case ResultFormat::kJson:
+      return WriteFileAtomically(path, [&](std::ostream& out) { WriteJson(out, r); });
+    case ResultFormat::kPly:
+      return WriteFileAtomically(path, [&](std::ostream& out) { WritePly(out, r); });
+  }
+  return InternalError("unknown result format");
+}
+
+Status WriteFileAtomically(const std::string& path,
+                           const std::function<void(std::ostream&)>& write) {
   // Written next to the target and renamed over it: a failed write never
   // leaves a truncated file where a good one was.
   const std::string tmp = path + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) return UnavailableError("cannot write " + path + ": " + std::strerror(errno));
-    switch (format) {
-      case ResultFormat::kCsv:
-        WriteCsv(out, r);
-        break;
-      case ResultFormat::kJson:
-        WriteJson(out, r);
-        break;
-      case ResultFormat::kPly:
-        WritePly(out, r);
-        break;
-    }
+    write(out);
     out.flush();
     if (!out) {
       std::remove(tmp.c_str());

@@ -14,6 +14,8 @@
 // patch (3 or 4 vertices).
 #pragma once
 
+#include <functional>
+#include <ostream>
 #include <span>
 #include <string>
 
@@ -45,5 +47,11 @@ struct Results {
 // do not match the patches (the incident ones for CSV and JSON, the vertex
 // radiosity for PLY); UNAVAILABLE when the file cannot be written.
 Status WriteResults(const std::string& path, const Results& results);
+
+// Writes what `write` puts on the stream to PATH.tmp, then renames it over
+// `path`: a failed write never leaves a truncated file where a good one was
+// (the temporary file is removed). UNAVAILABLE naming `path` on failure.
+Status WriteFileAtomically(const std::string& path,
+                           const std::function<void(std::ostream&)>& write);
 
 }  // namespace relight::cli
