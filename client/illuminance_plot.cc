@@ -232,12 +232,14 @@ double ColourScale::Fraction(double v) const {
 
 namespace {
 
-// Multiples of `step` strictly inside (min, max).
+// Multiples of `step` strictly inside (min, max), by more than rounding
+// (27.5 is 1375 x 0.02 = 27.500000000000007: not inside (27.5, 27.6)).
 std::vector<double> MultiplesInside(double min, double max, double step) {
   std::vector<double> out;
-  const double first = std::floor(min / step) + 1;
-  for (double k = first; k * step < max && out.size() < 64; ++k) {
-    if (k * step > min) out.push_back(k * step);
+  const double eps = 1e-9 * (max - min);
+  const double first = std::floor(min / step);
+  for (double k = first; k * step < max - eps && out.size() < 64; ++k) {
+    if (k * step > min + eps) out.push_back(k * step);
   }
   return out;
 }

@@ -97,7 +97,8 @@ void DrawText(RgbImage* image, int x, int y, std::string_view text, Rgb8 colour,
 // The colour scale and isolux levels for values in [min, max]: a step of
 // 1, 2, 2.5 or 5 times a power of ten giving 5 to 8 levels strictly inside
 // (min, max) where one does (the largest such step; otherwise the count
-// nearest 6), the levels (multiples of the step), and the legend's range
+// nearest 6: 4 levels 2, 4, 6, 8 for 0..10), the levels (multiples of the
+// step), and the legend's range
 // [lo, hi] (min and max rounded out to the step) with its ticks (every
 // multiple of the step from lo to hi). A constant field gets no levels and
 // a range of one step around it ([0, 1] for zeros).

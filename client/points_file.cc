@@ -58,6 +58,7 @@ class PointsParser {
   StatusOr<v1::PointSet> Parse(std::string_view text) {
     if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
     bool have_header = false;
+    int header_line = 0;
     std::size_t start = 0;
     for (int number = 1; start <= text.size(); ++number) {
       std::size_t end = text.find('\n', start);
@@ -71,6 +72,7 @@ class PointsParser {
       if (!have_header) {
         RELIGHT_RETURN_IF_ERROR(ParseHeader(fields));
         have_header = true;
+        header_line = number;
         continue;
       }
       RELIGHT_RETURN_IF_ERROR(ParseRow(fields));
@@ -80,6 +82,7 @@ class PointsParser {
       return Error("x", "no header line (expected x,y,z,nx,ny,nz)");
     }
     if (points_.positions_m().empty()) {
+      line_ = header_line;
       return Error("x", "no points after the header (expected one line x,y,z,nx,ny,nz per point)");
     }
     return std::move(points_);

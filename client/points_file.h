@@ -29,7 +29,7 @@ namespace relight::client {
 // header, an unknown, repeated or missing column (line of the header), a
 // line with more or fewer fields than the header, an empty field, a bad or
 // non-finite number, a zero normal or one whose length is not 1 within 1%,
-// and a file with no points.
+// and a file with no points (the header's line).
 StatusOr<v1::PointSet> ParsePointsText(const std::string& text, const std::string& file_name);
 
 // Reads the point file at `path`: NOT_FOUND when it cannot be read, the

@@ -2,6 +2,8 @@ relight_test(client_scene_import_test scene_import_test.cc LIBS relight_client G
 target_compile_definitions(client_scene_import_test PRIVATE
   RELIGHT_CLIENT_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 relight_test(client_layout_file_test layout_file_test.cc LIBS relight_client)
+relight_test(client_points_file_test points_file_test.cc LIBS relight_client)
+relight_test(client_illuminance_plot_test illuminance_plot_test.cc LIBS relight_render)
 
 # The relight CLI end to end against a relightd process on loopback.
 add_test(NAME client_cli_e2e

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "client/cli/args.h"
+#include "client/cli/calculations.h"
 #include "client/cli/emission.h"
 #include "client/cli/luminaires.h"
 #include "client/cli/results.h"
@@ -335,6 +336,119 @@ TEST(LuminairesTest, TableIsAlignedShowsDefaultsAndEndsWithTheTotal) {
             "NAME  CIRCUIT  PHOTOMETRY  FORMAT  POSITION_M  AIM  SPIN_DEG  MULT  COLOR  FLUX_LM  "
             "DIRECT_LM\n"
             "layout v0: 0 luminaires, total flux 0.0 lm\n");
+}
+
+// --------------------------------------------------------- calculations --
+
+TEST(CalculationsTest, StatsLineIsFixedFormat) {
+  v1::IlluminanceStats s;
+  s.set_em(512.34567);
+  s.set_emin(301);
+  s.set_emax(640.0000001);
+  s.set_u0(301 / 512.34567);
+  EXPECT_EQ(StatsLine(s), "Em=512.346 Emin=301 Emax=640 U0=0.587494");
+  EXPECT_EQ(StatsLine(v1::IlluminanceStats()), "Em=0 Emin=0 Emax=0 U0=0");
+}
+
+v1::CalcResult TwoPointResult() {
+  v1::CalcResult r;
+  r.set_name("points-0123456789abcdef");
+  for (float v : {27.5f, 10.0f}) r.add_lux(v);
+  for (float v : {27.5f, 4.25f}) r.add_lux_direct(v);
+  for (float v : {27.5f, 27.5f, 27.5f, 9.0f, 10.0f, 12.5f}) r.add_e(v);
+  return r;
+}
+
+TEST(CalculationsTest, ResultsAreCheckedAgainstThePoints) {
+  const v1::CalcResult r = TwoPointResult();
+  EXPECT_TRUE(CheckCalcResult(r, "points-0123456789abcdef", 2).ok());
+  EXPECT_EQ(CheckCalcResult(r, "desk", 2).code(), StatusCode::kDataLoss);
+  const Status short_by_one = CheckCalcResult(r, "points-0123456789abcdef", 3);
+  EXPECT_EQ(short_by_one.code(), StatusCode::kDataLoss);
+  EXPECT_NE(short_by_one.message().find("for 3 points"), std::string::npos);
+}
+
+TEST(CalculationsTest, CsvHasTheColumnsAndOneRowPerPoint) {
+  TempDir dir;
+  const std::string path = dir.path() + "/e.csv";
+  const std::vector<double> xyz = {0.1, 2, -3.25, 1e-7, 0.3, 1.0 / 3};
+  ASSERT_TRUE(WriteIlluminanceCsv(path, xyz, TwoPointResult()).ok());
+  EXPECT_EQ(ReadAll(path),
+            "x,y,z,e_direct,e_indirect,e,e_r,e_g,e_b\n"
+            "0.1,2,-3.25,27.5,0,27.5,27.5,27.5,27.5\n"
+            "1e-07,0.3,0.3333333333333333,4.25,5.75,10,9,10,12.5\n");
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  // lux_direct rounded above lux: e_indirect is 0, not -0.00001.
+  v1::CalcResult r = TwoPointResult();
+  r.set_lux_direct(0, 27.500002f);
+  ASSERT_TRUE(WriteIlluminanceCsv(path, xyz, r).ok());
+  EXPECT_NE(ReadAll(path).find("\n0.1,2,-3.25,27.500002,0,27.5,"), std::string::npos)
+      << ReadAll(path);
+  const Status unwritable = WriteIlluminanceCsv(dir.path() + "/no/such/e.csv", xyz, r);
+  EXPECT_EQ(unwritable.code(), StatusCode::kUnavailable);
+  EXPECT_NE(unwritable.message().find("no/such/e.csv"), std::string::npos);
+}
+
+TEST(CalculationsTest, AreaIsInTheSceneAxesOrder) {
+  EXPECT_EQ(*ParseArea("0,1,4,5", v1::UP_Z), (std::vector<double>{0, 1, 4, 5}));
+  EXPECT_EQ(*ParseArea("0, 1, 4, 5", v1::UP_X), (std::vector<double>{0, 1, 4, 5}));
+  // Up y: the user gives x,z; the wire's plan coordinates are (z, x).
+  EXPECT_EQ(*ParseArea("0,1,4,5", v1::UP_Y), (std::vector<double>{1, 0, 5, 4}));
+  EXPECT_NE(ParseArea("0,1,4", v1::UP_Z).status().message().find("X0,Y0,X1,Y1"), std::string::npos);
+  EXPECT_NE(ParseArea("0,1,a,5", v1::UP_Y).status().message().find("X0,Z0,X1,Z1"),
+            std::string::npos);
+  EXPECT_EQ(ParseArea("4,1,0,5", v1::UP_Z).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(ParseArea("0,5,4,5", v1::UP_Z).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(*ParseWorkPlaneUp("y"), v1::UP_Y);
+  EXPECT_EQ(*ParseWorkPlaneUp("+x"), v1::UP_X);
+  EXPECT_EQ(*ParseWorkPlaneUp("z"), v1::UP_Z);
+  EXPECT_NE(ParseWorkPlaneUp("-z").status().message().find("-z"), std::string::npos);
+  EXPECT_FALSE(ParseWorkPlaneUp("up").ok());
+}
+
+v1::CalculationsStatus TwoObjects() {
+  v1::CalculationsStatus s;
+  v1::CalcObjectStatus* desk = s.add_objects();
+  v1::CalcObject* o = desk->mutable_object();
+  o->set_name("desk");
+  o->set_spacing_m(0.25);
+  v1::WorkPlane* w = o->mutable_workplane();
+  w->set_height_m(0.8);
+  w->set_up(v1::UP_Y);
+  for (double v : {1.0, 0.0, 4.75, 5.0}) w->add_area(v);  // plan (z, x)
+  desk->set_num_points(300);
+  desk->set_area_m2(18.75);
+  desk->set_nu(20);
+  desk->set_nv(15);
+  desk->set_spacing_m(0.25);
+  desk->set_cell_u_m(0.25);
+  desk->set_cell_v_m(0.25);
+  desk->set_gather_s(0.8123);
+  desk->set_direct_s(0.0514);
+  desk->set_pairs(24000);
+  desk->set_patches_seen(80);
+  v1::CalcObjectStatus* pts = s.add_objects();
+  pts->mutable_object()->set_name("points-0123456789abcdef");
+  pts->mutable_object()->mutable_points();
+  pts->set_num_points(12);
+  return s;
+}
+
+TEST(CalculationsTest, GridAddLineSaysWhatTheServerDid) {
+  EXPECT_EQ(*GridAddLine(TwoObjects(), "desk", 950.24),
+            "grid desk: 300 points, 20 x 15 cells of 0.25 x 0.25 m (spacing 0.25 m, 18.75 m^2) "
+            "in 950.2 ms (server: gather 0.812 s, direct 0.051 s, 24000 pairs, 80 patches seen)");
+  EXPECT_EQ(GridAddLine(TwoObjects(), "hall", 1).status().code(), StatusCode::kNotFound);
+}
+
+TEST(CalculationsTest, TableHasOneLinePerObject) {
+  EXPECT_EQ(CalculationsTable(TwoObjects()),
+            "NAME                     KIND       POINTS  SPACING_M  AREA_M2  CELLS  PLACE\n"
+            "desk                     workplane     300       0.25    18.75  20x15  "
+            "y=0.8:0,1,5,4.75\n"
+            "points-0123456789abcdef  points         12          -        -  -      -\n");
+  EXPECT_EQ(CalculationsTable(v1::CalculationsStatus()),
+            "NAME  KIND  POINTS  SPACING_M  AREA_M2  CELLS  PLACE\n");
 }
 
 // --------------------------------------------------------------- render --
