@@ -13,3 +13,5 @@ add_test(NAME client_cli_e2e
 set_tests_properties(client_cli_e2e PROPERTIES TIMEOUT 300)
 
 relight_test(client_cli_test cli_test.cc LIBS relight_cli_core)
+# The calculation commands in-process against a fake Relight service.
+relight_test(client_cli_calculations_test cli_calculations_test.cc LIBS relight_cli_core)
