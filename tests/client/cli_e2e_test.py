@@ -8,13 +8,19 @@ next to it, and off the green wall greens the floor on the other side, both
 in the solved numbers and in the rendered image. Then luminaire layouts: upload
 --luminaires, relight luminaires (update and table), the incident illuminance
 columns, --circuit linearity, a bad photometric file, and a render with a
-circuit off.
+circuit off. Then calculation objects (issue #14): illuminance at points and
+on work-plane grids of an isotropic source in an all-black room against the
+inverse-square and cosine laws, the statistics line against the CSV, grid
+add/list/remove, the false-colour PNG, render --grid, the content-addressed
+reuse of point sets, and the errors; and a y-up grid in the lit Cornell box,
+whose floor gets inter-reflected light.
 
 Only the Python standard library is used (the PNG is decoded with zlib).
 """
 import argparse
 import csv
 import json
+import math
 import os
 import re
 import struct
@@ -138,6 +144,7 @@ def main():
         try:
             run(cli, args, tmp)
             luminaire_tests(cli, tmp)
+            calculation_tests(cli, tmp)
         finally:
             check(server.stop() == 0, "relightd exits 0 after SIGTERM")
             if FAILURES:
@@ -453,7 +460,324 @@ def luminaire_tests(cli, tmp):
     on = region_mean(read_png(f"{tmp}/lit.png"), 0, 1, 0, 1)
     off = region_mean(read_png(f"{tmp}/left_off.png"), 0, 1, 0, 1)
     check(sum(off) < sum(on), f"with a circuit off the picture is darker: {off} vs {on}")
+    cornell_grid_tests(cli, tmp, scene)
     cli("delete", scene)
+
+
+# ------------------------------------------------------ calculation objects --
+
+# A closed 4 x 3 x 2.8 m room, every surface black (nothing is reflected),
+# faces facing inward; z up (the .scene default).
+BLACK_ROOM = """relight-scene 1
+surface floor   0 0 0  0 0 0
+surface ceiling 0 0 0  0 0 0
+surface walls   0 0 0  0 0 0
+v 0 0 0
+v 4 0 0
+v 4 3 0
+v 0 3 0
+v 0 0 2.8
+v 4 0 2.8
+v 4 3 2.8
+v 0 3 2.8
+f floor 0 1 2 3
+f ceiling 4 7 6 5
+f walls 0 4 5 1
+f walls 3 2 6 7
+f walls 0 3 7 4
+f walls 1 5 6 2
+"""
+
+LUMINAIRE = (2.0, 1.5, 2.5)  # an isotropic source of 1000 lm
+INTENSITY_CD = 1000 / (4 * math.pi)
+
+
+def planar_lux(point, normal):
+    """Direct illuminance of the isotropic source on a plane of unit normal
+    `normal` at `point`: I cos(theta) / d^2 (0 when it faces away)."""
+    d = [LUMINAIRE[k] - point[k] for k in range(3)]
+    r = math.sqrt(sum(x * x for x in d))
+    cos = sum(d[k] * normal[k] for k in range(3)) / r
+    return INTENSITY_CD * max(0.0, cos) / (r * r)
+
+
+STATS_LINE = re.compile(r"Em=(\S+) Emin=(\S+) Emax=(\S+) U0=(\S+)")
+
+
+def stats_of(p):
+    """The four numbers of the last line of stdout, or None."""
+    lines = p.stdout.strip().splitlines()
+    m = STATS_LINE.fullmatch(lines[-1]) if lines else None
+    check(m is not None, f"last line of stdout is Em=... Emin=... Emax=... U0=...: {p.stdout!r}")
+    return [float(x) for x in m.groups()] if m else None
+
+
+def close(a, b, rel, abs_=0.0):
+    return abs(a - b) <= rel * max(abs(a), abs(b)) + abs_
+
+
+ILLUMINANCE_COLUMNS = ["x", "y", "z", "e_direct", "e_indirect", "e", "e_r", "e_g", "e_b"]
+
+
+def check_illuminance_csv(rows, what):
+    check(rows and list(rows[0].keys()) == ILLUMINANCE_COLUMNS, f"{what}: CSV columns {rows[:1]}")
+    bad = [r for r in rows
+           if not close(float(r["e"]), float(r["e_direct"]) + float(r["e_indirect"]), 1e-5, 1e-6)
+           or float(r["e_indirect"]) < 0
+           or not close(float(r["e"]), 0.2126 * float(r["e_r"]) + 0.7152 * float(r["e_g"]) +
+                        0.0722 * float(r["e_b"]), 1e-5, 1e-6)]
+    check(not bad, f"{what}: e = e_direct + e_indirect = Y of e_r e_g e_b: {bad[:3]}")
+
+
+def check_stats(stats, values, weights, what):
+    """Em/Emin/Emax/U0 of the last line against the CSV's e (area weights)."""
+    if not stats or not values:
+        return
+    em = sum(v * w for v, w in zip(values, weights)) / sum(weights)
+    want = [em, min(values), max(values), min(values) / em if em > 0 else 0]
+    for name, got, exp in zip(("Em", "Emin", "Emax", "U0"), stats, want):
+        check(close(got, exp, 2e-5, 1e-6), f"{what}: {name}={got} but the CSV gives {exp}")
+
+
+def calculation_tests(cli, tmp):
+    with open(f"{tmp}/black.scene", "w") as f:
+        f.write(BLACK_ROOM)
+    with open(f"{tmp}/iso.csv", "w") as f:
+        f.write("name,circuit,photometry,x,y,z\n"
+                f"iso,iso,isotropic:1000,{LUMINAIRE[0]},{LUMINAIRE[1]},{LUMINAIRE[2]}\n")
+    p = cli("upload", "black.scene", "--name", "black room", "--patches", "200", "--luminaires", "iso.csv")
+    scene = p.stdout.strip().splitlines()[-1] if p.stdout.strip() else ""
+
+    # (a) Points: inverse square straight below, cosine off-axis and on tilted
+    # planes, in input order; nothing reflected in a black room.
+    s = math.sqrt(0.5)
+    points = [((2, 1.5, 0.8), (0, 0, 1)),        # straight below, h = 1.7 m
+              ((3, 1.5, 0.8), (0, 0, 1)),        # 1 m aside
+              ((3, 1.5, 0.8), (-1, 0, 0)),       # a vertical plane facing the source's side
+              ((0.5, 0.25, 0.01), (0, 0, 1)),    # near a corner of the floor
+              ((2, 2.5, 1.2), (0, -s, s)),       # tilted 45 degrees towards the source
+              ((3.9, 2.9, 2.7), (-0.6, 0, -0.8))]  # near the ceiling, facing down and in
+    with open(f"{tmp}/points.csv", "w") as f:
+        f.write("x,y,z,nx,ny,nz\n# calculation points\n")
+        for (x, y, z), (nx, ny, nz) in points:
+            f.write(f"{x},{y},{z},{nx},{ny},{nz}\n")
+    p = cli("illuminance", scene, "--points", "points.csv", "-o", "points_out.csv")
+    rows = read_csv(f"{tmp}/points_out.csv")
+    check(len(rows) == len(points), f"one row per point: {len(rows)} for {len(points)}")
+    check_illuminance_csv(rows, "--points")
+    for (pos, normal), r in zip(points, rows):
+        want = planar_lux(pos, normal)
+        check(all(close(float(r[k]), v, 1e-12) for k, v in zip("xyz", pos)),
+              f"the row's x,y,z are the input point's: {r} vs {pos}")
+        check(close(float(r["e_direct"]), want, 0.01),
+              f"e_direct at {pos} facing {normal}: {r['e_direct']} lx, I cos/d^2 = {want:.4f} lx")
+        check(abs(float(r["e_indirect"])) <= 1e-6 * max(1.0, want),
+              f"a black room reflects nothing: e_indirect {r['e_indirect']} at {pos}")
+        check(close(float(r["e_r"]), float(r["e_g"]), 1e-6) and close(float(r["e_g"]), float(r["e_b"]), 1e-6),
+              f"a white source lights every channel alike: {r}")
+    print(f"points: straight below {rows[0]['e_direct'] if rows else '?'} lx "
+          f"(I/h^2 = {INTENSITY_CD / 1.7 ** 2:.4f} lx)")
+    stats = stats_of(p)
+    check_stats(stats, [float(r["e"]) for r in rows], [1] * len(rows), "--points")
+    name = re.search(r"(points-[0-9a-f]{16})", p.stderr)
+    check(name is not None and "precomputed in" in p.stderr,
+          f"the point set is named by its content and precomputed: {p.stderr}")
+    # The same file again reuses the server's object; its numbers are the same.
+    p2 = cli("illuminance", scene, "--points", "points.csv", "-o", "points_again.csv")
+    check("precomputed before" in p2.stderr and (name is None or name.group(1) in p2.stderr),
+          f"a rerun with the same points reuses them: {p2.stderr}")
+    check(open(f"{tmp}/points_again.csv").read() == open(f"{tmp}/points_out.csv").read(),
+          "a rerun gives the same CSV")
+    # Half the circuit, half the light.
+    p3 = cli("illuminance", scene, "--points", "points.csv", "--circuit", "iso=0.5", "-o", "half_points.csv")
+    half = read_csv(f"{tmp}/half_points.csv")
+    check(all(close(float(h["e"]), 0.5 * float(r["e"]), 1e-5, 1e-7) for h, r in zip(half, rows)),
+          "--circuit iso=0.5 halves every point")
+    s3 = stats_of(p3)
+    if stats and s3:
+        check(close(s3[0], 0.5 * stats[0], 1e-5) and close(s3[3], stats[3], 1e-5),
+              f"half the light: half Em, the same U0: {s3} vs {stats}")
+    # A plane facing away from the source gets nothing; other points differ,
+    # so the set gets its own name.
+    with open(f"{tmp}/away.csv", "w") as f:
+        f.write("x,y,z,nx,ny,nz\n2,1.5,0.8,0,0,-1\n2,1.5,0.8,1,0,0\n")
+    p = cli("illuminance", scene, "--points", "away.csv", "-o", "away_out.csv")
+    away = read_csv(f"{tmp}/away_out.csv")
+    check(len(away) == 2 and all(abs(float(r["e"])) < 1e-6 for r in away),
+          f"facing away from the source (or edge-on): 0 lx: {away}")
+    other = re.search(r"(points-[0-9a-f]{16})", p.stderr)
+    check(other is not None and name is not None and other.group(1) != name.group(1),
+          "different points, a different name")
+
+    # (b) A work-plane grid: add, list, CSV against the inverse-square law.
+    p = cli("grid", scene, "add", "--workplane", "0.8", "--area", "0,0,4,3", "--spacing", "0.25",
+            "--name", "desk")
+    check(re.fullmatch(r"grid desk: 192 points, 16 x 12 cells of 0.25 x 0.25 m \(spacing 0.25 m, "
+                       r"12 m\^2\) in [0-9.]+ ms \(server: gather [0-9.]+ s, direct [0-9.]+ s, "
+                       r"[0-9]+ pairs, [0-9]+ patches seen\)\n", p.stdout) is not None,
+          f"grid add reports the grid: {p.stdout!r}")
+    p = cli("grid", scene, "add", "--workplane", "0.8", "--name", "whole")  # the EN 12464-1 spacing
+    m = re.search(r"spacing ([0-9.e+-]+) m", p.stdout)
+    en = 0.2 * 5 ** math.log10(4)
+    check(m is not None and close(float(m.group(1)), en, 1e-3),
+          f"the default spacing is 0.2 x 5^log10(4) = {en:.4f} m: {p.stdout!r}")
+    p = cli("grid", scene, "list")
+    table = p.stdout.strip().splitlines()
+    check(table and table[0].split() == ["NAME", "KIND", "POINTS", "SPACING_M", "AREA_M2", "CELLS", "PLACE"],
+          f"grid list header: {table[:1]}")
+    listed = {line.split()[0]: line.split() for line in table[1:]}
+    check(listed.get("desk") == ["desk", "workplane", "192", "0.25", "12", "16x12", "z=0.8:0,0,4,3"],
+          f"grid list line for desk: {listed.get('desk')}")
+    check("whole" in listed and listed["whole"][6] == "z=0.8:scene", f"a whole-scene work plane: {listed.get('whole')}")
+    check(name is not None and listed.get(name.group(1), [None, None])[1] == "points",
+          f"the point set is listed too: {table}")
+
+    p = cli("illuminance", scene, "--grid", "desk", "-o", "desk.csv")
+    grid_rows = read_csv(f"{tmp}/desk.csv")
+    check(len(grid_rows) == 192, f"192 grid rows, got {len(grid_rows)}")
+    check_illuminance_csv(grid_rows, "--grid")
+    xs = sorted({float(r["x"]) for r in grid_rows})
+    ys = sorted({float(r["y"]) for r in grid_rows})
+    check(len(xs) == 16 and len(ys) == 12 and close(xs[0], 0.125, 1e-9) and close(xs[-1], 3.875, 1e-9)
+          and close(ys[0], 0.125, 1e-9) and close(ys[-1], 2.875, 1e-9)
+          and all(close(float(r["z"]), 0.8, 1e-9) for r in grid_rows),
+          f"points at the cell centres, half a cell in from the border: x {xs[:2]}..{xs[-1:]}, y {ys[:2]}..")
+    worst = max((abs(float(r["e_direct"]) / planar_lux((float(r["x"]), float(r["y"]), float(r["z"])),
+                                                        (0, 0, 1)) - 1) for r in grid_rows), default=1)
+    check(worst < 0.01, f"every grid point within 1% of I h / d^3 (worst {worst:.2e})")
+    check(all(abs(float(r["e_indirect"])) <= 1e-6 * max(1.0, float(r["e"])) for r in grid_rows),
+          "no indirect light on the black room's grid")
+    grid_stats = stats_of(p)
+    check_stats(grid_stats, [float(r["e"]) for r in grid_rows], [1] * len(grid_rows), "--grid")
+
+    # (c) The false-colour PNG: its size as docs/cli.md gives it, the legend,
+    # and brighter cells under the source than in the corners.
+    p = cli("illuminance", scene, "--grid", "desk", "-o", "desk.png")
+    png_stats = stats_of(p)
+    check(png_stats and grid_stats and all(close(a, b, 1e-5) for a, b in zip(png_stats, grid_stats)),
+          f"the PNG run prints the same statistics: {png_stats} vs {grid_stats}")
+    img = read_png(f"{tmp}/desk.png")
+    cell = min(48, max(2, 600 // 16))
+    m = re.search(r"wrote \S*desk\.png \((\d+)x(\d+), 16 x 12 cells of (\d+) px\)", p.stderr)
+    check(m is not None and (int(m.group(1)), int(m.group(2))) == (img[0], img[1]) and int(m.group(3)) == cell,
+          f"the PNG is {img[0]}x{img[1]}: {p.stderr}")
+    check(img[1] == 10 + 14 + 8 + max(12 * cell, 200) + 8 + 14 + 10, f"plot height {img[1]}")
+    check(img[0] >= 10 + 16 * cell + 12 + 18 + 120 + 10, f"plot width {img[0]}")
+    w, h, pixels = img
+
+    def block(iu, iv):
+        """Mean colour of cell (iu, iv) (v up: row 0 at the bottom)."""
+        x0, y0 = 10 + iu * cell, 32 + (11 - iv) * cell
+        return region_mean(img, x0 / w, (x0 + cell) / w, y0 / h, (y0 + cell) / h)
+
+    def luma(c):
+        return 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+
+    centre, corner = block(7, 5), block(0, 0)
+    check(luma(centre) > luma(corner) + 40, f"the cell under the source is brighter: {centre} vs {corner}")
+    bar_x = 10 + 16 * cell + 12 + 9
+    top, bottom = pixels[32][3 * bar_x:3 * bar_x + 3], pixels[32 + max(12 * cell, 200) - 1][3 * bar_x:3 * bar_x + 3]
+    check(top[0] > 200 and top[1] > 200 and top[2] < 100, f"the legend's top is yellow: {list(top)}")
+    check(bottom[2] > bottom[1] and max(bottom) < 120, f"the legend's bottom is dark violet: {list(bottom)}")
+
+    # (d) render --grid: the grid's colours over the view, legend and statistics kept.
+    p = cli("render", scene, "--grid", "desk", "--camera", "2,1.5,12,2,1.5,0", "--up", "0,1,0",
+            "--width", "96", "--height", "96", "-o", "over.png")
+    over = read_png(f"{tmp}/over.png")
+    check(over[1] == 10 + 14 + 8 + 200 + 8 + 14 + 10 and over[0] >= 10 + 96 + 12 + 18 + 120 + 10,
+          f"render --grid adds the legend and statistics around the view: {over[0]}x{over[1]}")
+    over_stats = stats_of(p)
+    check(over_stats and grid_stats and all(close(a, b, 1e-5) for a, b in zip(over_stats, grid_stats)),
+          f"render --grid prints the grid's statistics: {p.stdout!r}")
+    ow, oh = over[0], over[1]
+    # The view is at (10, 32); its centre sees the grid (the black floor elsewhere).
+    mid = region_mean(over, (10 + 40) / ow, (10 + 56) / ow, (32 + 40) / oh, (32 + 56) / oh)
+    check(luma(mid) > 60, f"the grid is drawn over the black room: {mid}")
+    p = cli("render", scene, "--camera", "2,1.5,12,2,1.5,0", "--up", "0,1,0", "--width", "96",
+            "--height", "96", "-o", "plain.png")
+    plain = read_png(f"{tmp}/plain.png")
+    check(plain[0] == 96 and plain[1] == 96, "render without --grid keeps its size")
+
+    # (e) Errors.
+    with open(f"{tmp}/bad_points.csv", "w") as f:
+        f.write("x,y,z,nx,ny,nz\n1,1,1,0,0,1\n1,1,oops,0,0,1\n")
+    p = cli("illuminance", scene, "--points", "bad_points.csv", "-o", "bad_out.csv", expect=3)
+    check("bad_points.csv: line 3: column z:" in p.stderr and "oops" in p.stderr,
+          f"a bad row names file, line and column: {p.stderr}")
+    check(not os.path.exists(f"{tmp}/bad_out.csv"), "a refused point file writes nothing")
+    p = cli("illuminance", "0" * 32, "--points", "bad_points.csv", "-o", "bad_out.csv", expect=3)
+    check("line 3" in p.stderr, "the point file is checked before the server is asked")
+    with open(f"{tmp}/zero_normal.csv", "w") as f:
+        f.write("x,y,z,nx,ny,nz\n1,1,1,0,0,0\n")
+    p = cli("illuminance", scene, "--points", "zero_normal.csv", "-o", "bad_out.csv", expect=3)
+    check("zero_normal.csv: line 2: column nx:" in p.stderr, f"a zero normal is named: {p.stderr}")
+    p = cli("illuminance", scene, "--grid", "no_such_grid", "-o", "x.csv", expect=4)
+    check("no_such_grid" in p.stderr, f"an unknown grid is named: {p.stderr}")
+    p = cli("render", scene, "--grid", "no_such_grid", "-o", "x.png", expect=4)
+    check("no_such_grid" in p.stderr, f"render --grid names an unknown grid: {p.stderr}")
+    p = cli("illuminance", scene, "--grid", "desk", "--circuit", "no_such_circuit=1", "-o", "x.csv", expect=4)
+    check("no_such_circuit" in p.stderr, f"an unknown circuit is named: {p.stderr}")
+    cli("illuminance", scene, "--grid", "desk", "--points", "points.csv", "-o", "x.csv", expect=2)
+    cli("illuminance", scene, "--grid", "desk", expect=2)
+    cli("illuminance", scene, "--points", "points.csv", "-o", "x.png", expect=2)
+    cli("illuminance", scene, "--grid", "desk", "-o", "x.txt", expect=2)
+    cli("illuminance", scene, "--grid", "desk", "--circuit", "iso", "-o", "x.csv", expect=2)
+    cli("grid", scene, "add", "--workplane", "0.8", expect=2)  # no --name
+    cli("grid", scene, "add", "--name", "n", expect=2)  # no --workplane
+    cli("grid", scene, "add", "--workplane", "0.8", "--up", "-z", "--name", "n", expect=2)
+    cli("grid", scene, "add", "--workplane", "0.8", "--area", "4,0,0,3", "--name", "n", expect=2)
+    cli("grid", scene, "frobnicate", expect=2)
+    cli("grid", scene, "list", "--name", "desk", expect=2)
+    if name:
+        p = cli("illuminance", scene, "--grid", name.group(1), "-o", "x.png", expect=2)
+        check("not a grid" in p.stderr, f"a point set has no plot: {p.stderr}")
+    check(not any(os.path.exists(f"{tmp}/x.{e}") for e in ("csv", "png", "txt")),
+          "failed commands write no output")
+    # Remove: gone from the list, and then unknown.
+    cli("grid", scene, "remove", "--name", "whole")
+    p = cli("grid", scene, "list")
+    check("whole" not in p.stdout and "desk" in p.stdout, f"grid remove: {p.stdout}")
+    cli("grid", scene, "remove", "--name", "whole", expect=4)
+    cli("delete", scene)
+
+
+def cornell_grid_tests(cli, tmp, scene):
+    """A y-up work plane in the lit Cornell box (luminaire_tests' scene): the
+    plan axes are x and z, and the white room reflects light onto it."""
+    # x from 0.0625 to 0.5 (7 cells of 1/16 m), z from 0.125 to 0.375 (4 cells):
+    # binary fractions, so the cell counts are exact.
+    p = cli("grid", scene, "add", "--workplane", "0.1", "--up", "y", "--area", "0.0625,0.125,0.5,0.375",
+            "--spacing", "0.0625", "--name", "box_floor")
+    check(re.search(r"28 points, (4 x 7|7 x 4) cells of 0.0625 x 0.0625 m \(spacing 0.0625 m, 0.109375 m\^2\)",
+                    p.stdout) is not None, f"a 0.4375 x 0.25 m rectangle at 1/16 m: {p.stdout!r}")
+    p = cli("grid", scene, "list")
+    check(re.search(r"box_floor\s+workplane\s+28\s+0\.0625\s+0\.109375\s+(4x7|7x4)\s+"
+                    r"y=0\.1:0\.0625,0\.125,0\.5,0\.375\n", p.stdout) is not None,
+          f"listed in the order --area takes: {p.stdout}")
+    p = cli("illuminance", scene, "--grid", "box_floor", "-o", "box_floor.csv")
+    rows = read_csv(f"{tmp}/box_floor.csv")
+    check(len(rows) == 28, f"28 rows, got {len(rows)}")
+    check_illuminance_csv(rows, "Cornell box grid")
+    check(all(close(float(r["y"]), 0.1, 1e-9) and 0.0625 < float(r["x"]) < 0.5 and 0.125 < float(r["z"]) < 0.375
+              for r in rows), f"up y: the plane is at y = 0.1 over x (0.0625..0.5) and z (0.125..0.375): {rows[:2]}")
+    check(len({float(r["x"]) for r in rows}) == 7 and len({float(r["z"]) for r in rows}) == 4,
+          "7 columns along x, 4 along z")
+    check(all(float(r["e_indirect"]) > 0 for r in rows), "the white box reflects light onto every point")
+    check(any(float(r["e_direct"]) > 0 for r in rows), "the luminaires light the plane directly")
+    stats = stats_of(p)
+    check_stats(stats, [float(r["e"]) for r in rows], [1] * len(rows), "Cornell box grid")
+    # Only the emitting ceiling light: no luminaire light, indirect light remains.
+    p = cli("illuminance", scene, "--grid", "box_floor", "--group", "ceiling_light=1", "-o", "box_light.csv")
+    lit = read_csv(f"{tmp}/box_light.csv")
+    check(all(float(r["e"]) > 0 for r in lit) and
+          all(float(a["e"]) < float(b["e"]) for a, b in zip(lit, rows)),
+          "the ceiling light alone gives less than everything on")
+    p = cli("illuminance", scene, "--grid", "box_floor", "-o", "box_floor.png")
+    img = read_png(f"{tmp}/box_floor.png")
+    m = re.search(r"\((\d+)x(\d+), (\d+) x (\d+) cells of 48 px\)", p.stderr)
+    check(m is not None and (int(m.group(1)), int(m.group(2))) == img[:2]
+          and img[1] == 10 + 14 + 8 + max(48 * int(m.group(4)), 200) + 8 + 14 + 10,
+          f"a plot of 48 px cells: {img[:2]}, {p.stderr}")
 
 
 def token_tests(args, tmp):
