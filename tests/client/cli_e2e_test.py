@@ -516,6 +516,20 @@ def close(a, b, rel, abs_=0.0):
     return abs(a - b) <= rel * max(abs(a), abs(b)) + abs_
 
 
+def result_csv(path):
+    """The CSV a command wrote, or [] (a failure) when it wrote none."""
+    if not check(os.path.exists(path), f"{os.path.basename(path)} was written"):
+        return []
+    return read_csv(path)
+
+
+def result_png(path):
+    """The PNG a command wrote, or an empty 0x0 image (a failure)."""
+    if not check(os.path.exists(path), f"{os.path.basename(path)} was written"):
+        return 0, 0, []
+    return read_png(path)
+
+
 ILLUMINANCE_COLUMNS = ["x", "y", "z", "e_direct", "e_indirect", "e", "e_r", "e_g", "e_b"]
 
 
@@ -562,7 +576,7 @@ def calculation_tests(cli, tmp):
         for (x, y, z), (nx, ny, nz) in points:
             f.write(f"{x},{y},{z},{nx},{ny},{nz}\n")
     p = cli("illuminance", scene, "--points", "points.csv", "-o", "points_out.csv")
-    rows = read_csv(f"{tmp}/points_out.csv")
+    rows = result_csv(f"{tmp}/points_out.csv")
     check(len(rows) == len(points), f"one row per point: {len(rows)} for {len(points)}")
     check_illuminance_csv(rows, "--points")
     for (pos, normal), r in zip(points, rows):
@@ -586,11 +600,10 @@ def calculation_tests(cli, tmp):
     p2 = cli("illuminance", scene, "--points", "points.csv", "-o", "points_again.csv")
     check("precomputed before" in p2.stderr and (name is None or name.group(1) in p2.stderr),
           f"a rerun with the same points reuses them: {p2.stderr}")
-    check(open(f"{tmp}/points_again.csv").read() == open(f"{tmp}/points_out.csv").read(),
-          "a rerun gives the same CSV")
+    check(result_csv(f"{tmp}/points_again.csv") == rows, "a rerun gives the same CSV")
     # Half the circuit, half the light.
     p3 = cli("illuminance", scene, "--points", "points.csv", "--circuit", "iso=0.5", "-o", "half_points.csv")
-    half = read_csv(f"{tmp}/half_points.csv")
+    half = result_csv(f"{tmp}/half_points.csv")
     check(all(close(float(h["e"]), 0.5 * float(r["e"]), 1e-5, 1e-7) for h, r in zip(half, rows)),
           "--circuit iso=0.5 halves every point")
     s3 = stats_of(p3)
@@ -602,7 +615,7 @@ def calculation_tests(cli, tmp):
     with open(f"{tmp}/away.csv", "w") as f:
         f.write("x,y,z,nx,ny,nz\n2,1.5,0.8,0,0,-1\n2,1.5,0.8,1,0,0\n")
     p = cli("illuminance", scene, "--points", "away.csv", "-o", "away_out.csv")
-    away = read_csv(f"{tmp}/away_out.csv")
+    away = result_csv(f"{tmp}/away_out.csv")
     check(len(away) == 2 and all(abs(float(r["e"])) < 1e-6 for r in away),
           f"facing away from the source (or edge-on): 0 lx: {away}")
     other = re.search(r"(points-[0-9a-f]{16})", p.stderr)
@@ -633,7 +646,7 @@ def calculation_tests(cli, tmp):
           f"the point set is listed too: {table}")
 
     p = cli("illuminance", scene, "--grid", "desk", "-o", "desk.csv")
-    grid_rows = read_csv(f"{tmp}/desk.csv")
+    grid_rows = result_csv(f"{tmp}/desk.csv")
     check(len(grid_rows) == 192, f"192 grid rows, got {len(grid_rows)}")
     check_illuminance_csv(grid_rows, "--grid")
     xs = sorted({float(r["x"]) for r in grid_rows})
@@ -656,7 +669,7 @@ def calculation_tests(cli, tmp):
     png_stats = stats_of(p)
     check(png_stats and grid_stats and all(close(a, b, 1e-5) for a, b in zip(png_stats, grid_stats)),
           f"the PNG run prints the same statistics: {png_stats} vs {grid_stats}")
-    img = read_png(f"{tmp}/desk.png")
+    img = result_png(f"{tmp}/desk.png")
     cell = min(48, max(2, 600 // 16))
     m = re.search(r"wrote \S*desk\.png \((\d+)x(\d+), 16 x 12 cells of (\d+) px\)", p.stderr)
     check(m is not None and (int(m.group(1)), int(m.group(2))) == (img[0], img[1]) and int(m.group(3)) == cell,
@@ -673,17 +686,19 @@ def calculation_tests(cli, tmp):
     def luma(c):
         return 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
 
-    centre, corner = block(7, 5), block(0, 0)
-    check(luma(centre) > luma(corner) + 40, f"the cell under the source is brighter: {centre} vs {corner}")
-    bar_x = 10 + 16 * cell + 12 + 9
-    top, bottom = pixels[32][3 * bar_x:3 * bar_x + 3], pixels[32 + max(12 * cell, 200) - 1][3 * bar_x:3 * bar_x + 3]
-    check(top[0] > 200 and top[1] > 200 and top[2] < 100, f"the legend's top is yellow: {list(top)}")
-    check(bottom[2] > bottom[1] and max(bottom) < 120, f"the legend's bottom is dark violet: {list(bottom)}")
+    if w > 10 + 16 * cell + 12 + 18 and h > 32 + 12 * cell:
+        centre, corner = block(7, 5), block(0, 0)
+        check(luma(centre) > luma(corner) + 40, f"the cell under the source is brighter: {centre} vs {corner}")
+        bar_x = 10 + 16 * cell + 12 + 9
+        top = pixels[32][3 * bar_x:3 * bar_x + 3]
+        bottom = pixels[32 + max(12 * cell, 200) - 1][3 * bar_x:3 * bar_x + 3]
+        check(top[0] > 200 and top[1] > 200 and top[2] < 100, f"the legend's top is yellow: {list(top)}")
+        check(bottom[2] > bottom[1] and max(bottom) < 120, f"the legend's bottom is dark violet: {list(bottom)}")
 
     # (d) render --grid: the grid's colours over the view, legend and statistics kept.
     p = cli("render", scene, "--grid", "desk", "--camera", "2,1.5,12,2,1.5,0", "--up", "0,1,0",
             "--width", "96", "--height", "96", "-o", "over.png")
-    over = read_png(f"{tmp}/over.png")
+    over = result_png(f"{tmp}/over.png")
     check(over[1] == 10 + 14 + 8 + 200 + 8 + 14 + 10 and over[0] >= 10 + 96 + 12 + 18 + 120 + 10,
           f"render --grid adds the legend and statistics around the view: {over[0]}x{over[1]}")
     over_stats = stats_of(p)
@@ -691,11 +706,12 @@ def calculation_tests(cli, tmp):
           f"render --grid prints the grid's statistics: {p.stdout!r}")
     ow, oh = over[0], over[1]
     # The view is at (10, 32); its centre sees the grid (the black floor elsewhere).
-    mid = region_mean(over, (10 + 40) / ow, (10 + 56) / ow, (32 + 40) / oh, (32 + 56) / oh)
-    check(luma(mid) > 60, f"the grid is drawn over the black room: {mid}")
+    if ow > 0:
+        mid = region_mean(over, (10 + 40) / ow, (10 + 56) / ow, (32 + 40) / oh, (32 + 56) / oh)
+        check(luma(mid) > 60, f"the grid is drawn over the black room: {mid}")
     p = cli("render", scene, "--camera", "2,1.5,12,2,1.5,0", "--up", "0,1,0", "--width", "96",
             "--height", "96", "-o", "plain.png")
-    plain = read_png(f"{tmp}/plain.png")
+    plain = result_png(f"{tmp}/plain.png")
     check(plain[0] == 96 and plain[1] == 96, "render without --grid keeps its size")
 
     # (e) Errors.
@@ -755,7 +771,7 @@ def cornell_grid_tests(cli, tmp, scene):
                     r"y=0\.1:0\.0625,0\.125,0\.5,0\.375\n", p.stdout) is not None,
           f"listed in the order --area takes: {p.stdout}")
     p = cli("illuminance", scene, "--grid", "box_floor", "-o", "box_floor.csv")
-    rows = read_csv(f"{tmp}/box_floor.csv")
+    rows = result_csv(f"{tmp}/box_floor.csv")
     check(len(rows) == 28, f"28 rows, got {len(rows)}")
     check_illuminance_csv(rows, "Cornell box grid")
     check(all(close(float(r["y"]), 0.1, 1e-9) and 0.0625 < float(r["x"]) < 0.5 and 0.125 < float(r["z"]) < 0.375
@@ -768,12 +784,12 @@ def cornell_grid_tests(cli, tmp, scene):
     check_stats(stats, [float(r["e"]) for r in rows], [1] * len(rows), "Cornell box grid")
     # Only the emitting ceiling light: no luminaire light, indirect light remains.
     p = cli("illuminance", scene, "--grid", "box_floor", "--group", "ceiling_light=1", "-o", "box_light.csv")
-    lit = read_csv(f"{tmp}/box_light.csv")
+    lit = result_csv(f"{tmp}/box_light.csv")
     check(all(float(r["e"]) > 0 for r in lit) and
           all(float(a["e"]) < float(b["e"]) for a, b in zip(lit, rows)),
           "the ceiling light alone gives less than everything on")
     p = cli("illuminance", scene, "--grid", "box_floor", "-o", "box_floor.png")
-    img = read_png(f"{tmp}/box_floor.png")
+    img = result_png(f"{tmp}/box_floor.png")
     m = re.search(r"\((\d+)x(\d+), (\d+) x (\d+) cells of 48 px\)", p.stderr)
     check(m is not None and (int(m.group(1)), int(m.group(2))) == img[:2]
           and img[1] == 10 + 14 + 8 + max(48 * int(m.group(4)), 200) + 8 + 14 + 10,
