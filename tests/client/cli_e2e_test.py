@@ -778,16 +778,23 @@ def cornell_grid_tests(cli, tmp, scene):
               for r in rows), f"up y: the plane is at y = 0.1 over x (0.0625..0.5) and z (0.125..0.375): {rows[:2]}")
     check(len({float(r["x"]) for r in rows}) == 7 and len({float(r["z"]) for r in rows}) == 4,
           "7 columns along x, 4 along z")
-    check(all(float(r["e_indirect"]) > 0 for r in rows), "the white box reflects light onto every point")
+    # Points inside the blocks (the plane cuts through both) see nothing; every
+    # other point gets light reflected by the white box.
+    seen = [r for r in rows if float(r["e"]) > 0]
+    check(len(seen) >= len(rows) // 2 and all(float(r["e_indirect"]) > 0 for r in seen),
+          f"the white box reflects light onto every point outside the blocks ({len(seen)} of {len(rows)})")
+    check(all(float(r["e_direct"]) == 0 and float(r["e_indirect"]) == 0 for r in rows if r not in seen),
+          "a point inside a block gets no light at all")
     check(any(float(r["e_direct"]) > 0 for r in rows), "the luminaires light the plane directly")
     stats = stats_of(p)
     check_stats(stats, [float(r["e"]) for r in rows], [1] * len(rows), "Cornell box grid")
     # Only the emitting ceiling light: no luminaire light, indirect light remains.
     p = cli("illuminance", scene, "--grid", "box_floor", "--group", "ceiling_light=1", "-o", "box_light.csv")
     lit = result_csv(f"{tmp}/box_light.csv")
-    check(all(float(r["e"]) > 0 for r in lit) and
-          all(float(a["e"]) < float(b["e"]) for a, b in zip(lit, rows)),
-          "the ceiling light alone gives less than everything on")
+    check(len(lit) == len(rows) and all((float(a["e"]) > 0) == (float(b["e"]) > 0) and
+                                        float(a["e"]) < float(b["e"]) or float(b["e"]) == 0
+                                        for a, b in zip(lit, rows)),
+          "the ceiling light alone lights the same points, less than everything on")
     p = cli("illuminance", scene, "--grid", "box_floor", "-o", "box_floor.png")
     img = result_png(f"{tmp}/box_floor.png")
     m = re.search(r"\((\d+)x(\d+), (\d+) x (\d+) cells of 48 px\)", p.stderr)
