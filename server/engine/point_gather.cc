@@ -326,8 +326,7 @@ StatusOr<std::vector<float>> ComputePointFactors(const EmbreeScene& scene, const
   return f;
 }
 
-std::vector<int32_t> SeenColumns(std::span<const float> factors, int num_points,
-                                 int num_patches) {
+std::vector<int32_t> SeenColumns(std::span<const float> factors, int num_points, int num_patches) {
   CHECK_EQ(factors.size(), std::size_t(num_points) * std::size_t(num_patches));
   std::vector<uint8_t> seen(std::size_t(num_patches), 0);
   for (int i = 0; i < num_points; ++i) {
@@ -366,12 +365,11 @@ Status GatherInto(std::span<const float> factors, int num_points, int num_column
       factors.size() != std::size_t(num_points) * std::size_t(num_columns) ||
       values.size() != std::size_t(width) * std::size_t(num_columns) ||
       out.size() != std::size_t(width) * std::size_t(num_points)) {
-    return InvalidArgumentError("gather: " + std::to_string(factors.size()) + " factors, " +
-                                std::to_string(values.size()) + " values and " +
-                                std::to_string(out.size()) + " outputs do not fit " +
-                                std::to_string(num_points) + " points x " +
-                                std::to_string(num_columns) + " patches x " +
-                                std::to_string(width));
+    return InvalidArgumentError(
+        "gather: " + std::to_string(factors.size()) + " factors, " + std::to_string(values.size()) +
+        " values and " + std::to_string(out.size()) + " outputs do not fit " +
+        std::to_string(num_points) + " points x " + std::to_string(num_columns) + " patches x " +
+        std::to_string(width));
   }
   if (num_points == 0) return OkStatus();
   if (num_columns == 0) {

@@ -431,8 +431,8 @@ Status AnswerCalculation(const RelightPlan& plan, const ServedCalcObject& o,
       std::memcpy(&values[6 * r], &radiosity[j], 3 * sizeof(float));
       std::memcpy(&values[6 * r + 3], &plan.emission[j], 3 * sizeof(float));
     }
-    RELIGHT_RETURN_IF_ERROR(engine::GatherInto(g.factors(), g.num_points(), static_cast<int>(k),
-                                               values, 6, gathered));
+    RELIGHT_RETURN_IF_ERROR(
+        engine::GatherInto(g.factors(), g.num_points(), static_cast<int>(k), values, 6, gathered));
     for (std::size_t i = 0; i < m; ++i) {
       std::memcpy(&e[3 * i], &gathered[6 * i], 3 * sizeof(float));
       std::memcpy(&ed[3 * i], &gathered[6 * i + 3], 3 * sizeof(float));
@@ -494,8 +494,7 @@ Status FinishRadiosity(const RelightPlan& plan, const ServedScene& s, std::span<
   }
   if (plan.path == RelightPlan::Path::kTriangularSolve) AddLuminaireRadiosity(plan, radiosity);
   for (const ServedCalcObject* o : plan.calculations) {
-    RELIGHT_RETURN_IF_ERROR(
-        AnswerCalculation(plan, *o, radiosity, response->add_calculations()));
+    RELIGHT_RETURN_IF_ERROR(AnswerCalculation(plan, *o, radiosity, response->add_calculations()));
   }
   if (plan.patch_subset.empty()) {
     response->set_num_patches(static_cast<uint32_t>(s.num_patches()));

@@ -99,7 +99,7 @@ void CombineGroupResponses(const RelightPlan& plan, const ServedScene& scene,
 // illuminance, the calculation objects, the patch subset, per-vertex values,
 // num_patches, layout_version. Errors: INVALID_ARGUMENT when a calculation
 // object's illuminance overflows to infinity (emission near FLT_MAX).
-Status FinishRadiosity(const RelightPlan& plan, const ServedScene& scene, std::span<float> radiosity,
-                     v1::RelightResponse* response);
+Status FinishRadiosity(const RelightPlan& plan, const ServedScene& scene,
+                       std::span<float> radiosity, v1::RelightResponse* response);
 
 }  // namespace relight::service

@@ -451,8 +451,8 @@ struct RelightService::Call {
   Clock::time_point deadline;
   Clock::time_point received = Clock::now();
   Answered answered;
-  std::shared_ptr<const ServedScene> scene;    // set once acquired
-  SceneManager::Lighting lighting;             // the versions this call answers with
+  std::shared_ptr<const ServedScene> scene;  // set once acquired
+  SceneManager::Lighting lighting;           // the versions this call answers with
   RelightPlan plan;
   std::vector<float> scratch;  // the full radiosity when only a subset is sent
 };
@@ -460,8 +460,8 @@ struct RelightService::Call {
 void RelightService::HandleRelight(const v1::RelightRequest* request, v1::RelightResponse* response,
                                    Clock::time_point deadline, Answered answered) {
   relight_requests_.fetch_add(1, std::memory_order_relaxed);
-  auto call = std::make_shared<Call>(Call{
-      request, response, deadline, Clock::now(), std::move(answered), nullptr, {}, {}, {}});
+  auto call = std::make_shared<Call>(
+      Call{request, response, deadline, Clock::now(), std::move(answered), nullptr, {}, {}, {}});
   call->scene = manager_->TryAcquireResident(request->scene_id());
   if (call->scene) {
     Answer(std::move(call));
@@ -510,7 +510,8 @@ void RelightService::Answer(std::shared_ptr<Call> call) {
                      if (status.ok()) {
                        call->response->set_path(v1::TRIANGULAR_SOLVE);
                        call->response->set_batch_size(static_cast<uint32_t>(batch_size));
-                       status = FinishRadiosity(call->plan, *call->scene, radiosity, call->response);
+                       status =
+                           FinishRadiosity(call->plan, *call->scene, radiosity, call->response);
                      }
                      Complete(*call, status);
                    });

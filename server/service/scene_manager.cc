@@ -743,11 +743,10 @@ StatusOr<v1::CalculationsStatus> SceneManager::UpdateCalculations(
     // The dense factors exist once before their unseen columns go.
     const uint64_t bytes = grid.points.size() * n * sizeof(float);
     if (bytes > options_.memory_budget_bytes) {
-      return ResourceExhaustedError(where + ": " + std::to_string(grid.points.size()) +
-                                    " points x " + std::to_string(n) + " patches need " +
-                                    std::to_string(bytes) + " bytes of factors, over the " +
-                                    "memory budget of " +
-                                    std::to_string(options_.memory_budget_bytes));
+      return ResourceExhaustedError(
+          where + ": " + std::to_string(grid.points.size()) + " points x " + std::to_string(n) +
+          " patches need " + std::to_string(bytes) + " bytes of factors, over the " +
+          "memory budget of " + std::to_string(options_.memory_budget_bytes));
     }
     todo.push_back({&spec, std::move(grid)});
   }
@@ -770,9 +769,9 @@ StatusOr<v1::CalculationsStatus> SceneManager::UpdateCalculations(
       RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const CalcGeometry> geometry,
                                ComputeCalcGeometry(*scene, occluders, *t.spec, std::move(t.grid),
                                                    options_.point_factors));
-      RELIGHT_ASSIGN_OR_RETURN(std::shared_ptr<const ServedCalcObject> object,
-                               ForLayout(occluders, std::move(geometry),
-                                         lighting.layout.get(), nullptr, &report));
+      RELIGHT_ASSIGN_OR_RETURN(
+          std::shared_ptr<const ServedCalcObject> object,
+          ForLayout(occluders, std::move(geometry), lighting.layout.get(), nullptr, &report));
       made.push_back(std::move(object));
       ++report.recomputed;
     }
@@ -812,10 +811,11 @@ StatusOr<v1::CalculationsStatus> SceneManager::UpdateCalculations(
   v1::CalculationsStatus status = ToCalculationsStatus(id, served.get(), false);
   status.set_recomputed(report.recomputed);
   status.set_total_s(Seconds(Clock::now() - t0));
-  RELIGHT_LOG("scene %s: %zu calculation object(s): %u computed (%u point responses, direct "
-              "%.1f ms), %zu removed, %.1f ms in all",
-              id.c_str(), served ? served->objects.size() : 0, report.recomputed,
-              report.responses, 1e3 * report.direct_s, removed.size(), 1e3 * status.total_s());
+  RELIGHT_LOG(
+      "scene %s: %zu calculation object(s): %u computed (%u point responses, direct "
+      "%.1f ms), %zu removed, %.1f ms in all",
+      id.c_str(), served ? served->objects.size() : 0, report.recomputed, report.responses,
+      1e3 * report.direct_s, removed.size(), 1e3 * status.total_s());
   return status;
 }
 

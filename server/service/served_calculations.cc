@@ -21,8 +21,8 @@ std::size_t Index(int i) { return static_cast<std::size_t>(i); }
 bool ValidName(const std::string& name) {
   if (name.empty() || name.size() > 128) return false;
   return std::all_of(name.begin(), name.end(), [](char c) {
-    return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') ||
-           c == '.' || c == '_' || c == ':' || c == '-';
+    return (c >= '0' && c <= '9') || (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || c == '.' ||
+           c == '_' || c == ':' || c == '-';
   });
 }
 
@@ -105,8 +105,8 @@ StatusOr<engine::CalcGrid> WorkPlaneGrid(const v1::WorkPlane& wp, double spacing
   const char* name = up == 0 ? "x" : up == 1 ? "y" : "z";
   if (!std::isfinite(h) || h < Coord(lo, up) - tol || h > Coord(hi, up) + tol) {
     return InvalidArgumentError(where + ": workplane.height_m " + std::to_string(h) +
-                                " is outside the scene (" + std::to_string(Coord(lo, up)) +
-                                " to " + std::to_string(Coord(hi, up)) + " m along " + name + ")");
+                                " is outside the scene (" + std::to_string(Coord(lo, up)) + " to " +
+                                std::to_string(Coord(hi, up)) + " m along " + name + ")");
   }
   for (int k = 0; k < wp.area_size(); ++k) {
     if (!std::isfinite(wp.area(k))) {
@@ -117,7 +117,8 @@ StatusOr<engine::CalcGrid> WorkPlaneGrid(const v1::WorkPlane& wp, double spacing
   StatusOr<engine::CalcGrid> grid = InvalidArgumentError("unreachable");
   if (wp.polygon()) {
     if (wp.area_size() % 2 != 0 || wp.area_size() < 6) {
-      return InvalidArgumentError(where + ": workplane.area: a polygon needs 2 values per vertex "
+      return InvalidArgumentError(where +
+                                  ": workplane.area: a polygon needs 2 values per vertex "
                                   "and at least 3 vertices, got " +
                                   std::to_string(wp.area_size()) + " values");
     }
@@ -268,8 +269,9 @@ Status GatherGroups(const ServedScene& scene, CalcGeometry* g) {
     }
   }
   std::vector<float> out(m * width);
-  RELIGHT_RETURN_IF_ERROR(engine::GatherInto(g->record.factors, g->num_points(), static_cast<int>(k),
-                                             values, static_cast<int>(width), out));
+  RELIGHT_RETURN_IF_ERROR(engine::GatherInto(g->record.factors, g->num_points(),
+                                             static_cast<int>(k), values, static_cast<int>(width),
+                                             out));
   for (std::size_t q = 0; q < groups; ++q) {
     g->group_total[q].resize(3 * m);
     g->group_direct[q].resize(3 * m);
@@ -285,7 +287,8 @@ Status GatherGroups(const ServedScene& scene, CalcGeometry* g) {
 
 void FillWeights(CalcGeometry* g) {
   const bool explicit_points = g->record.object.shape_case() == v1::CalcObject::kPoints;
-  g->weight = explicit_points ? std::vector<double>(g->record.grid.points.size(), 1.0) : g->record.grid.area_m2;
+  g->weight = explicit_points ? std::vector<double>(g->record.grid.points.size(), 1.0)
+                              : g->record.grid.area_m2;
 }
 
 }  // namespace
@@ -314,8 +317,7 @@ StatusOr<engine::CalcGrid> ResolveCalcObject(const v1::CalcObject& object, const
       break;
     case v1::CalcObject::kPlane: {
       const v1::PlaneGrid& pg = object.plane();
-      grid = engine::PlanarGrid(FromV1(pg.origin_m()), FromV1(pg.u_m()), FromV1(pg.v_m()),
-                                spacing);
+      grid = engine::PlanarGrid(FromV1(pg.origin_m()), FromV1(pg.u_m()), FromV1(pg.v_m()), spacing);
       if (!grid.ok()) return Prefix(grid.status(), where + ": plane");
       break;
     }
@@ -359,9 +361,9 @@ StatusOr<std::shared_ptr<const CalcGeometry>> ComputeCalcGeometry(
   g->record.object = spec;
   g->record.grid = std::move(grid);
   engine::PointFactorStats stats;
-  RELIGHT_ASSIGN_OR_RETURN(
-      g->record.factors,
-      engine::ComputePointFactors(occluders, scene.mesh, g->record.grid.points, options, {}, &stats));
+  RELIGHT_ASSIGN_OR_RETURN(g->record.factors,
+                           engine::ComputePointFactors(occluders, scene.mesh, g->record.grid.points,
+                                                       options, {}, &stats));
   const auto t0 = Clock::now();
   g->record.columns = engine::SeenColumns(g->record.factors, g->num_points(), scene.num_patches());
   engine::KeepColumns(&g->record.factors, g->num_points(), scene.num_patches(), g->record.columns);
@@ -399,11 +401,9 @@ StatusOr<std::shared_ptr<const CalcGeometry>> CalcGeometryFromStored(
 }
 
 const ServedCalcObject* ServedCalculations::Find(std::string_view name) const {
-  auto it = std::lower_bound(
-      objects.begin(), objects.end(), name,
-      [](const std::shared_ptr<const ServedCalcObject>& o, std::string_view n) {
-        return o->name() < n;
-      });
+  auto it = std::lower_bound(objects.begin(), objects.end(), name,
+                             [](const std::shared_ptr<const ServedCalcObject>& o,
+                                std::string_view n) { return o->name() < n; });
   return it != objects.end() && (*it)->name() == name ? it->get() : nullptr;
 }
 
@@ -417,9 +417,8 @@ std::size_t ServedCalculations::resident_bytes() const {
 }
 
 StatusOr<std::shared_ptr<const ServedCalcObject>> ForLayout(
-    const engine::EmbreeScene& occluders,
-    std::shared_ptr<const CalcGeometry> geometry, const ServedLayout* layout,
-    const ServedCalcObject* previous, CalcEditReport* report) {
+    const engine::EmbreeScene& occluders, std::shared_ptr<const CalcGeometry> geometry,
+    const ServedLayout* layout, const ServedCalcObject* previous, CalcEditReport* report) {
   auto out = std::make_shared<ServedCalcObject>();
   out->geometry = std::move(geometry);
   const CalcGeometry& g = *out->geometry;
@@ -461,8 +460,8 @@ StatusOr<std::shared_ptr<const ServedCalcObject>> ForLayout(
       for (std::size_t c = 0; c < 3; ++c) values[r * width + 3 * t + c] = b[3 * j + c];
     }
   }
-  RELIGHT_RETURN_IF_ERROR(engine::GatherInto(g.factors(), g.num_points(), static_cast<int>(k), values,
-                                             static_cast<int>(width), gathered));
+  RELIGHT_RETURN_IF_ERROR(engine::GatherInto(g.factors(), g.num_points(), static_cast<int>(k),
+                                             values, static_cast<int>(width), gathered));
   for (std::size_t t = 0; t < todo.size(); ++t) {
     auto r = std::make_shared<PointResponse>();
     r->source = layout->luminaires[todo[t]].response;

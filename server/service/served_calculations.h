@@ -48,8 +48,8 @@
 namespace relight::service {
 
 struct CalcLimits {
-  int max_objects = 256;              // per scene
-  int64_t max_points = 200'000;       // per object
+  int max_objects = 256;         // per scene
+  int64_t max_points = 200'000;  // per object
   double default_surface_offset_m = 0.005;
 };
 
@@ -121,10 +121,10 @@ struct ServedCalculations {
 };
 
 struct CalcEditReport {
-  uint32_t recomputed = 0;   // objects whose factors were computed
-  uint32_t responses = 0;    // point responses computed (luminaire x object)
-  double direct_s = 0;       // luminaires' direct passes at the points
-  double gather_s = 0;       // the gathers of their radiosity responses
+  uint32_t recomputed = 0;  // objects whose factors were computed
+  uint32_t responses = 0;   // point responses computed (luminaire x object)
+  double direct_s = 0;      // luminaires' direct passes at the points
+  double gather_s = 0;      // the gathers of their radiosity responses
 };
 
 // The object of `geometry` for `layout` (nullptr: none): each luminaire's
@@ -132,9 +132,8 @@ struct CalcEditReport {
 // layout, or nullptr) where it was made from the same patch response, else
 // computed (one direct pass at the points each, one GEMM for all).
 StatusOr<std::shared_ptr<const ServedCalcObject>> ForLayout(
-    const engine::EmbreeScene& occluders,
-    std::shared_ptr<const CalcGeometry> geometry, const ServedLayout* layout,
-    const ServedCalcObject* previous, CalcEditReport* report);
+    const engine::EmbreeScene& occluders, std::shared_ptr<const CalcGeometry> geometry,
+    const ServedLayout* layout, const ServedCalcObject* previous, CalcEditReport* report);
 
 // The API's description of an object (points, normals, areas and cells only
 // with include_points; the PointSet's own arrays likewise).

@@ -241,15 +241,19 @@ TEST_F(CalculationsTest, AreasSpacingAndPolygons) {
 TEST_F(CalculationsTest, PointsSeeAnEmittingFloorAsTheConfigurationFactorSays) {
   const double w = 4, d = 3, h = 2.5;
   const float m = 100;
-  std::vector<v1::Surface> s = {Surf("floor", 0, m, "floor"), Surf("ceiling", 0), Surf("s", 0),
-                                Surf("n", 0),                 Surf("w", 0),       Surf("e", 0)};
+  std::vector<v1::Surface> s = {Surf("floor", 0, m, "floor"),
+                                Surf("ceiling", 0),
+                                Surf("s", 0),
+                                Surf("n", 0),
+                                Surf("w", 0),
+                                Surf("e", 0)};
   const std::string id = UploadReady(Room(w, d, h, s), 0.25, "emitting floor");
   const std::vector<std::pair<Vec3, Vec3>> pts = {
-      {{2, 1.5, h}, {0, 0, -1}},          // ceiling centre
+      {{2, 1.5, h}, {0, 0, -1}},            // ceiling centre
       {{0.7, 2.4, h - 0.001}, {0, 0, -1}},  // ceiling, off centre
-      {{0.002, 1.2, 1.0}, {1, 0, 0}},     // west wall, facing the room
-      {{2.5, 2.998, 0.3}, {0, -1, 0}},    // north wall, low
-      {{1.3, 1.1, 0.01}, {0, 0, -1}},     // 10 mm above the floor, facing it
+      {{0.002, 1.2, 1.0}, {1, 0, 0}},       // west wall, facing the room
+      {{2.5, 2.998, 0.3}, {0, -1, 0}},      // north wall, low
+      {{1.3, 1.1, 0.01}, {0, 0, -1}},       // 10 mm above the floor, facing it
   };
   ASSERT_TRUE(Put(id, {Points("pts", pts)}).ok());
   const v1::RelightResponse own = Own(id, {"pts"});
@@ -293,8 +297,12 @@ TEST_F(CalculationsTest, PointsSeeAnEmittingFloorAsTheConfigurationFactorSays) {
 TEST_F(CalculationsTest, SecondBounceFromALitFloorMatchesAQuadrature) {
   const double w = 4, d = 4, h = 3, rho = 0.5, phi = 3000;
   const Vec3 lamp{2, 2, 2};
-  std::vector<v1::Surface> s = {Surf("floor", static_cast<float>(rho)), Surf("ceiling", 0),
-                                Surf("s", 0), Surf("n", 0), Surf("w", 0), Surf("e", 0)};
+  std::vector<v1::Surface> s = {Surf("floor", static_cast<float>(rho)),
+                                Surf("ceiling", 0),
+                                Surf("s", 0),
+                                Surf("n", 0),
+                                Surf("w", 0),
+                                Surf("e", 0)};
   const std::string id = UploadReady(Room(w, d, h, s), 0.2, "lit floor");
   ASSERT_TRUE(SetLayout(id, {Isotropic("lamp", phi, lamp)}).ok());
   const std::vector<std::pair<Vec3, Vec3>> pts = {{{2, 2, h}, {0, 0, -1}},
@@ -316,8 +324,7 @@ TEST_F(CalculationsTest, SecondBounceFromALitFloorMatchesAQuadrature) {
     EXPECT_NEAR(c.lux_direct(k), direct, 2e-3 * direct) << "point " << i;
     EXPECT_NEAR(c.lux(k) - c.lux_direct(k), indirect, 0.01 * indirect) << "point " << i;
     std::printf("ceiling point %zu: indirect %.4f lx, quadrature %.4f (%+.2e)\n", i,
-                c.lux(k) - c.lux_direct(k), indirect,
-                (c.lux(k) - c.lux_direct(k)) / indirect - 1);
+                c.lux(k) - c.lux_direct(k), indirect, (c.lux(k) - c.lux_direct(k)) / indirect - 1);
   }
 }
 
@@ -429,7 +436,8 @@ TEST_F(CalculationsTest, ObjectsSurviveRestartBitIdentically) {
   v1::CalcObject wall;
   wall.set_name("wall");
   wall.mutable_surface()->set_surface("wall_w");
-  ASSERT_TRUE(Put(id, {WorkPlane("wp", 0.8), Points("p", {{{1.5, 1.5, 1}, {0, 1, 0}}}), wall}).ok());
+  ASSERT_TRUE(
+      Put(id, {WorkPlane("wp", 0.8), Points("p", {{{1.5, 1.5, 1}, {0, 1, 0}}}), wall}).ok());
   const v1::RelightResponse before = Own(id, {"wp", "p", "wall"});
   fx_.Restart();
   StatusOr<v1::CalculationsStatus> st = fx_.client().GetCalculations(id, false);
@@ -457,17 +465,16 @@ TEST_F(CalculationsTest, BadObjectsAreRefusedAndChangeNothing) {
     const char* want;
   };
   std::vector<Case> cases;
-  cases.push_back({Points("nan", {{{std::nan(""), 1, 1}, {0, 0, 1}}}),
-                   StatusCode::kInvalidArgument, "put[0] \"nan\": points[0]: position"});
+  cases.push_back({Points("nan", {{{std::nan(""), 1, 1}, {0, 0, 1}}}), StatusCode::kInvalidArgument,
+                   "put[0] \"nan\": points[0]: position"});
   cases.push_back({Points("zero", {{{1, 1, 1}, {0, 0, 1}}, {{1, 1, 1}, {0, 0, 0}}}),
                    StatusCode::kInvalidArgument, "points[1]: normal"});
-  cases.push_back({WorkPlane("huge", 0.8, {}, 0.001), StatusCode::kInvalidArgument,
-                   "put[0] \"huge\""});
+  cases.push_back(
+      {WorkPlane("huge", 0.8, {}, 0.001), StatusCode::kInvalidArgument, "put[0] \"huge\""});
   cases.push_back({WorkPlane("high", 7), StatusCode::kInvalidArgument, "workplane.height_m"});
-  cases.push_back({WorkPlane("bad area", 0.8, {1, 1, 0, 2}), StatusCode::kInvalidArgument,
-                   "name"});
-  cases.push_back({WorkPlane("area", 0.8, {1, 1, 0, 2}), StatusCode::kInvalidArgument,
-                   "workplane.area"});
+  cases.push_back({WorkPlane("bad area", 0.8, {1, 1, 0, 2}), StatusCode::kInvalidArgument, "name"});
+  cases.push_back(
+      {WorkPlane("area", 0.8, {1, 1, 0, 2}), StatusCode::kInvalidArgument, "workplane.area"});
   {
     v1::CalcObject o;
     o.set_name("ghost-wall");

@@ -11,7 +11,6 @@ constexpr double kPi = std::numbers::pi;
 
 }  // namespace
 
-
 v1::Surface Surf(const std::string& name, float rho, float emission, const std::string& group) {
   v1::Surface s;
   s.set_name(name);
