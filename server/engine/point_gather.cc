@@ -1,16 +1,20 @@
 #include "server/engine/point_gather.h"
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <new>
 #include <thread>
 
 #include "server/common/check.h"
+#include "server/common/cpu.h"
 #include "server/engine/blas.h"
 #include "server/engine/form_factors.h"
 #include "server/engine/jitter.h"
@@ -359,6 +363,73 @@ void KeepColumns(std::vector<float>* factors, int num_points, int num_patches,
   factors->shrink_to_fit();
 }
 
+namespace {
+
+// The most columns the streaming kernel gathers at once.
+constexpr int kStreamWidth = 6;
+
+// out (m x width, row-major) = F (m x k, row-major) x V (k x width,
+// row-major) streaming F once: per pair of points, the dot products of their
+// rows with the six columns of vt (V transposed and zero-padded to 6 x k; it
+// stays in cache). A GEMM of so few columns packs and pads F and runs 5 to 8
+// times the time of reading it; this is within about twice of it. Twelve
+// accumulators, two rows and one column of vt: 15 of the 16 ymm registers.
+// Compiled for AVX2 + FMA and used only where the CPU has them (GatherInto
+// checks).
+__attribute__((target("avx2,fma"))) inline float Hsum(__m256 v) {
+  const __m128 q = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  const __m128 h = _mm_add_ps(q, _mm_movehl_ps(q, q));
+  return _mm_cvtss_f32(_mm_add_ss(h, _mm_shuffle_ps(h, h, 1)));
+}
+
+__attribute__((target("avx2,fma"))) void StreamGatherAvx2(const float* f, int m, int k,
+                                                          const float* vt, int width, float* out) {
+  const std::size_t ks = std::size_t(k);
+  const float* v[kStreamWidth];
+  for (int c = 0; c < kStreamWidth; ++c) v[c] = vt + std::size_t(c) * ks;
+  for (int i = 0; i < m; i += 2) {
+    const float* r0 = f + std::size_t(i) * ks;
+    const float* r1 = i + 1 < m ? r0 + ks : r0;
+    __m256 a0 = _mm256_setzero_ps(), a1 = a0, a2 = a0, a3 = a0, a4 = a0, a5 = a0;
+    __m256 b0 = a0, b1 = a0, b2 = a0, b3 = a0, b4 = a0, b5 = a0;
+    int j = 0;
+    for (; j + 8 <= k; j += 8) {
+      const __m256 x = _mm256_loadu_ps(r0 + j), y = _mm256_loadu_ps(r1 + j);
+      __m256 w = _mm256_loadu_ps(v[0] + j);
+      a0 = _mm256_fmadd_ps(x, w, a0);
+      b0 = _mm256_fmadd_ps(y, w, b0);
+      w = _mm256_loadu_ps(v[1] + j);
+      a1 = _mm256_fmadd_ps(x, w, a1);
+      b1 = _mm256_fmadd_ps(y, w, b1);
+      w = _mm256_loadu_ps(v[2] + j);
+      a2 = _mm256_fmadd_ps(x, w, a2);
+      b2 = _mm256_fmadd_ps(y, w, b2);
+      w = _mm256_loadu_ps(v[3] + j);
+      a3 = _mm256_fmadd_ps(x, w, a3);
+      b3 = _mm256_fmadd_ps(y, w, b3);
+      w = _mm256_loadu_ps(v[4] + j);
+      a4 = _mm256_fmadd_ps(x, w, a4);
+      b4 = _mm256_fmadd_ps(y, w, b4);
+      w = _mm256_loadu_ps(v[5] + j);
+      a5 = _mm256_fmadd_ps(x, w, a5);
+      b5 = _mm256_fmadd_ps(y, w, b5);
+    }
+    const float sa[kStreamWidth] = {Hsum(a0), Hsum(a1), Hsum(a2), Hsum(a3), Hsum(a4), Hsum(a5)};
+    const float sb[kStreamWidth] = {Hsum(b0), Hsum(b1), Hsum(b2), Hsum(b3), Hsum(b4), Hsum(b5)};
+    for (int c = 0; c < width; ++c) {
+      float s0 = sa[c], s1 = sb[c];
+      for (int jj = j; jj < k; ++jj) {
+        s0 += r0[jj] * v[c][jj];
+        s1 += r1[jj] * v[c][jj];
+      }
+      out[std::size_t(i) * std::size_t(width) + std::size_t(c)] = s0;
+      if (i + 1 < m) out[std::size_t(i + 1) * std::size_t(width) + std::size_t(c)] = s1;
+    }
+  }
+}
+
+}  // namespace
+
 Status GatherInto(std::span<const float> factors, int num_points, int num_columns,
                   std::span<const float> values, int width, std::span<float> out) {
   if (num_points < 0 || num_columns < 0 || width < 1 ||
@@ -374,6 +445,28 @@ Status GatherInto(std::span<const float> factors, int num_points, int num_column
   if (num_points == 0) return OkStatus();
   if (num_columns == 0) {
     std::fill(out.begin(), out.end(), 0.0f);
+    return OkStatus();
+  }
+  if (width <= kStreamWidth && CpuHasAvx2Fma()) {
+    thread_local std::vector<float> vt;
+    vt.assign(std::size_t(kStreamWidth) * std::size_t(num_columns), 0.0f);
+    for (std::size_t r = 0; r < std::size_t(num_columns); ++r) {
+      for (std::size_t c = 0; c < std::size_t(width); ++c) {
+        vt[c * std::size_t(num_columns) + r] = values[r * std::size_t(width) + c];
+      }
+    }
+    // Large gathers (a relight's grid) on every core: the pass is bound by
+    // one core's share of the memory bandwidth. Parts start at even rows.
+    const std::size_t work = std::size_t(num_points) * std::size_t(num_columns);
+    const int parts = work < (std::size_t{1} << 20) ? 1 : 2 * HardwareThreads();
+    const int rows = ((num_points + parts - 1) / parts + 1) & ~1;
+    const float* v = vt.data();  // (a thread_local named in the task would be the helper's own)
+    RunOnAllCores(parts, [&](int p) {
+      const int begin = std::min(num_points, p * rows), end = std::min(num_points, begin + rows);
+      if (begin >= end) return;
+      StreamGatherAvx2(factors.data() + std::size_t(begin) * std::size_t(num_columns), end - begin,
+                       num_columns, v, width, out.data() + std::size_t(begin) * std::size_t(width));
+    });
     return OkStatus();
   }
   // Column-major view: E^T (width x m) = V^T (width x k, ld width) x F^T
