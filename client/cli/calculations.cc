@@ -94,14 +94,14 @@ std::string StatsLine(const v1::IlluminanceStats& s) {
   return buf;
 }
 
-Status CheckCalcResult(const v1::CalcResult& r, const std::string& name, int num_points) {
+Status CheckCalcResult(const v1::CalcResult& r, const std::string& name, int num_points, bool rgb) {
   const std::string what = "the server's result for " + name + ": ";
   if (r.name() != name) return DataLossError(what + "it is named \"" + r.name() + "\"");
   const auto n = static_cast<std::size_t>(num_points);
   auto sizes_ok = [&](std::size_t size, std::size_t per_point) { return size == per_point * n; };
   if (!sizes_ok(static_cast<std::size_t>(r.lux_size()), 1) ||
       !sizes_ok(static_cast<std::size_t>(r.lux_direct_size()), 1) ||
-      !sizes_ok(static_cast<std::size_t>(r.e_size()), 3)) {
+      !sizes_ok(static_cast<std::size_t>(r.e_size()), rgb ? 3 : 0)) {
     return DataLossError(what + std::to_string(r.lux_size()) + " lux, " +
                          std::to_string(r.lux_direct_size()) + " lux_direct and " +
                          std::to_string(r.e_size()) + " e values for " + std::to_string(n) +

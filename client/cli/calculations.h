@@ -22,9 +22,12 @@ std::string StatsLine(const v1::IlluminanceStats& stats);
 inline constexpr const char* kIlluminanceCsvHeader = "x,y,z,e_direct,e_indirect,e,e_r,e_g,e_b";
 
 // CalcResult `result` checked against `num_points` points: the name asked
-// for, and lux, lux_direct (1 per point) and e (3 per point). DATA_LOSS
-// naming the first mismatch (a server bug, or one older than the API).
-Status CheckCalcResult(const v1::CalcResult& result, const std::string& name, int num_points);
+// for, and lux, lux_direct (1 per point) and, when the request asked for
+// RGB (RelightRequest.calculations_rgb), e (3 per point; else none).
+// DATA_LOSS naming the first mismatch (a server bug, or one older than the
+// API).
+Status CheckCalcResult(const v1::CalcResult& result, const std::string& name, int num_points,
+                       bool rgb);
 
 // Writes the illuminance CSV (through PATH.tmp and a rename): the header,
 // then one line per point: x,y,z from `positions_m` (3 per point, metres),

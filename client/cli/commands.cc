@@ -683,7 +683,8 @@ int RenderCmd(Context& ctx) {
   GridOverlay overlay;
   if (grid) {
     const v1::CalcResult& c = r.calculations[0];
-    if (Status s = CheckCalcResult(c, grid->object().name(), grid->positions_m_size() / 3);
+    if (Status s = CheckCalcResult(c, grid->object().name(), grid->positions_m_size() / 3,
+                                   /*rgb=*/false);
         !s.ok()) {
       return Report(ctx, ServerFailure(s));
     }
@@ -794,6 +795,7 @@ int Illuminance(Context& ctx) {
   req.set_encoding(v1::FLOAT_LE_BYTES);
   req.add_patch_subset(0);  // the radiosity is not wanted: one patch's, not every one's
   req.add_calculations(name);
+  req.set_calculations_rgb(true);  // the CSV's e_r, e_g, e_b
   const auto t0 = Clock::now();
   StatusOr<v1::RelightResponse> resp = ctx.client->Solve(req, std::chrono::seconds(120));
   if (!resp.ok()) return Report(ctx, ServerFailure(resp.status()));
@@ -809,7 +811,8 @@ int Illuminance(Context& ctx) {
                                                : ""))));
   }
   const v1::CalcResult& result = resp->calculations(0);
-  if (Status s = CheckCalcResult(result, name, n); !s.ok()) return Report(ctx, ServerFailure(s));
+  if (Status s = CheckCalcResult(result, name, n, /*rgb=*/true); !s.ok())
+    return Report(ctx, ServerFailure(s));
   if (png) {
     StatusOr<client::GridValues> values = client::GridValuesOf(
         object,

@@ -4,6 +4,7 @@ add_library(relight_service
   relight_plan.cc
   relight_service.cc
   scene_manager.cc
+  combine.cc
   served_calculations.cc
   served_layout.cc
   served_scene.cc

@@ -8,6 +8,8 @@
 #include <string>
 
 #include "server/common/check.h"
+#include "server/engine/parallel.h"
+#include "server/service/combine.h"
 
 namespace relight::service {
 namespace {
@@ -212,6 +214,7 @@ StatusOr<RelightPlan> PlanRelight(const ServedScene& s, const ServedLayout* layo
     }
     plan.calculations.push_back(o);
   }
+  plan.calculations_rgb = req.calculations_rgb();
   switch (req.emission_case()) {
     case v1::RelightRequest::kDense:
       RELIGHT_RETURN_IF_ERROR(PlanDense(s, req.dense(), &plan));
@@ -270,68 +273,10 @@ bool IsZero(const engine::Rgb& k) { return k[0] == 0 && k[1] == 0 && k[2] == 0; 
 // The photometric value Y of a linear Rec. 709 triple.
 float Luma(const float* v) { return 0.2126f * v[0] + 0.7152f * v[1] + 0.0722f * v[2]; }
 
-// out += k .* in over n RGB triples (k per channel): the hot loop of every
-// combination (a relight with 48 circuit levels reads 48 responses). The
-// build's -O2 leaves it scalar, so it is written in GCC/Clang vector
-// extensions: 4 floats a vector, 3 vectors (4 triples) a step, with the
-// channel pattern k0 k1 k2 k0 | k1 k2 k0 k1 | k2 k0 k1 k2.
+// out += k .* in over n x 3 values (combine.h).
 void AddScaled(std::span<float> out, const std::vector<float>& in, const engine::Rgb& k) {
   CHECK_EQ(in.size(), out.size());
-  using V4 = float __attribute__((vector_size(16)));
-  float* o = out.data();
-  const float* r = in.data();
-  const std::size_t m = out.size();
-  const V4 k0 = {k[0], k[1], k[2], k[0]}, k1 = {k[1], k[2], k[0], k[1]},
-           k2 = {k[2], k[0], k[1], k[2]};
-  auto load = [](const float* p) {
-    V4 v;
-    std::memcpy(&v, p, sizeof v);
-    return v;
-  };
-  auto axpy = [&](std::size_t at, const V4& kv) {
-    const V4 v = load(o + at) + kv * load(r + at);
-    std::memcpy(o + at, &v, sizeof v);
-  };
-  std::size_t i = 0;
-  for (; i + 24 <= m; i += 24) {
-    axpy(i, k0);
-    axpy(i + 4, k1);
-    axpy(i + 8, k2);
-    axpy(i + 12, k0);
-    axpy(i + 16, k1);
-    axpy(i + 20, k2);
-  }
-  for (; i < m; ++i) o[i] += k[i % 3] * r[i];
-}
-
-// out += k .* (in[i], in[i], in[i]) for each of m points: `in` one value per
-// point (a white direct illuminance), `out` m RGB triples. Vectorized like
-// AddScaled: 4 points (12 floats, 3 vectors) a step.
-void AddScaledWhite(std::span<float> out, const std::vector<float>& in, const engine::Rgb& k) {
-  CHECK_EQ(3 * in.size(), out.size());
-  using V4 = float __attribute__((vector_size(16)));
-  float* o = out.data();
-  const float* r = in.data();
-  const std::size_t m = in.size();
-  const V4 k0 = {k[0], k[1], k[2], k[0]}, k1 = {k[1], k[2], k[0], k[1]},
-           k2 = {k[2], k[0], k[1], k[2]};
-  auto axpy = [&](std::size_t at, const V4& kv, const V4& v) {
-    V4 x;
-    std::memcpy(&x, o + at, sizeof x);
-    x += kv * v;
-    std::memcpy(o + at, &x, sizeof x);
-  };
-  std::size_t i = 0;
-  for (; i + 4 <= m; i += 4) {
-    const V4 a = {r[i], r[i], r[i], r[i + 1]}, b = {r[i + 1], r[i + 1], r[i + 2], r[i + 2]},
-             c = {r[i + 2], r[i + 3], r[i + 3], r[i + 3]};
-    axpy(3 * i, k0, a);
-    axpy(3 * i + 4, k1, b);
-    axpy(3 * i + 8, k2, c);
-  }
-  for (; i < m; ++i) {
-    for (std::size_t c = 0; c < 3; ++c) o[3 * i + c] += k[c] * r[i];
-  }
+  service::AddScaled(out.data(), in.data(), out.size() / 3, k);
 }
 
 void AddLuminaireRadiosity(const RelightPlan& plan, std::span<float> b) {
@@ -409,19 +354,28 @@ Status AnswerCalculation(const RelightPlan& plan, const ServedCalcObject& o,
   const CalcGeometry& g = *o.geometry;
   const std::size_t m = static_cast<std::size_t>(g.num_points());
   out->set_name(g.spec().name());
-  out->mutable_e()->Resize(static_cast<int>(3 * m), 0.0f);
-  out->mutable_e_direct()->Resize(static_cast<int>(3 * m), 0.0f);
-  const std::span<float> e(out->mutable_e()->mutable_data(), 3 * m);
-  const std::span<float> ed(out->mutable_e_direct()->mutable_data(), 3 * m);
-  if (plan.path == RelightPlan::Path::kGroupResponses) {
-    for (std::size_t q = 0; q < plan.group_scales.size(); ++q) {
-      if (IsZero(plan.group_scales[q])) continue;
-      AddScaled(e, g.group_total[q], plan.group_scales[q]);
-      AddScaled(ed, g.group_direct[q], plan.group_scales[q]);
-    }
+  // RGB into the response when asked for, else into scratch for the Y.
+  thread_local std::vector<float> scratch_e, scratch_ed;
+  float* pe = nullptr;
+  float* ped = nullptr;
+  if (plan.calculations_rgb) {
+    out->mutable_e()->Resize(static_cast<int>(3 * m), 0.0f);
+    out->mutable_e_direct()->Resize(static_cast<int>(3 * m), 0.0f);
+    pe = out->mutable_e()->mutable_data();
+    ped = out->mutable_e_direct()->mutable_data();
   } else {
-    // E = F [B | E_own] over the seen columns: one GEMM, width 6. B here
-    // already holds the luminaires' radiosity; their direct light follows.
+    scratch_e.assign(3 * m, 0.0f);
+    scratch_ed.assign(3 * m, 0.0f);
+    pe = scratch_e.data();
+    ped = scratch_ed.data();
+  }
+  const std::span<float> e(pe, 3 * m);
+  const std::span<float> ed(ped, 3 * m);
+  const bool combined = plan.path == RelightPlan::Path::kGroupResponses;
+  if (!combined) {
+    // E = F [B | E_own] over the seen columns: one streaming gather, width
+    // 6. B here already holds the luminaires' radiosity; their direct light
+    // follows.
     const std::size_t k = g.columns().size();
     thread_local std::vector<float> values, gathered;
     values.resize(6 * k);
@@ -438,19 +392,38 @@ Status AnswerCalculation(const RelightPlan& plan, const ServedCalcObject& o,
       std::memcpy(&ed[3 * i], &gathered[6 * i + 3], 3 * sizeof(float));
     }
   }
-  // The luminaires: on the group path their whole point response; on the
-  // solve path their radiosity is in B already, so only their direct light.
-  const bool combined = plan.path == RelightPlan::Path::kGroupResponses;
-  for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
-    if (IsZero(plan.luminaire_scales[l])) continue;
-    const PointResponse& r = *o.luminaires[l];
-    if (combined) {
-      AddScaled(e, r.total, plan.luminaire_scales[l]);
-    } else {
-      AddScaledWhite(e, r.direct, plan.luminaire_scales[l]);
+  // The groups' and luminaires' point responses, a block of points at a
+  // time so the block's sums stay in L1 while every response streams past:
+  // on the group path the whole response; on the solve path the
+  // luminaires' radiosity is in B already, so only their direct light.
+  // Blocks go to every core (engine::RunOnAllCores): a grid's responses are
+  // megabytes, and one core's share of the memory bandwidth bounds the pass.
+  constexpr std::size_t kBlock = 512;
+  const int blocks = static_cast<int>((m + kBlock - 1) / kBlock);
+  engine::RunOnAllCores(blocks, [&](int block) {
+    const std::size_t b0 = static_cast<std::size_t>(block) * kBlock;
+    const std::size_t nb = std::min(kBlock, m - b0);
+    float* eb = e.data() + 3 * b0;
+    float* edb = ed.data() + 3 * b0;
+    for (std::size_t q = 0; combined && q < plan.group_scales.size(); ++q) {
+      if (IsZero(plan.group_scales[q])) continue;
+      service::AddScaled(eb, g.group_total[q].data() + 3 * b0, nb, plan.group_scales[q]);
+      service::AddScaled(edb, g.group_direct[q].data() + 3 * b0, nb, plan.group_scales[q]);
     }
-    AddScaledWhite(ed, r.direct, plan.luminaire_scales[l]);
-  }
+    for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
+      const engine::Rgb& k = plan.luminaire_scales[l];
+      if (IsZero(k)) continue;
+      const PointResponse& r = *o.luminaires[l];
+      if (combined && r.total_grey.empty()) {
+        service::AddScaled(eb, r.total.data() + 3 * b0, nb, k);
+      } else if (combined) {
+        AddScaledWhite(eb, r.total_grey.data() + b0, nb, k);
+      } else {
+        AddScaledWhite(eb, r.direct.data() + b0, nb, k);
+      }
+      AddScaledWhite(edb, r.direct.data() + b0, nb, k);
+    }
+  });
   out->mutable_lux()->Resize(static_cast<int>(m), 0.0f);
   out->mutable_lux_direct()->Resize(static_cast<int>(m), 0.0f);
   float* lux = out->mutable_lux()->mutable_data();

@@ -68,6 +68,7 @@ struct RelightPlan {
   // The calculation objects to answer, in the request's order (views of the
   // calculations the request was planned with, made for `layout`).
   std::vector<const ServedCalcObject*> calculations;
+  bool calculations_rgb = false;  // also their RGB, not only Y
 };
 
 // Plans `request` for `scene` with its luminaire `layout` and calculation

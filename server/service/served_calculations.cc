@@ -465,10 +465,20 @@ StatusOr<std::shared_ptr<const ServedCalcObject>> ForLayout(
   for (std::size_t t = 0; t < todo.size(); ++t) {
     auto r = std::make_shared<PointResponse>();
     r->source = layout->luminaires[todo[t]].response;
-    r->total.resize(3 * m);
-    for (std::size_t i = 0; i < m; ++i) {
-      for (std::size_t c = 0; c < 3; ++c) {
-        r->total[3 * i + c] = direct[t][i] + gathered[i * width + 3 * t + c];
+    const std::vector<float>& b = layout->luminaires[todo[t]].response->radiosity;
+    bool grey = true;
+    for (std::size_t v = 0; grey && v < b.size(); v += 3)
+      grey = b[v] == b[v + 1] && b[v] == b[v + 2];
+    if (grey) {  // every channel's gather is channel 0's
+      r->total_grey.resize(m);
+      for (std::size_t i = 0; i < m; ++i)
+        r->total_grey[i] = direct[t][i] + gathered[i * width + 3 * t];
+    } else {
+      r->total.resize(3 * m);
+      for (std::size_t i = 0; i < m; ++i) {
+        for (std::size_t c = 0; c < 3; ++c) {
+          r->total[3 * i + c] = direct[t][i] + gathered[i * width + 3 * t + c];
+        }
       }
     }
     r->direct = std::move(direct[t]);

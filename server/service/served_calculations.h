@@ -96,11 +96,17 @@ StatusOr<std::shared_ptr<const CalcGeometry>> CalcGeometryFromStored(
 // One luminaire at unit level (multiplier 1, white) at an object's points.
 struct PointResponse {
   std::vector<float> direct;  // m: D_l, lux (white: the same in every channel)
-  std::vector<float> total;   // m x 3: D_l + F B_l
+  // D_l + F B_l: m x 3 (`total`), or, where B_l is the same in every channel
+  // (a grey scene), m values (`total_grey`, the other empty): a relight then
+  // reads 8 bytes per point instead of 16.
+  std::vector<float> total;
+  std::vector<float> total_grey;
   // The patch response it was computed from: while a layout keeps serving
   // the same one, so is this.
   std::shared_ptr<const LuminaireResponse> source;
-  std::size_t bytes() const { return (direct.size() + total.size()) * sizeof(float); }
+  std::size_t bytes() const {
+    return (direct.size() + total.size() + total_grey.size()) * sizeof(float);
+  }
 };
 
 struct ServedCalcObject {

@@ -361,11 +361,17 @@ v1::CalcResult TwoPointResult() {
 
 TEST(CalculationsTest, ResultsAreCheckedAgainstThePoints) {
   const v1::CalcResult r = TwoPointResult();
-  EXPECT_TRUE(CheckCalcResult(r, "points-0123456789abcdef", 2).ok());
-  EXPECT_EQ(CheckCalcResult(r, "desk", 2).code(), StatusCode::kDataLoss);
-  const Status short_by_one = CheckCalcResult(r, "points-0123456789abcdef", 3);
+  EXPECT_TRUE(CheckCalcResult(r, "points-0123456789abcdef", 2, true).ok());
+  EXPECT_EQ(CheckCalcResult(r, "desk", 2, true).code(), StatusCode::kDataLoss);
+  const Status short_by_one = CheckCalcResult(r, "points-0123456789abcdef", 3, true);
   EXPECT_EQ(short_by_one.code(), StatusCode::kDataLoss);
   EXPECT_NE(short_by_one.message().find("for 3 points"), std::string::npos);
+  // Without RGB asked for, the server sends none, and RGB would be a mismatch.
+  EXPECT_EQ(CheckCalcResult(r, "points-0123456789abcdef", 2, false).code(), StatusCode::kDataLoss);
+  v1::CalcResult y = r;
+  y.clear_e();
+  EXPECT_TRUE(CheckCalcResult(y, "points-0123456789abcdef", 2, false).ok());
+  EXPECT_EQ(CheckCalcResult(y, "points-0123456789abcdef", 2, true).code(), StatusCode::kDataLoss);
 }
 
 TEST(CalculationsTest, CsvHasTheColumnsAndOneRowPerPoint) {

@@ -117,6 +117,7 @@ class CalculationsTest : public ::testing::Test {
     req.set_scene_id(id);
     req.mutable_own();
     for (const std::string& c : calcs) req.add_calculations(c);
+    req.set_calculations_rgb(true);
     return Solve(req);
   }
 
@@ -176,6 +177,7 @@ TEST_F(CalculationsTest, PointSourcesOverAWorkPlaneInABlackRoom) {
     ASSERT_EQ(r.calculations_size(), 1);
     const v1::CalcResult& c = r.calculations(0);
     ASSERT_EQ(c.lux_size(), 80);
+    EXPECT_EQ(c.e_size(), 0) << "RGB only when asked for";
     double worst = 0;
     for (int i = 0; i < 80; ++i) {
       const Vec3 p{g.positions_m(3 * i), g.positions_m(3 * i + 1), g.positions_m(3 * i + 2)};
@@ -429,6 +431,45 @@ TEST_F(CalculationsTest, LayoutEditsAndCircuitLevelsReachThePoints) {
   }
 }
 
+// A coloured room (reflectance differs per channel, so every point response
+// keeps three channels) answers alike on the group path and the solve path.
+TEST_F(CalculationsTest, AColouredRoomAnswersAlikeOnBothPaths) {
+  std::vector<v1::Surface> s;
+  for (const char* n : {"floor", "ceiling", "s", "n", "w", "e"}) {
+    v1::Surface x = Surf(n, 0.5f);
+    x.mutable_reflectance()->set_r(0.7f);
+    x.mutable_reflectance()->set_b(0.3f);
+    s.push_back(x);
+  }
+  const std::string id = UploadReady(Room(3, 3, 3, s), 0.5, "coloured");
+  ASSERT_TRUE(SetLayout(id, {Isotropic("a", 1000, {1, 1, 2.5}, "c1")}).ok());
+  ASSERT_TRUE(Put(id, {WorkPlane("wp", 0.8, {}, 0.5)}).ok());
+  const v1::CalcResult grouped = Own(id, {"wp"}).calculations(0);
+  v1::RelightRequest overridden;
+  overridden.set_scene_id(id);
+  v1::Rgb& k = (*overridden.mutable_groups()->mutable_scales())["c1"];
+  k.set_r(1);
+  k.set_g(1);
+  k.set_b(1);
+  (*overridden.mutable_groups()->mutable_surface_overrides())["floor"];
+  overridden.add_calculations("wp");
+  overridden.set_calculations_rgb(true);
+  const v1::RelightResponse r = Solve(overridden);
+  ASSERT_EQ(r.path(), v1::TRIANGULAR_SOLVE);
+  const v1::CalcResult& solved = r.calculations(0);
+  ASSERT_EQ(solved.e_size(), grouped.e_size());
+  for (int i = 0; i < grouped.e_size(); ++i) {
+    EXPECT_NEAR(solved.e(i), grouped.e(i), 1e-4 * grouped.e(i)) << i;
+    EXPECT_NEAR(solved.e_direct(i), grouped.e_direct(i), 1e-4 * grouped.e(i)) << i;
+  }
+  // The channels differ by the reflectance: red reflects most.
+  for (int i = 0; i < grouped.lux_size(); ++i) {
+    EXPECT_GT(grouped.e(3 * i), grouped.e(3 * i + 1));
+    EXPECT_GT(grouped.e(3 * i + 1), grouped.e(3 * i + 2));
+    EXPECT_EQ(grouped.e_direct(3 * i), grouped.e_direct(3 * i + 2)) << "white direct light";
+  }
+}
+
 // Objects are durable: after a restart the same objects answer bit-identically.
 TEST_F(CalculationsTest, ObjectsSurviveRestartBitIdentically) {
   const std::string id = UploadReady(UniformRoom(3, 0.5f), 0.5, "durable calcs");
@@ -450,6 +491,11 @@ TEST_F(CalculationsTest, ObjectsSurviveRestartBitIdentically) {
     EXPECT_EQ(a.name(), b.name());
     ASSERT_EQ(a.e_size(), b.e_size());
     for (int i = 0; i < a.e_size(); ++i) EXPECT_EQ(a.e(i), b.e(i)) << a.name() << " " << i;
+    ASSERT_EQ(a.e_size(), 3 * a.lux_size());
+    for (int i = 0; i < a.lux_size(); ++i) {
+      const float y = 0.2126f * a.e(3 * i) + 0.7152f * a.e(3 * i + 1) + 0.0722f * a.e(3 * i + 2);
+      EXPECT_FLOAT_EQ(a.lux(i), y) << "lux is the Y of e";
+    }
     EXPECT_EQ(a.stats().em(), b.stats().em());
   }
 }
