@@ -193,22 +193,7 @@ std::string CalculationsTable(const v1::CalculationsStatus& status) {
                     points ? "-" : std::to_string(s.nu()) + "x" + std::to_string(s.nv()),
                     Place(o)});
   }
-  std::array<std::size_t, kColumns> width{};
-  for (const Row& r : rows) {
-    for (std::size_t k = 0; k < kColumns; ++k) width[k] = std::max(width[k], r[k].size());
-  }
-  std::string out;
-  for (const Row& r : rows) {
-    std::string line;
-    for (std::size_t k = 0; k < kColumns; ++k) {
-      const std::string pad(width[k] - r[k].size(), ' ');
-      if (k > 0) line += "  ";
-      line += kRight[k] ? pad + r[k] : r[k] + pad;
-    }
-    while (!line.empty() && line.back() == ' ') line.pop_back();
-    out += line + "\n";
-  }
-  return out;
+  return AlignedTable(rows, kRight);
 }
 
 }  // namespace relight::cli

@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <vector>
 
+#include "client/cli/results.h"
+
 namespace relight::cli {
 namespace {
 
@@ -63,21 +65,7 @@ std::string LayoutTable(const v1::LayoutStatus& s) {
                     Format("%.1f", ls.flux_lm()), Format("%.1f", ls.direct_flux_lm())});
     total_lm += ls.flux_lm();
   }
-  std::array<std::size_t, kColumns> width{};
-  for (const Row& r : rows) {
-    for (std::size_t k = 0; k < kColumns; ++k) width[k] = std::max(width[k], r[k].size());
-  }
-  std::string out;
-  for (const Row& r : rows) {
-    std::string line;
-    for (std::size_t k = 0; k < kColumns; ++k) {
-      const std::string pad(width[k] - r[k].size(), ' ');
-      if (k > 0) line += "  ";
-      line += kRight[k] ? pad + r[k] : r[k] + pad;
-    }
-    while (!line.empty() && line.back() == ' ') line.pop_back();
-    out += line + "\n";
-  }
+  std::string out = AlignedTable(rows, kRight);
   char last[128];
   std::snprintf(last, sizeof last, "layout v%llu: %d luminaires, total flux %.1f lm\n",
                 static_cast<unsigned long long>(s.version()), s.luminaires_size(), total_lm);

@@ -14,10 +14,13 @@
 // patch (3 or 4 vertices).
 #pragma once
 
+#include <algorithm>
+#include <array>
 #include <functional>
 #include <ostream>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "client/client.h"
 #include "server/common/status.h"
@@ -53,5 +56,29 @@ Status WriteResults(const std::string& path, const Results& results);
 // (the temporary file is removed). UNAVAILABLE naming `path` on failure.
 Status WriteFileAtomically(const std::string& path,
                            const std::function<void(std::ostream&)>& write);
+
+// `rows` as a text table for a terminal: each column as wide as its widest
+// cell, two spaces between columns, right-aligned where `right` says so
+// (numbers), trailing spaces trimmed, one line per row.
+template <std::size_t N>
+std::string AlignedTable(const std::vector<std::array<std::string, N>>& rows,
+                         const std::array<bool, N>& right) {
+  std::array<std::size_t, N> width{};
+  for (const auto& r : rows) {
+    for (std::size_t k = 0; k < N; ++k) width[k] = std::max(width[k], r[k].size());
+  }
+  std::string out;
+  for (const auto& r : rows) {
+    std::string line;
+    for (std::size_t k = 0; k < N; ++k) {
+      const std::string pad(width[k] - r[k].size(), ' ');
+      if (k > 0) line += "  ";
+      line += right[k] ? pad + r[k] : r[k] + pad;
+    }
+    while (!line.empty() && line.back() == ' ') line.pop_back();
+    out += line + "\n";
+  }
+  return out;
+}
 
 }  // namespace relight::cli

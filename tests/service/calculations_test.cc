@@ -83,23 +83,11 @@ class CalculationsTest : public ::testing::Test {
 
   std::string UploadReady(const client::SceneData& scene, double max_edge,
                           const std::string& name) {
-    client::UploadOptions o;
-    o.name = name;
-    o.meshing.set_max_edge_m(static_cast<float>(max_edge));
-    StatusOr<v1::UploadSceneResponse> up = fx_.client().Upload(scene, o);
-    EXPECT_TRUE(up.ok()) << up.status().ToString();
-    StatusOr<v1::SceneStatus> ready = fx_.client().WaitReady(up->scene_id());
-    EXPECT_TRUE(ready.ok()) << ready.status().ToString();
-    EXPECT_EQ(ready->state(), v1::READY) << ready->failure();
-    return up->scene_id();
+    return testing::UploadReady(fx_.client(), scene, max_edge, name);
   }
 
   StatusOr<v1::LayoutStatus> SetLayout(const std::string& id, std::vector<v1::Luminaire> ls) {
-    v1::UpdateLayoutRequest req;
-    req.set_scene_id(id);
-    req.set_replace(true);
-    for (v1::Luminaire& l : ls) *req.add_luminaires() = std::move(l);
-    return fx_.client().UpdateLayout(req);
+    return testing::SetLayout(fx_.client(), id, std::move(ls));
   }
 
   StatusOr<v1::CalculationsStatus> Put(const std::string& id, std::vector<v1::CalcObject> objs,

@@ -1,8 +1,11 @@
 #include "tests/service/lighting_scenes.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <cstdio>
 #include <numbers>
+#include <utility>
 
 namespace relight::testing {
 namespace {
@@ -84,6 +87,31 @@ std::string LambertianIes(double i0) {
     t += buf;
   }
   return t + "\n";
+}
+
+std::string UploadReady(client::Client& c, const client::SceneData& scene, double max_edge,
+                        const std::string& name) {
+  client::UploadOptions o;
+  o.name = name;
+  o.meshing.set_max_edge_m(static_cast<float>(max_edge));
+  StatusOr<v1::UploadSceneResponse> up = c.Upload(scene, o);
+  EXPECT_TRUE(up.ok()) << up.status().ToString();
+  if (!up.ok()) return "";
+  StatusOr<v1::SceneStatus> ready = c.WaitReady(up->scene_id());
+  EXPECT_TRUE(ready.ok()) << ready.status().ToString();
+  if (ready.ok()) {
+    EXPECT_EQ(ready->state(), v1::READY) << ready->failure();
+  }
+  return up->scene_id();
+}
+
+StatusOr<v1::LayoutStatus> SetLayout(client::Client& c, const std::string& id,
+                                     std::vector<v1::Luminaire> luminaires, bool replace) {
+  v1::UpdateLayoutRequest req;
+  req.set_scene_id(id);
+  req.set_replace(replace);
+  for (v1::Luminaire& l : luminaires) *req.add_luminaires() = std::move(l);
+  return c.UpdateLayout(req);
 }
 
 }  // namespace relight::testing

@@ -1,6 +1,6 @@
-// Scenes and luminaires the lighting tests build: closed rooms, isotropic
-// and cosine sources (tests/service/lighting_test.cc,
-// calculations_test.cc; the benchmark's rooms are its own).
+// Scenes and luminaires the lighting tests build (closed rooms, isotropic
+// and cosine sources) and the two calls every one of them starts with
+// (tests/service/lighting_test.cc, calculations_test.cc; the benchmark's rooms are its own).
 #pragma once
 
 #include <string>
@@ -8,6 +8,7 @@
 
 #include "client/client.h"
 #include "relight/v1/relight.pb.h"
+#include "server/common/status.h"
 #include "server/common/vec3.h"
 
 namespace relight::testing {
@@ -32,5 +33,15 @@ v1::Luminaire Isotropic(const std::string& name, double lumens, Vec3 p,
 // LM-63-2002 file: I(gamma) = i0 cos(gamma) up to 90 degrees, rotationally
 // symmetric, tabulated every 5 degrees.
 std::string LambertianIes(double i0);
+
+// Uploads `scene` (meshed to max_edge metres) through `c` and waits until it
+// is READY, failing the current test otherwise; returns its id.
+std::string UploadReady(client::Client& c, const client::SceneData& scene, double max_edge,
+                        const std::string& name);
+
+// Replaces the layout of scene `id` with `luminaires` (replace) or upserts
+// them.
+StatusOr<v1::LayoutStatus> SetLayout(client::Client& c, const std::string& id,
+                                     std::vector<v1::Luminaire> luminaires, bool replace = true);
 
 }  // namespace relight::testing
