@@ -28,6 +28,10 @@ usage: relightd [--key=value | --key value]...
   --token-file=FILE          require "authorization: Bearer <token>" (token = file contents)
   --tls-cert=FILE            PEM certificate chain (with --tls-key: serve TLS)
   --tls-key=FILE             PEM private key
+  --http-listen=HOST:PORT    also serve gRPC-Web and static files over HTTP/1.1 (default off;
+                             PORT alone means 127.0.0.1:PORT; port 0 picks a free one)
+  --http-root=DIR            static files for the HTTP port (default none)
+  --http-cors-origin=ORIGIN  allow this browser origin cross-origin (repeatable)
   --help                     this text
 )";
 
@@ -51,9 +55,18 @@ Status ParseInt(const std::string& key, const std::string& value, int64_t min, i
   return OkStatus();
 }
 
-Status Apply(const std::string& key, const std::string& value, service::ServerOptions* o) {
+Status Apply(const std::string& key, const std::string& value, service::ServerOptions* o,
+             web::HttpOptions* http) {
   int64_t v = 0;
-  if (key == "listen") {
+  if (key == "http-listen") {
+    if (value.empty()) return InvalidArgumentError("--http-listen needs HOST:PORT");
+    http->listen_address = web::NormalizeHttpListen(value);
+  } else if (key == "http-root") {
+    http->root = value;
+  } else if (key == "http-cors-origin") {
+    if (value.empty()) return InvalidArgumentError("--http-cors-origin needs an origin");
+    http->cors_origins.push_back(value);
+  } else if (key == "listen") {
     o->listen_address = value;
   } else if (key == "allow-insecure-remote") {
     o->allow_insecure_remote = value.empty() || value == "true" || value == "1";
@@ -114,6 +127,12 @@ std::string Trim(const std::string& s) {
 
 Status ParseConfig(const std::vector<std::string>& args, service::ServerOptions* options,
                    std::string* help) {
+  web::HttpOptions http;
+  return ParseConfig(args, options, &http, help);
+}
+
+Status ParseConfig(const std::vector<std::string>& args, service::ServerOptions* options,
+                   web::HttpOptions* http, std::string* help) {
   // key -> value in order; the config file's keys go first so flags win.
   std::vector<std::pair<std::string, std::string>> flags;
   std::string config_path;
@@ -149,11 +168,30 @@ Status ParseConfig(const std::vector<std::string>& args, service::ServerOptions*
       const auto eq = line.find('=');
       const std::string key = Trim(line.substr(0, eq));
       const std::string value = eq == std::string::npos ? "" : Trim(line.substr(eq + 1));
-      Status s = Apply(key, value, options);
+      Status s = Apply(key, value, options, http);
       if (!s.ok()) return s.WithContext(config_path + ":" + std::to_string(number));
     }
   }
-  for (const auto& [key, value] : flags) RELIGHT_RETURN_IF_ERROR(Apply(key, value, options));
+  for (const auto& [key, value] : flags) {
+    RELIGHT_RETURN_IF_ERROR(Apply(key, value, options, http));
+  }
+  http->max_message_bytes = options->max_message_bytes;
+  if (!http->listen_address.empty()) {
+    if (!options->tls_cert_pem.empty() || !options->tls_key_pem.empty()) {
+      return InvalidArgumentError(
+          "--http-listen serves plaintext only and TLS is configured (--tls-cert/--tls-key): "
+          "put a TLS-terminating proxy in front of a loopback --http-listen instead "
+          "(docs/web.md)");
+    }
+    if (!options->allow_insecure_remote && !service::IsLoopbackAddress(http->listen_address)) {
+      return InvalidArgumentError("refusing plaintext HTTP on non-loopback address " +
+                                  http->listen_address +
+                                  ": keep --http-listen on loopback behind a TLS proxy, or "
+                                  "force it with --allow-insecure-remote");
+    }
+  } else if (!http->root.empty() || !http->cors_origins.empty()) {
+    return InvalidArgumentError("--http-root and --http-cors-origin need --http-listen");
+  }
   return OkStatus();
 }
 

@@ -8,6 +8,7 @@
 
 #include "server/common/status.h"
 #include "server/service/server.h"
+#include "server/web/http_server.h"
 
 namespace relight::relightd {
 
@@ -16,5 +17,11 @@ namespace relight::relightd {
 // line for anything malformed; unreadable token/TLS files are reported too.
 Status ParseConfig(const std::vector<std::string>& args, service::ServerOptions* options,
                    std::string* help);
+// The same, also filling the HTTP port's options (--http-*). http->listen_address
+// stays empty unless --http-listen is given (then nothing new listens). Also
+// refuses --http-listen with TLS (the HTTP port has none yet) and plaintext
+// HTTP on a non-loopback address without --allow-insecure-remote.
+Status ParseConfig(const std::vector<std::string>& args, service::ServerOptions* options,
+                   web::HttpOptions* http, std::string* help);
 
 }  // namespace relight::relightd

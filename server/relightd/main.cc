@@ -13,12 +13,14 @@
 #include "server/common/log.h"
 #include "server/relightd/config.h"
 #include "server/service/server.h"
+#include "server/web/http_server.h"
 
 int main(int argc, char** argv) {
   relight::service::ServerOptions options;
+  relight::web::HttpOptions http_options;
   std::string help;
   const relight::Status parsed = relight::relightd::ParseConfig(
-      std::vector<std::string>(argv + 1, argv + argc), &options, &help);
+      std::vector<std::string>(argv + 1, argv + argc), &options, &http_options, &help);
   if (!help.empty()) {
     std::fputs(help.c_str(), stdout);
     return 0;
@@ -37,9 +39,21 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "relightd: %s\n", server.status().ToString().c_str());
     return 1;
   }
+  // The HTTP port (off unless --http-listen): forwards to the server's
+  // in-process channel, so it stops first, cancelling its calls.
+  std::unique_ptr<relight::web::HttpServer> http;
+  if (!http_options.listen_address.empty()) {
+    auto created = relight::web::HttpServer::Create(http_options, (*server)->InProcessChannel());
+    if (!created.ok()) {
+      std::fprintf(stderr, "relightd: %s\n", created.status().ToString().c_str());
+      return 1;
+    }
+    http = std::move(*created);
+  }
   signals.async_wait([&](const boost::system::error_code& ec, int signo) {
     if (ec) return;
     RELIGHT_LOG("received %s", signo == SIGINT ? "SIGINT" : "SIGTERM");
+    if (http) http->Shutdown();
     (*server)->Shutdown();
   });
   std::thread waiter([&] {
@@ -47,6 +61,7 @@ int main(int argc, char** argv) {
     signals_io.stop();
   });
   signals_io.run();
+  if (http) http->Shutdown();
   (*server)->Shutdown();
   waiter.join();
   return 0;
