@@ -44,3 +44,11 @@ set_tests_properties(service_taken_port PROPERTIES TIMEOUT 120)
 relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)
 relight_test(service_lighting_test lighting_test.cc LIBS relight_service_testing)
 relight_test(service_calculations_test calculations_test.cc LIBS relight_service_testing)
+
+# Issue #17: the gRPC-Web port (--http-listen), spoken with http.client.
+add_test(NAME service_grpc_web
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/grpc_web_test.py
+                 --relightd $<TARGET_FILE:relightd>
+                 --proto-dir ${PROJECT_SOURCE_DIR}/proto
+                 --grpc-python-plugin /usr/bin/grpc_python_plugin)
+set_tests_properties(service_grpc_web PROPERTIES TIMEOUT 120)
