@@ -16,16 +16,15 @@
 
 #include <atomic>
 #include <cctype>
-#include <condition_variable>
 #include <filesystem>
 #include <map>
-#include <mutex>
 #include <optional>
 #include <set>
 #include <thread>
 
 #include "relight/v1/relight.pb.h"
 #include "server/common/log.h"
+#include "server/common/mutex.h"
 #include "server/web/grpc_web.h"
 
 namespace relight::web {
@@ -216,24 +215,24 @@ class HttpServer::Impl {
   std::vector<std::thread> threads;
   int port = 0;
 
-  std::mutex mu;
-  std::condition_variable cv;
+  Mutex mu;
+  CondVar cv;
   // Started, OnDone not yet run. Weak: Shutdown cancels those still alive.
-  std::map<ForwardedCall*, std::weak_ptr<ForwardedCall>> calls;
-  bool shut_down = false;
+  std::map<ForwardedCall*, std::weak_ptr<ForwardedCall>> calls GUARDED_BY(mu);
+  bool shut_down GUARDED_BY(mu) = false;
 
   void Accept();
   // False once shutting down (the call must not start).
-  bool Register(const std::shared_ptr<ForwardedCall>& call) {
-    std::lock_guard<std::mutex> lock(mu);
+  bool Register(const std::shared_ptr<ForwardedCall>& call) EXCLUDES(mu) {
+    MutexLock lock(&mu);
     if (shut_down) return false;
     calls.emplace(call.get(), call);
     return true;
   }
-  void Unregister(ForwardedCall* call) {
-    std::lock_guard<std::mutex> lock(mu);
+  void Unregister(ForwardedCall* call) EXCLUDES(mu) {
+    MutexLock lock(&mu);
     calls.erase(call);
-    cv.notify_all();
+    cv.NotifyAll();
   }
   std::size_t body_limit() const {
     // One message, base64 in text mode, plus slack for framing.
@@ -473,6 +472,7 @@ class Session : public std::enable_shared_from_this<Session> {
     auto chunk = std::make_shared<std::string>(Encode(EncodeFrame(kDataFrame, bytes)));
     if (!headers_sent_) {
       headers_sent_ = true;
+      serializer_.reset();  // it refers to the previous response
       stream_res_.emplace(http::status::ok, parser_->get().version());
       stream_res_->set(http::field::content_type, ContentType());
       AddCors(*stream_res_);
@@ -728,7 +728,7 @@ int HttpServer::port() const { return impl_->port; }
 void HttpServer::Shutdown() {
   std::vector<std::shared_ptr<ForwardedCall>> live;
   {
-    std::lock_guard<std::mutex> lock(impl_->mu);
+    MutexLock lock(&impl_->mu);
     if (impl_->shut_down) return;
     impl_->shut_down = true;
     for (const auto& [raw, weak] : impl_->calls) {
@@ -742,13 +742,20 @@ void HttpServer::Shutdown() {
     beast::error_code ignored;
     impl->acceptor.close(ignored);
   });
-  std::unique_lock<std::mutex> lock(impl_->mu);
-  if (!impl_->cv.wait_for(lock, std::chrono::seconds(10), [&] { return impl_->calls.empty(); })) {
-    RELIGHT_LOG("gRPC-Web: %zu call(s) did not finish within 10 s of cancelling; waiting",
-                impl_->calls.size());
-    impl_->cv.wait(lock, [&] { return impl_->calls.empty(); });
+  {
+    MutexLock lock(&impl_->mu);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    bool logged = false;
+    while (!impl_->calls.empty()) {
+      if (logged) {
+        impl_->cv.Wait(&impl_->mu);
+      } else if (impl_->cv.WaitUntil(&impl_->mu, deadline) == std::cv_status::timeout) {
+        RELIGHT_LOG("gRPC-Web: %zu call(s) did not finish within 10 s of cancelling; waiting",
+                    impl_->calls.size());
+        logged = true;
+      }
+    }
   }
-  lock.unlock();
   impl_->ioc.stop();
   for (auto& t : impl_->threads) t.join();
   impl_->threads.clear();
