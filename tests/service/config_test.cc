@@ -66,12 +66,63 @@ TEST(ConfigTest, ErrorsNameTheFlagOrTheLine) {
   EXPECT_NE(s.message().find("--db needs a value"), std::string::npos) << s.message();
 }
 
+TEST(ConfigTest, HttpPortIsOffUnlessListenIsGiven) {
+  service::ServerOptions o;
+  web::HttpOptions http;
+  std::string help;
+  ASSERT_TRUE(ParseConfig({}, &o, &http, &help).ok());
+  EXPECT_TRUE(http.listen_address.empty());
+  TempDir dir;
+  {
+    std::ofstream f(dir.File("relightd.conf"));
+    f << "http-listen = 8080\nhttp-cors-origin = http://a.example\n";
+  }
+  const Status s = ParseConfig({"--config=" + dir.File("relightd.conf"), "--http-root", "/srv",
+                                "--http-cors-origin=http://b.example", "--max-message-mb=2"},
+                               &o, &http, &help);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(http.listen_address, "127.0.0.1:8080");  // a port alone is loopback
+  EXPECT_EQ(http.root, "/srv");
+  EXPECT_EQ(http.cors_origins, (std::vector<std::string>{"http://a.example", "http://b.example"}));
+  EXPECT_EQ(http.max_message_bytes, 2 << 20);  // the gRPC port's limit
+}
+
+TEST(ConfigTest, HttpPortRefusesTlsAndPlaintextRemote) {
+  TempDir dir;
+  {
+    std::ofstream c(dir.File("cert"));
+    c << "pem";
+  }
+  service::ServerOptions o;
+  web::HttpOptions http;
+  std::string help;
+  Status s = ParseConfig({"--http-listen=127.0.0.1:0", "--tls-cert=" + dir.File("cert"),
+                          "--tls-key=" + dir.File("cert")},
+                         &o, &http, &help);
+  EXPECT_NE(s.message().find("--http-listen serves plaintext only"), std::string::npos)
+      << s.message();
+  o = {};
+  http = {};
+  s = ParseConfig({"--http-listen=0.0.0.0:8080"}, &o, &http, &help);
+  EXPECT_NE(s.message().find("refusing plaintext HTTP"), std::string::npos) << s.message();
+  o = {};
+  http = {};
+  EXPECT_TRUE(
+      ParseConfig({"--http-listen=0.0.0.0:8080", "--allow-insecure-remote"}, &o, &http, &help)
+          .ok());
+  o = {};
+  http = {};
+  s = ParseConfig({"--http-root=/srv"}, &o, &http, &help);
+  EXPECT_NE(s.message().find("need --http-listen"), std::string::npos) << s.message();
+}
+
 TEST(ConfigTest, HelpListsEveryKey) {
   service::ServerOptions o;
   std::string help;
   ASSERT_TRUE(ParseConfig({"--help"}, &o, &help).ok());
   for (const char* key : {"--listen", "--db", "--token-file", "--tls-cert", "--max-batch",
-                          "--memory-budget-mb", "--cache-budget-mb", "--allow-insecure-remote"}) {
+                          "--memory-budget-mb", "--cache-budget-mb", "--allow-insecure-remote",
+                          "--http-listen", "--http-root", "--http-cors-origin"}) {
     EXPECT_NE(help.find(key), std::string::npos) << key;
   }
 }
