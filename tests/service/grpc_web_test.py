@@ -394,6 +394,13 @@ def main():
             "--threads=1"])
         try:
             scene = run(grpc, pb, pb_grpc, server, tmp)
+            # A taken HTTP port is an error, as a taken gRPC port is.
+            taken = subprocess.run([args.relightd, "--listen=127.0.0.1:0",
+                                    f"--db={tmp}/taken.db",
+                                    f"--http-listen=127.0.0.1:{server.http_port}"],
+                                   capture_output=True, text=True, timeout=20)
+            check(taken.returncode == 1 and "address already in use" in taken.stderr,
+                  f"taken HTTP port: {taken.returncode} {taken.stderr}")
             # A stream the client does not read at shutdown: relightd still
             # exits 0, its calls cancelled or finished.
             s = socket.socket()
@@ -420,7 +427,8 @@ def main():
             code = plain.stop()
         check(code == 0, f"plain relightd exited {code}")
 
-        bad = subprocess.run([args.relightd, f"--db={tmp}/tls.db", "--http-listen=0",
+        bad = subprocess.run([args.relightd, "--listen=127.0.0.1:0", f"--db={tmp}/tls.db",
+                              "--http-listen=0",
                               f"--tls-cert={tmp}/token", f"--tls-key={tmp}/token"],
                              capture_output=True, text=True, timeout=20)
         check(bad.returncode != 0 and "--http-listen serves plaintext only" in bad.stderr,
