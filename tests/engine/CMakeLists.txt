@@ -13,4 +13,8 @@ target_compile_definitions(engine_photometry_test PRIVATE
   RELIGHT_PHOTOMETRY_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/photometry")
 relight_test(engine_direct_lighting_test direct_lighting_test.cc)
 relight_test(engine_point_gather_test point_gather_test.cc)
+# The gathers again on the baseline kernels (GEMM), as on a CPU without AVX2.
+add_test(NAME engine_point_gather_baseline_cpu
+         COMMAND engine_point_gather_test --gtest_filter=*Plain*:*WorkPlane*:*EmittingFloor*)
+set_tests_properties(engine_point_gather_baseline_cpu PROPERTIES ENVIRONMENT RELIGHT_CPU_BASELINE=1)
 relight_test(engine_calc_grid_test calc_grid_test.cc)

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <numbers>
+#include <utility>
 #include <vector>
 
 #include "server/engine/calc_grid.h"
@@ -345,6 +346,37 @@ TEST(PointGatherTest, WorkPlaneGridInAClosedRoomSeesTheWholeRoom) {
   ASSERT_TRUE(GatherInto(compact, m, static_cast<int>(seen.size()), bk, 3, e).ok());
   for (std::size_t v = 0; v < e.size(); ++v) EXPECT_NEAR(e[v], (*full)[v], 1e-5 * (*full)[v]);
   std::printf("work plane sees %zu of %d patches\n", seen.size(), n);
+}
+
+// GatherInto against a plain double-precision loop, for every width the
+// streaming kernel takes (1 to 6) and one it leaves to the GEMM (7), with
+// point and column counts that leave tails (odd rows, k not a multiple of 8).
+TEST(PointGatherTest, GatherIntoMatchesAPlainSum) {
+  for (auto [m, k] : {std::pair{1, 1}, std::pair{7, 13}, std::pair{101, 4001}}) {
+    std::vector<float> f(std::size_t(m) * std::size_t(k));
+    for (std::size_t v = 0; v < f.size(); ++v) f[v] = float((v * 2654435761u) % 1000) * 1e-3f;
+    for (int width = 1; width <= 7; ++width) {
+      std::vector<float> values(std::size_t(k) * std::size_t(width));
+      for (std::size_t v = 0; v < values.size(); ++v) values[v] = float(1 + (v * 7919) % 17);
+      std::vector<float> out(std::size_t(m) * std::size_t(width), -1.0f);
+      ASSERT_TRUE(GatherInto(f, m, k, values, width, out).ok());
+      for (int i = 0; i < m; ++i) {
+        for (int c = 0; c < width; ++c) {
+          double want = 0;
+          for (int j = 0; j < k; ++j) {
+            want += double(f[std::size_t(i) * std::size_t(k) + std::size_t(j)]) *
+                    values[std::size_t(j) * std::size_t(width) + std::size_t(c)];
+          }
+          EXPECT_NEAR(out[std::size_t(i) * std::size_t(width) + std::size_t(c)], want,
+                      1e-5 * want + 1e-6)
+              << m << " x " << k << ", width " << width << ", point " << i << ", column " << c;
+        }
+      }
+    }
+  }
+  std::vector<float> out(3);
+  EXPECT_EQ(GatherInto(std::vector<float>(5), 1, 4, std::vector<float>(12), 3, out).code(),
+            StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -88,12 +88,15 @@ TEST_P(RfpFactorTest, SolveMatchesDenseForOneAndManyRhs) {
   RfpCholesky<float> mf = FromDense<float>(a);
   ASSERT_TRUE(md.Factorize().ok());
   ASSERT_TRUE(mf.Factorize().ok());
+  // The dense oracle's factor once (unoptimized Eigen under the sanitizer
+  // build takes minutes per factorization at n = 2100).
+  const Eigen::LLT<Eigen::MatrixXd> oracle(a);
   // 2..32 columns take the few-right-hand-side kernels in float (split over
   // the cores, remainders of 16 rows / 4 columns / 4 and 2 right-hand sides);
   // 33 the padded BLAS path.
   for (int nrhs : {1, 2, 3, 5, 8, 17, 33}) {
     Eigen::MatrixXd b = Eigen::MatrixXd::Random(n, nrhs);
-    Eigen::MatrixXd want = a.llt().solve(b);
+    Eigen::MatrixXd want = oracle.solve(b);
     Eigen::MatrixXd xd = b;
     md.SolveMany(xd.data(), nrhs, n);
     Eigen::MatrixXf xf = b.cast<float>();

@@ -44,6 +44,10 @@ set_tests_properties(service_taken_port PROPERTIES TIMEOUT 120)
 relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)
 relight_test(service_lighting_test lighting_test.cc LIBS relight_service_testing)
 relight_test(service_calculations_test calculations_test.cc LIBS relight_service_testing)
+# Calculation objects again on the baseline kernels (SSE combination, GEMM
+# gather), as on a CPU without AVX2.
+add_test(NAME service_calculations_baseline_cpu COMMAND service_calculations_test)
+set_tests_properties(service_calculations_baseline_cpu PROPERTIES ENVIRONMENT RELIGHT_CPU_BASELINE=1)
 
 # Issue #17: the gRPC-Web port (--http-listen), spoken with http.client.
 add_test(NAME service_grpc_web
