@@ -32,6 +32,8 @@ usage: relightd [--key=value | --key value]...
                              PORT alone means 127.0.0.1:PORT; port 0 picks a free one)
   --http-root=DIR            static files for the HTTP port (default none)
   --http-cors-origin=ORIGIN  allow this browser origin cross-origin (repeatable)
+  --http-max-upload-mb=N     request body of an UploadScene over the HTTP port, as sent
+                             (default 256)
   --help                     this text
 )";
 
@@ -66,6 +68,9 @@ Status Apply(const std::string& key, const std::string& value, service::ServerOp
   } else if (key == "http-cors-origin") {
     if (value.empty()) return InvalidArgumentError("--http-cors-origin needs an origin");
     http->cors_origins.push_back(value);
+  } else if (key == "http-max-upload-mb") {
+    RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 1, &v));
+    http->max_upload_bytes = static_cast<std::size_t>(v) << 20;
   } else if (key == "listen") {
     o->listen_address = value;
   } else if (key == "allow-insecure-remote") {

@@ -81,10 +81,25 @@ std::optional<std::vector<Frame>> ParseFrames(std::string_view body, std::size_t
           "frame declares " + std::to_string(n) + " bytes, " + std::to_string(rest) + " follow";
       return std::nullopt;
     }
-    frames.push_back({p[0], std::string(body.substr(at + kFrameHeaderBytes, n))});
+    frames.push_back({p[0], body.substr(at + kFrameHeaderBytes, n)});
     at += kFrameHeaderBytes + n;
   }
   return frames;
+}
+
+std::string CheckRequestFrames(const std::vector<Frame>& frames, bool client_streaming) {
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if ((frames[i].flag & kCompressedFlag) != 0) return "compressed messages are not accepted";
+    if (frames[i].flag != kDataFrame) {
+      static constexpr char kHex[] = "0123456789abcdef";
+      return "request frame " + std::to_string(i) + " has flag 0x" + kHex[frames[i].flag >> 4] +
+             kHex[frames[i].flag & 15] + ": only message frames are accepted";
+    }
+  }
+  if (!client_streaming && frames.size() != 1) {
+    return "expected one request message, got " + std::to_string(frames.size()) + " frame(s)";
+  }
+  return "";
 }
 
 std::string Base64Encode(std::string_view bytes) {

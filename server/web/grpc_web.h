@@ -35,14 +35,23 @@ std::string TrailerFrame(int code, std::string_view message);
 
 struct Frame {
   uint8_t flag = 0;
-  std::string payload;
+  std::string_view payload;  // into the body given to ParseFrames
 };
-// Splits a request body into frames. On failure returns nullopt and sets
-// *error ("truncated frame header", "frame declares N bytes, M follow", ...).
-// Frames declaring more than `max_payload` bytes fail with *too_large set
-// (before the payload is looked at, so a huge length is never buffered).
+// Splits a request body into frames, in order; their payloads are views into
+// `body` (nothing is copied), valid while it is. An empty body is no frames.
+// On failure returns nullopt and sets *error ("truncated frame header",
+// "frame declares N bytes, M follow", ...). Frames declaring more than
+// `max_payload` bytes fail with *too_large set (before the payload is looked
+// at, so a huge length is never buffered).
 std::optional<std::vector<Frame>> ParseFrames(std::string_view body, std::size_t max_payload,
                                               std::string* error, bool* too_large);
+
+// What a request may carry: message frames only (flag 0x00; a compressed or
+// trailer frame is refused), exactly one for a unary or server-streaming
+// method, and any number, none included, for a client-streaming one (sent
+// buffered, in one body). "" if the frames are acceptable, else the reason
+// ("expected one request message, got 2 frame(s)", ...).
+std::string CheckRequestFrames(const std::vector<Frame>& frames, bool client_streaming);
 
 // RFC 4648 base64 with padding.
 std::string Base64Encode(std::string_view bytes);

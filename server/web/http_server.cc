@@ -14,6 +14,7 @@
 #include <google/protobuf/descriptor.h>
 #include <grpcpp/generic/generic_stub.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cctype>
 #include <filesystem>
@@ -169,10 +170,11 @@ std::optional<fs::path> ResolveStatic(const fs::path& root, std::string_view tar
 
 class Session;
 
-// One forwarded call: the request message written with WritesDone, every
-// response message handed to the session, which asks for the next one only
-// when it is written (so a slow browser slows the call, not memory). A hold
-// keeps OnDone from running while the session has the turn.
+// One forwarded call: the request messages written in order, one at a time
+// (the next from OnWriteDone), the last with WritesDone; every response
+// message handed to the session, which asks for the next one only when it is
+// written (so a slow browser slows the call, not memory). A hold keeps OnDone
+// from running while the session has the turn.
 class ForwardedCall final : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   ForwardedCall(HttpServer::Impl* server, std::shared_ptr<Session> session, std::string method)
@@ -181,8 +183,11 @@ class ForwardedCall final : public grpc::ClientBidiReactor<grpc::ByteBuffer, grp
   grpc::ClientContext* context() { return &context_; }
   const std::string& method() const { return method_; }
 
-  // Starts the call; `self` keeps this alive until OnDone.
-  void Start(grpc::GenericStub* stub, std::shared_ptr<ForwardedCall> self, std::string request);
+  // Starts the call; `self` keeps this alive until OnDone. `body` holds the
+  // request messages, `messages` their (offset, size) in it, in order; none
+  // at all is an empty request stream (WritesDone alone).
+  void Start(grpc::GenericStub* stub, std::shared_ptr<ForwardedCall> self, std::string body,
+             std::vector<std::pair<std::size_t, std::size_t>> messages);
   // From the session, once per delivered message: the next one, or the end.
   void Next() { StartRead(&response_); }
   void Abandon() {
@@ -191,14 +196,22 @@ class ForwardedCall final : public grpc::ClientBidiReactor<grpc::ByteBuffer, grp
   }
   void Cancel() { context_.TryCancel(); }
 
+  void OnWriteDone(bool ok) override;
   void OnReadDone(bool ok) override;
   void OnDone(const grpc::Status& status) override;
 
  private:
+  void WriteNext();
+
   HttpServer::Impl* const server_;
   std::shared_ptr<Session> session_;
   const std::string method_;
   grpc::ClientContext context_;
+  // The request; written messages_[0, next_), one write in flight at a time
+  // (Start, then each OnWriteDone), so no lock. Freed after the last write.
+  std::string body_;
+  std::vector<std::pair<std::size_t, std::size_t>> messages_;
+  std::size_t next_ = 0;
   grpc::ByteBuffer request_, response_;
   std::shared_ptr<ForwardedCall> self_;
 };
@@ -234,10 +247,18 @@ class HttpServer::Impl {
     calls.erase(call);
     cv.NotifyAll();
   }
+  // The method a request target names ("/relight.v1.Relight/X?..."), or null.
+  const MethodKind* Method(std::string_view target) const {
+    const auto it = methods.find(std::string(target.substr(0, target.find('?'))));
+    return it == methods.end() ? nullptr : &it->second;
+  }
+  // The request body cap for every request but a client-streamed method's:
+  // one message, base64 in text mode, plus slack for framing.
   std::size_t body_limit() const {
-    // One message, base64 in text mode, plus slack for framing.
     return (static_cast<std::size_t>(options.max_message_bytes) + kFrameHeaderBytes) / 3 * 4 + 4096;
   }
+  // A client-streamed method's (an upload's): all its messages in one body.
+  std::size_t upload_limit() const { return options.max_upload_bytes; }
 };
 
 class Session : public std::enable_shared_from_this<Session> {
@@ -262,30 +283,71 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
  private:
+  // A request is read in two steps: the header, then, with the body cap
+  // chosen for its target (OnHeader), the body.
   void ReadRequest() {
     parser_.emplace();
     parser_->header_limit(16 << 10);
-    parser_->body_limit(server_->body_limit());
+    // Until the target is known, the largest cap of any: the parser checks a
+    // Content-Length against it while still reading the header.
+    parser_->body_limit(std::max(server_->body_limit(), server_->upload_limit()));
+    upload_ = false;
     stream_.expires_after(kRequestTimeout);
-    http::async_read(
+    http::async_read_header(
         stream_, buffer_, *parser_,
-        [self = shared_from_this()](beast::error_code ec, std::size_t) { self->OnRequest(ec); });
+        [self = shared_from_this()](beast::error_code ec, std::size_t) { self->OnHeader(ec); });
   }
 
-  void OnRequest(beast::error_code ec) {
-    if (ec == http::error::body_limit) {
-      // The rest of the body is unread: answer, then close gracefully.
-      keep_alive_ = false;
-      drain_on_close_ = true;
-      encoding_ = ParseContentType(std::string(parser_->get()[http::field::content_type]))
-                      .value_or(WebEncoding::kBinary);
-      cors_origin_ = AllowedOrigin(parser_->get());
-      SendTrailersOnly(8, "request body larger than " + std::to_string(server_->body_limit()) +
-                              " bytes (max-message-mb)");
-      return;
-    }
-    if (ec) return Close();
+  void OnHeader(beast::error_code ec) {
+    if (ec && ec != http::error::body_limit) return Close();
+    // A POST to a client-streamed method is an upload, capped on its own.
     const auto& req = parser_->get();
+    const MethodKind* kind = server_->Method(SV(req.target()));
+    upload_ = req.method() == http::verb::post && kind != nullptr &&
+              *kind == MethodKind::kClientStreaming;
+    if (ec) return BodyTooLarge();  // the Content-Length is over every cap
+    // The parser checked a declared Content-Length against the largest cap
+    // with the header (and counts a chunked body against body_limit as it
+    // arrives): against this request's cap it is checked here.
+    const auto declared = parser_->content_length();
+    if (declared && *declared > body_limit()) return BodyTooLarge();
+    parser_->body_limit(body_limit());
+    parser_->eager(true);
+    ReadBody();
+  }
+
+  std::size_t body_limit() const {
+    return upload_ ? server_->upload_limit() : server_->body_limit();
+  }
+
+  // Reads the body up to the cap (the parser stops at it: nothing over it is
+  // buffered). An upload's body may take as long as it keeps arriving
+  // (kRequestTimeout from each read); any other request has kRequestTimeout
+  // in all, header and body, from when ReadRequest began to wait for it.
+  void ReadBody() {
+    if (parser_->is_done()) return OnRequest();
+    if (upload_) stream_.expires_after(kRequestTimeout);
+    http::async_read_some(stream_, buffer_, *parser_,
+                          [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                            if (ec == http::error::body_limit) return self->BodyTooLarge();
+                            if (ec) return self->Close();
+                            self->ReadBody();
+                          });
+  }
+
+  // The rest of the body is unread: answer, then close gracefully.
+  void BodyTooLarge() {
+    keep_alive_ = false;
+    drain_on_close_ = true;
+    encoding_ = ParseContentType(std::string(parser_->get()[http::field::content_type]))
+                    .value_or(WebEncoding::kBinary);
+    cors_origin_ = AllowedOrigin(parser_->get());
+    SendTrailersOnly(8, "request body larger than " + std::to_string(body_limit()) + " bytes (" +
+                            (upload_ ? "http-max-upload-mb" : "max-message-mb") + ")");
+  }
+
+  void OnRequest() {
+    auto& req = parser_->get();
     keep_alive_ = req.keep_alive();
     cors_origin_ = AllowedOrigin(req);
     if (req.method() == http::verb::options) return Preflight(req);
@@ -358,7 +420,7 @@ class Session : public std::enable_shared_from_this<Session> {
     Send(res);
   }
 
-  void HandlePost(const http::request<http::string_body>& req) {
+  void HandlePost(http::request<http::string_body>& req) {
     const auto encoding = ParseContentType(std::string(req[http::field::content_type]));
     if (!encoding) {
       return SendText(http::status::unsupported_media_type,
@@ -367,16 +429,16 @@ class Session : public std::enable_shared_from_this<Session> {
     }
     encoding_ = *encoding;
     const std::string method(req.target().substr(0, req.target().find('?')));
-    const auto it = server_->methods.find(method);
-    if (it == server_->methods.end()) {
-      return SendTrailersOnly(12, "unknown method " + method);
-    }
-    if (it->second == MethodKind::kClientStreaming || it->second == MethodKind::kBidi) {
+    const MethodKind* kind = server_->Method(method);
+    if (kind == nullptr) return SendTrailersOnly(12, "unknown method " + method);
+    // A client-streamed method's messages all come in the one body (browsers
+    // cannot stream a request); both directions at once cannot be buffered.
+    if (*kind == MethodKind::kBidi) {
       return SendTrailersOnly(
           12, method + " streams requests, which gRPC-Web cannot: use " +
                   (method == std::string(kService) + "Relight" ? "Solve" : "the gRPC port"));
     }
-    std::string body = req.body();
+    std::string body = std::move(req.body());  // no copy: an upload may be large
     if (encoding_ == WebEncoding::kText) {
       auto decoded = Base64Decode(body);
       if (!decoded) return SendTrailersOnly(3, "grpc-web-text: request body is not base64");
@@ -387,12 +449,13 @@ class Session : public std::enable_shared_from_this<Session> {
     const auto frames = ParseFrames(
         body, static_cast<std::size_t>(server_->options.max_message_bytes), &error, &too_large);
     if (!frames) return SendTrailersOnly(too_large ? 8 : 13, "grpc-web: " + error);
-    if (frames->size() != 1 || (*frames)[0].flag != kDataFrame) {
-      if (frames->size() == 1 && ((*frames)[0].flag & kCompressedFlag) != 0) {
-        return SendTrailersOnly(13, "grpc-web: compressed messages are not accepted");
-      }
-      return SendTrailersOnly(13, "grpc-web: expected one request message, got " +
-                                      std::to_string(frames->size()) + " frame(s)");
+    error = CheckRequestFrames(*frames, *kind == MethodKind::kClientStreaming);
+    if (!error.empty()) return SendTrailersOnly(13, "grpc-web: " + error);
+    std::vector<std::pair<std::size_t, std::size_t>> messages;
+    messages.reserve(frames->size());
+    for (const Frame& f : *frames) {
+      messages.emplace_back(static_cast<std::size_t>(f.payload.data() - body.data()),
+                            f.payload.size());
     }
 
     auto call = std::make_shared<ForwardedCall>(server_, shared_from_this(), method);
@@ -416,7 +479,7 @@ class Session : public std::enable_shared_from_this<Session> {
     closing_ = false;
     stream_.expires_never();
     WatchSocket();
-    call->Start(server_->stub.get(), call, std::move((*frames)[0].payload));
+    call->Start(server_->stub.get(), call, std::move(body), std::move(messages));
   }
 
   // While a call streams, read the socket too: EOF or an error means the
@@ -590,6 +653,7 @@ class Session : public std::enable_shared_from_this<Session> {
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
+  bool upload_ = false;  // the request is to a client-streamed method
   bool keep_alive_ = true;
   std::string cors_origin_;
   WebEncoding encoding_ = WebEncoding::kBinary;
@@ -604,15 +668,39 @@ class Session : public std::enable_shared_from_this<Session> {
 };
 
 void ForwardedCall::Start(grpc::GenericStub* stub, std::shared_ptr<ForwardedCall> self,
-                          std::string request) {
+                          std::string body,
+                          std::vector<std::pair<std::size_t, std::size_t>> messages) {
   self_ = std::move(self);
-  grpc::Slice slice(request);
-  request_ = grpc::ByteBuffer(&slice, 1);
+  body_ = std::move(body);
+  messages_ = std::move(messages);
   stub->PrepareBidiStreamingCall(&context_, method_, grpc::StubOptions(), this);
-  StartWriteLast(&request_, grpc::WriteOptions());
+  WriteNext();
   AddHold();
   StartRead(&response_);
   StartCall();
+}
+
+void ForwardedCall::WriteNext() {
+  if (messages_.empty()) {
+    StartWritesDone();
+    return;
+  }
+  const auto [at, size] = messages_[next_++];
+  grpc::Slice slice(body_.data() + at, size);  // a copy of this message only
+  request_ = grpc::ByteBuffer(&slice, 1);
+  if (next_ == messages_.size()) {
+    StartWriteLast(&request_, grpc::WriteOptions());
+  } else {
+    StartWrite(&request_);
+  }
+}
+
+void ForwardedCall::OnWriteDone(bool ok) {
+  // From a reaction, so the next write needs no hold. Not ok: the call is
+  // ending (the service answered early, or it was cancelled); OnDone follows.
+  if (ok && next_ < messages_.size()) return WriteNext();
+  request_.Clear();
+  std::string().swap(body_);
 }
 
 void ForwardedCall::OnReadDone(bool ok) {

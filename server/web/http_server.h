@@ -1,10 +1,12 @@
 // HttpServer: relightd's optional HTTP/1.1 port (Boost.Beast), off unless
 // --http-listen is given. It serves
 //   - gRPC-Web (application/grpc-web[+proto], application/grpc-web-text) for
-//     the unary and server-streaming methods of relight.v1.Relight, each call
-//     forwarded as raw bytes with a generic stub over the RelightServer's
-//     in-process channel: the same handlers, auth and limits as the gRPC port,
-//     no loopback connection, no second copy of any handler;
+//     the unary, server-streaming and client-streaming methods of
+//     relight.v1.Relight (a client stream buffered: all its messages in one
+//     request body, capped by max_upload_bytes), each call forwarded as raw
+//     bytes with a generic stub over the RelightServer's in-process channel:
+//     the same handlers, auth and limits as the gRPC port, no loopback
+//     connection, no second copy of any handler;
 //   - static files from `root` (GET/HEAD; none when root is empty);
 //   - CORS, only for the listed origins.
 // docs/web.md describes the protocol as served and its security.
@@ -20,6 +22,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <cstddef>
 #include <memory>
 #include <string>
 #include <vector>
@@ -34,6 +37,9 @@ struct HttpOptions {
   std::string root;                       // static files; "" = none
   std::vector<std::string> cors_origins;  // exact Origin values allowed
   int max_message_bytes = 64 << 20;       // per gRPC-Web message, as the gRPC port
+  // The request body of a client-streamed method (UploadScene): every
+  // message with its framing, as sent (base64 in text mode).
+  std::size_t max_upload_bytes = std::size_t{256} << 20;
   int threads = 2;
 };
 

@@ -75,7 +75,7 @@ TEST(ConfigTest, HttpPortIsOffUnlessListenIsGiven) {
   TempDir dir;
   {
     std::ofstream f(dir.File("relightd.conf"));
-    f << "http-listen = 8080\nhttp-cors-origin = http://a.example\n";
+    f << "http-listen = 8080\nhttp-cors-origin = http://a.example\nhttp-max-upload-mb = 3\n";
   }
   const Status s = ParseConfig({"--config=" + dir.File("relightd.conf"), "--http-root", "/srv",
                                 "--http-cors-origin=http://b.example", "--max-message-mb=2"},
@@ -85,6 +85,12 @@ TEST(ConfigTest, HttpPortIsOffUnlessListenIsGiven) {
   EXPECT_EQ(http.root, "/srv");
   EXPECT_EQ(http.cors_origins, (std::vector<std::string>{"http://a.example", "http://b.example"}));
   EXPECT_EQ(http.max_message_bytes, 2 << 20);  // the gRPC port's limit
+  EXPECT_EQ(http.max_upload_bytes, std::size_t{3} << 20);
+  EXPECT_EQ(web::HttpOptions().max_upload_bytes, std::size_t{256} << 20);  // the default
+  const Status zero = ParseConfig({"--http-listen=0", "--http-max-upload-mb=0"}, &o, &http, &help);
+  EXPECT_NE(zero.message().find("--http-max-upload-mb=0: expected an integer >= 1"),
+            std::string::npos)
+      << zero.message();
 }
 
 TEST(ConfigTest, HttpPortRefusesTlsAndPlaintextRemote) {
@@ -120,9 +126,10 @@ TEST(ConfigTest, HelpListsEveryKey) {
   service::ServerOptions o;
   std::string help;
   ASSERT_TRUE(ParseConfig({"--help"}, &o, &help).ok());
-  for (const char* key : {"--listen", "--db", "--token-file", "--tls-cert", "--max-batch",
-                          "--memory-budget-mb", "--cache-budget-mb", "--allow-insecure-remote",
-                          "--http-listen", "--http-root", "--http-cors-origin"}) {
+  for (const char* key :
+       {"--listen", "--db", "--token-file", "--tls-cert", "--max-batch", "--memory-budget-mb",
+        "--cache-budget-mb", "--allow-insecure-remote", "--http-listen", "--http-root",
+        "--http-cors-origin", "--http-max-upload-mb"}) {
     EXPECT_NE(help.find(key), std::string::npos) << key;
   }
 }

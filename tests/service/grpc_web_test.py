@@ -2,15 +2,18 @@
 """relightd's gRPC-Web port (issue #17, docs/web.md), spoken with http.client.
 
 Starts relightd with --http-listen=127.0.0.1:0, a token, a 1 MiB message
-limit, a static root and one CORS origin; uploads a closed box with Debian's
-python3-grpcio on the gRPC port, then checks over HTTP/1.1: unary round trips
-in application/grpc-web+proto and -text (the frames byte by byte), errors as
-grpc-status in trailers (NOT_FOUND, UNAUTHENTICATED, RESOURCE_EXHAUSTED,
-malformed frames, unknown and streaming-request methods), server streaming
-(GetPatches in several chunks, WatchScene), a client that goes away
-mid-stream (its call is cancelled, the server serves on), CORS preflight,
-static files and path traversal. Then a relightd without --http-listen must
-have only its gRPC port open. Both must exit 0 on SIGTERM.
+limit, a 2 MiB upload cap, a static root and one CORS origin; uploads a
+closed box with Debian's python3-grpcio on the gRPC port, then checks over
+HTTP/1.1: unary round trips in application/grpc-web+proto and -text (the
+frames byte by byte), errors as grpc-status in trailers (NOT_FOUND,
+UNAUTHENTICATED, RESOURCE_EXHAUSTED, malformed frames, unknown methods and
+the bidirectional Relight), server streaming (GetPatches in several chunks,
+WatchScene), buffered client streaming (UploadScene as one body of several
+frames, binary and -text: the same scene id as over the gRPC port, READY;
+bodies over --http-max-upload-mb, bad scenes, no frames), a client that goes
+away mid-stream (its call is cancelled, the server serves on), CORS
+preflight, static files and path traversal. Then a relightd without
+--http-listen must have only its gRPC port open. Both must exit 0 on SIGTERM.
 """
 import argparse
 import base64
@@ -125,7 +128,7 @@ class Reply:
 
 
 def call(port, method, payload=b"", token=TOKEN, text=False, body=None, headers=None,
-         conn=None):
+         conn=None, chunked=False):
     own = conn is None
     conn = conn or http.client.HTTPConnection("127.0.0.1", port, timeout=20)
     h = {"content-type": "application/grpc-web-text" if text else "application/grpc-web+proto",
@@ -137,8 +140,10 @@ def call(port, method, payload=b"", token=TOKEN, text=False, body=None, headers=
         body = frame(payload)
         if text:
             body = base64.b64encode(body)
+    if chunked:  # Transfer-Encoding: chunked, 64 KiB a chunk
+        body = iter([body[i:i + (64 << 10)] for i in range(0, len(body), 64 << 10)])
     conn.request("POST", SERVICE + method if "/" not in method else method, body=body,
-                 headers=h)
+                 headers=h, encode_chunked=chunked)
     r = conn.getresponse()
     reply = Reply(r.status, {k.lower(): v for k, v in r.getheaders()}, r.read(), text)
     if own:
@@ -146,8 +151,13 @@ def call(port, method, payload=b"", token=TOKEN, text=False, body=None, headers=
     return reply
 
 
-def box_upload(pb, edge):
-    """The unit box, faces inward, one grey emitting surface in group 'all'."""
+def box_upload(pb, edge, extra_vertices=0, chunk_floats=None, bad_index=False):
+    """The unit box, faces inward, one grey emitting surface in group 'all':
+    the UploadSceneRequest messages, a header then chunks. extra_vertices
+    unused vertices inside the box make the upload larger (and another
+    scene); the vertices go in chunks of chunk_floats floats (one chunk
+    when None), the faces in a chunk of their own. bad_index: face 0 names
+    vertex 8, which does not exist."""
     surface = pb.Surface(name="walls", reflectance=pb.Rgb(r=0.5, g=0.5, b=0.5),
                          emission=pb.Rgb(r=1, g=1, b=1), emitter_group="all")
     verts = []
@@ -155,6 +165,7 @@ def box_upload(pb, edge):
         for y in (0, 1):
             for x in (0, 1):
                 verts += [float(x), float(y), float(z)]
+    verts += [0.5, 0.5, 0.5] * extra_vertices
     v = lambda x, y, z: x + 2 * y + 4 * z
     quads = [(v(0, 0, 0), v(0, 0, 1), v(1, 0, 1), v(1, 0, 0)),
              (v(0, 1, 0), v(1, 1, 0), v(1, 1, 1), v(0, 1, 1)),
@@ -165,12 +176,105 @@ def box_upload(pb, edge):
     faces = []
     for q in quads:
         faces += [0, *q]
+    if bad_index:
+        faces[1] = 8
     header = pb.SceneHeader(
-        name="web-box", surfaces=[surface], num_vertices=8, num_faces=6,
+        name="web-box", surfaces=[surface], num_vertices=len(verts) // 3, num_faces=6,
         total_bytes=4 * (len(verts) + len(faces)), meshing=pb.MeshingOptions(max_edge_m=edge))
-    yield pb.UploadSceneRequest(header=header)
-    yield pb.UploadSceneRequest(chunk=pb.SceneChunk(sequence=0, vertices=verts))
-    yield pb.UploadSceneRequest(chunk=pb.SceneChunk(sequence=1, faces=faces))
+    step = chunk_floats or len(verts)
+    chunks = [pb.SceneChunk(vertices=verts[i:i + step]) for i in range(0, len(verts), step)]
+    chunks.append(pb.SceneChunk(faces=faces))
+    for i, c in enumerate(chunks):
+        c.sequence = i
+    return [pb.UploadSceneRequest(header=header)] + [pb.UploadSceneRequest(chunk=c) for c in chunks]
+
+
+def upload_body(messages, text=False):
+    """A buffered UploadScene: one frame per message in one body; in -text
+    mode each frame base64-encoded on its own, as grpc-web-text clients do."""
+    frames = [frame(m.SerializeToString()) for m in messages]
+    return b"".join(base64.b64encode(f) for f in frames) if text else b"".join(frames)
+
+
+def check_uploads(pb, stub, md, port):
+    """UploadScene over the HTTP port: its messages buffered in one body."""
+    def scene_ids():
+        r = call(port, "ListScenes", pb.ListScenesRequest().SerializeToString())
+        return sorted(x.scene_id for x in pb.ListScenesResponse.FromString(r.messages[0]).scenes)
+
+    def upload(messages, **kw):
+        r = call(port, "UploadScene", body=upload_body(messages, kw.get("text", False)), **kw)
+        return r, (pb.UploadSceneResponse.FromString(r.messages[0]) if r.messages else None)
+
+    # Binary: a header and four chunks, 1.7 MB in all: over the cap of a
+    # unary body (one 1 MiB message in base64 + 4 KiB), under the upload cap.
+    big = box_upload(pb, 0.25, extra_vertices=140000, chunk_floats=150000)
+    body = upload_body(big)
+    check(len(big) == 5 and (1 << 20) * 4 // 3 + 4096 < len(body) < 2 << 20,
+          f"big upload: {len(big)} messages, {len(body)} bytes")
+    r, up = upload(big)
+    check(r.code == 0 and up and up.scene_id and len(r.messages) == 1 and r.trailer_last,
+          f"UploadScene binary, {len(big)} frames: {r.trailers}")
+    if up:
+        same = stub.UploadScene(iter(big), metadata=md, timeout=30)
+        check(same.scene_id == up.scene_id,
+              f"the same scene over the gRPC port: {same.scene_id} != {up.scene_id}")
+        w = call(port, "WatchScene", pb.WatchSceneRequest(scene_id=up.scene_id).SerializeToString())
+        check(w.code == 0 and w.messages and
+              pb.SceneStatus.FromString(w.messages[-1]).state == pb.READY,
+              f"uploaded over HTTP, WatchScene: {w.trailers}")
+    # -text: header and two chunks, each frame base64 on its own; the
+    # connection serves on after it (keep-alive).
+    small = box_upload(pb, 0.5)
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=20)
+    r, up = upload(small, text=True, conn=conn)
+    check(r.code == 0 and up and up.scene_id and
+          r.headers.get("content-type", "").startswith("application/grpc-web-text"),
+          f"UploadScene text: {r.trailers}")
+    r = call(port, "ListScenes", b"", conn=conn)
+    check(r.code == 0, f"ListScenes after an upload on one connection: {r.trailers}")
+    conn.close()
+    if up:
+        same = stub.UploadScene(iter(small), metadata=md, timeout=30)
+        check(same.scene_id == up.scene_id,
+              f"the same scene over the gRPC port (text): {same.scene_id} != {up.scene_id}")
+        w = call(port, "WatchScene", pb.WatchSceneRequest(scene_id=up.scene_id).SerializeToString(),
+                 text=True)
+        check(w.code == 0 and w.messages and
+              pb.SceneStatus.FromString(w.messages[-1]).state == pb.READY,
+              f"uploaded over HTTP (text), WatchScene: {w.trailers}")
+
+    # Refused: nothing new is stored.
+    before = scene_ids()
+    check(len(before) == 3, f"three scenes: {before}")
+    huge = box_upload(pb, 0.5, extra_vertices=190000, chunk_floats=150000)  # 2.3 MB, valid
+    for chunked in (False, True):  # a declared length, then a body that runs over
+        r = call(port, "UploadScene", body=upload_body(huge), chunked=chunked)
+        check(r.code == 8 and "larger than 2097152 bytes (http-max-upload-mb)" in r.message and
+              r.headers.get("connection", "").lower() == "close",
+              f"upload over --http-max-upload-mb (chunked={chunked}): {r.headers} {r.trailers}")
+    r, _ = upload(box_upload(pb, 0.5, bad_index=True))
+    check(r.code == 3 and "face 0" in r.message and "vertex index 8 out of range" in r.message,
+          f"face index out of range: {r.trailers}")
+    # The service refuses at the second message; the rest are never taken.
+    msgs = box_upload(pb, 0.5, chunk_floats=6)
+    msgs[1].chunk.sequence = 7
+    r, _ = upload(msgs)
+    check(r.code == 3 and "chunk 7 is out of order" in r.message, f"early refusal: {r.trailers}")
+    r = call(port, "UploadScene", body=b"")
+    check(r.code == 3 and "upload ended without a SceneHeader" in r.message,
+          f"no frames (an empty request stream): {r.trailers}")
+    r = call(port, "UploadScene")  # one empty message
+    check(r.code == 3 and "neither header nor chunk" in r.message, f"empty message: {r.trailers}")
+    header = frame(small[0].SerializeToString())
+    r = call(port, "UploadScene", body=header + frame(b"x", flag=1))
+    check(r.code == 13 and "compressed" in r.message, f"compressed upload frame: {r.trailers}")
+    r = call(port, "UploadScene", body=header + frame(b"grpc-status: 0\r\n", flag=0x80))
+    check(r.code == 13 and "only message frames" in r.message, f"trailer frame: {r.trailers}")
+    r = call(port, "UploadScene", body=header + frame(b"z" * ((1 << 20) + 1)))
+    check(r.code == 8 and "exceeds the limit of 1048576" in r.message,
+          f"an upload frame over --max-message-mb: {r.trailers}")
+    check(scene_ids() == before, f"refused uploads store nothing: {scene_ids()} != {before}")
 
 
 def run(grpc, pb, pb_grpc, server, tmp):
@@ -178,7 +282,7 @@ def run(grpc, pb, pb_grpc, server, tmp):
     channel = grpc.insecure_channel(f"127.0.0.1:{server.port}")
     stub = pb_grpc.RelightStub(channel)
     md = [("authorization", f"Bearer {TOKEN}")]
-    up = stub.UploadScene(box_upload(pb, 0.0625), metadata=md, timeout=30)
+    up = stub.UploadScene(iter(box_upload(pb, 0.0625)), metadata=md, timeout=30)
     scene = up.scene_id
 
     # A client that goes away mid-stream: WatchScene while the box is still
@@ -255,8 +359,8 @@ def run(grpc, pb, pb_grpc, server, tmp):
     check(r.code == 12, f"other service: {r.trailers}")
     r = call(port, "Relight")
     check(r.code == 12 and "Solve" in r.message, f"bidi Relight: {r.trailers}")
-    r = call(port, "UploadScene")
-    check(r.code == 12 and "gRPC port" in r.message, f"UploadScene: {r.trailers}")
+    r = call(port, "Relight", body=frame(b"") + frame(b""))
+    check(r.code == 12 and "Solve" in r.message, f"bidi Relight, two frames: {r.trailers}")
     r = call(port, "ListScenes")
     check(r.code == 0, f"serving after malformed requests: {r.trailers}")
 
@@ -280,6 +384,8 @@ def run(grpc, pb, pb_grpc, server, tmp):
     r = call(port, "Solve", req.SerializeToString())
     check(r.code == 0 and len(pb.RelightResponse.FromString(r.messages[0]).radiosity) ==
           3 * up.num_patches if r.messages else False, f"Solve: {r.trailers}")
+
+    check_uploads(pb, stub, md, port)
 
     # CORS: preflight for the configured origin, nothing for another.
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=20)
@@ -391,7 +497,7 @@ def main():
         server = Server(args.relightd, [
             f"--db={tmp}/web.db", "--http-listen=127.0.0.1:0", f"--http-root={www}",
             f"--http-cors-origin={ORIGIN}", f"--token-file={tmp}/token", "--max-message-mb=1",
-            "--threads=1"])
+            "--http-max-upload-mb=2", "--threads=1"])
         try:
             scene = run(grpc, pb, pb_grpc, server, tmp)
             # A taken HTTP port is an error, as a taken gRPC port is.

@@ -56,6 +56,48 @@ TEST(GrpcWebTest, ParseFramesChecksEveryLength) {
   EXPECT_TRUE(ParseFrames(EncodeFrame(kDataFrame, std::string(100, 'x')), 100, &error, &too_large));
 }
 
+TEST(GrpcWebTest, ParseFramesSplitsABufferedStreamWithoutCopying) {
+  // A buffered client stream: header and chunks in one body, an empty message
+  // among them.
+  const std::string body = EncodeFrame(kDataFrame, "header") + EncodeFrame(kDataFrame, "") +
+                           EncodeFrame(kDataFrame, std::string(300, 'c'));
+  std::string error;
+  bool too_large = false;
+  const auto frames = ParseFrames(body, 300, &error, &too_large);
+  ASSERT_TRUE(frames) << error;
+  ASSERT_EQ(frames->size(), 3u);
+  EXPECT_EQ((*frames)[0].payload, "header");
+  EXPECT_EQ((*frames)[0].payload.data(), body.data() + kFrameHeaderBytes);  // a view
+  EXPECT_TRUE((*frames)[1].payload.empty());
+  EXPECT_EQ((*frames)[1].payload.data(), body.data() + 2 * kFrameHeaderBytes + 6);
+  EXPECT_EQ((*frames)[2].payload, std::string(300, 'c'));
+  // Each frame is bounded on its own, not the body.
+  EXPECT_FALSE(ParseFrames(body, 299, &error, &too_large));
+  EXPECT_TRUE(too_large);
+}
+
+TEST(GrpcWebTest, RequestFramesPerMethodKind) {
+  const Frame data{kDataFrame, "m"};
+  // Unary and server streaming: exactly one message.
+  EXPECT_EQ(CheckRequestFrames({data}, false), "");
+  EXPECT_EQ(CheckRequestFrames({}, false), "expected one request message, got 0 frame(s)");
+  EXPECT_EQ(CheckRequestFrames({data, data}, false),
+            "expected one request message, got 2 frame(s)");
+  // Client streaming: any number, none included.
+  EXPECT_EQ(CheckRequestFrames({data}, true), "");
+  EXPECT_EQ(CheckRequestFrames({data, data, data}, true), "");
+  EXPECT_EQ(CheckRequestFrames({}, true), "");
+  // Only plain message frames, whatever the method.
+  for (const bool streaming : {false, true}) {
+    EXPECT_EQ(CheckRequestFrames({data, {kCompressedFlag, "z"}}, streaming),
+              "compressed messages are not accepted");
+    EXPECT_EQ(CheckRequestFrames({{kTrailerFrame, "t"}}, streaming),
+              "request frame 0 has flag 0x80: only message frames are accepted");
+    EXPECT_EQ(CheckRequestFrames({data, {0x40, "?"}}, streaming),
+              "request frame 1 has flag 0x40: only message frames are accepted");
+  }
+}
+
 TEST(GrpcWebTest, Base64RoundTripsAndConcatenatedSegments) {
   for (const std::string& s :
        {""s, "f"s, "fo"s, "foo"s, "foob"s, "fooba"s, "foobar"s, "\x00\xff\x80\x7f"s}) {
