@@ -731,7 +731,14 @@ void ForwardedCall::OnDone(const grpc::Status& status) {
 void HttpServer::Impl::Accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (ec == net::error::operation_aborted || !acceptor.is_open()) return;
-    if (!ec) std::make_shared<Session>(this, std::move(socket))->Run();
+    if (!ec) {
+      // A response goes out as several small writes (headers, each message,
+      // the trailers): with Nagle's algorithm each write after the first
+      // waits for the browser's delayed ACK, tens of milliseconds a relight.
+      beast::error_code ignored;
+      socket.set_option(tcp::no_delay(true), ignored);
+      std::make_shared<Session>(this, std::move(socket))->Run();
+    }
     Accept();
   });
 }
