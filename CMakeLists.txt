@@ -17,6 +17,7 @@ option(RELIGHT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSaniti
 option(RELIGHT_TSAN "Build with ThreadSanitizer (tests/faults/run-tsan.sh; not with RELIGHT_SANITIZE)" OFF)
 option(RELIGHT_NATIVE "Tune for the build machine's CPU (-march=native); off by default: binaries stay portable and the heavy kernels are OpenBLAS's, which pick the CPU at run time" OFF)
 option(RELIGHT_BUILD_TESTS "Build the tests and the benchmark" ON)
+option(RELIGHT_WEB "Build the browser page (client/web/: Node.js and npm; npm ci fetches its pinned packages on the first build) and test it in headless Chromium" ON)
 option(RELIGHT_FUZZ "Build the libFuzzer targets in tests/fuzz (clang only; instruments everything for coverage, with ASan + UBSan)" OFF)
 
 # Warnings for our own targets only (generated and third-party code is exempt).

@@ -24,3 +24,6 @@ target_include_directories(relight_render PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(relight_render PUBLIC relight_client PRIVATE relight_engine PNG::PNG relight_warnings)
 
 add_subdirectory(cli)
+if(RELIGHT_WEB)
+  add_subdirectory(web)
+endif()

@@ -13,6 +13,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libtinyobjloader-dev libpng-dev openssl
   python3-grpcio python3-protobuf
+  chromium
 )
 
 missing=()
@@ -21,8 +22,16 @@ for p in "${packages[@]}"; do
   [[ "$status" == "installed" ]] || missing+=("$p")
 done
 
+# The web page is built with Node.js and npm (client/web/). A machine may
+# already have them from elsewhere (NodeSource's nodejs bundles its own npm,
+# and Debian's npm package would conflict with it): only when either command
+# is missing are Debian's packages installed.
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  missing+=(nodejs npm)
+fi
+
 if ((${#missing[@]} == 0)); then
-  echo "install-deps: all ${#packages[@]} packages present"
+  echo "install-deps: all ${#packages[@]} packages present, and node $(node --version)"
   exit 0
 fi
 
