@@ -9,14 +9,20 @@ relight_test(web_grpc_web_test grpc_web_test.cc LIBS relight_web)
 # relight_pb.js its build generates (client/web/build.mjs writes it to
 # web-gen/ beside the page's folder) and compares them with the C++ client's
 # bytes.
+#
+# The page in headless Chromium (tests/web/page_test.mjs): Playwright from
+# client/web's pinned packages, the system browser, a real relightd and CLI.
+# RELIGHT_NODE and RELIGHT_WEB_ROOT come from client/web/CMakeLists.txt.
 if(RELIGHT_WEB)
-  find_program(RELIGHT_NODE node)
-  if(NOT RELIGHT_NODE)
-    message(FATAL_ERROR
-      "RELIGHT_WEB is ON but Node.js (node) was not found: the page's build and its test "
-      "web_import need Node.js 20 or later (install it, or configure with -DRELIGHT_WEB=OFF)")
-  endif()
   add_test(NAME web_import COMMAND ${RELIGHT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/import_test.mjs)
   set_tests_properties(web_import PROPERTIES
     ENVIRONMENT "RELIGHT_WEB_PB=${CMAKE_BINARY_DIR}/web-gen/relight/v1/relight_pb.js")
+
+  find_program(RELIGHT_CHROMIUM chromium PATHS /usr/bin REQUIRED)
+  add_test(NAME web_page
+           COMMAND ${RELIGHT_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/page_test.mjs
+                   --relightd $<TARGET_FILE:relightd> --relight $<TARGET_FILE:relight>
+                   --root ${RELIGHT_WEB_ROOT} --modules ${PROJECT_SOURCE_DIR}/client/web
+                   --artifacts ${CMAKE_BINARY_DIR}/test-artifacts --chromium ${RELIGHT_CHROMIUM})
+  set_tests_properties(web_page PROPERTIES TIMEOUT 300 LABELS browser)
 endif()
