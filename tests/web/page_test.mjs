@@ -283,7 +283,9 @@ async function main() {
     const pageId = await page.getAttribute("#upload-status", "data-scene-id");
     const cliId = lastLine(cli(server, "upload", join(objDir, "room.obj"), "--patches", "300"));
     check(pageId === cliId, `the page's upload has the CLI's scene id (${pageId} vs ${cliId})`);
-    await page.locator(`#scenes li[data-scene-id="${pageId}"]`).waitFor({ timeout: 10000 });
+    // Listed, and followed (WatchScene) until READY; then the page opens it.
+    await page.locator(`#scenes li[data-scene-id="${pageId}"][data-state="READY"]`).waitFor({ timeout: 20000 });
+    await page.waitForFunction((id) => window.relightPage.sceneId === id && window.relightPage.ready, pageId, { timeout: 20000 });
 
     // ---- 7. the screenshot, of the Cornell box with its grid, orbited to look down on the grid
     await page.goto(`${base}?scene=${id}`);

@@ -46,7 +46,7 @@ const page = {
   // Where a point of the scene is drawn, in CSS pixels of the canvas.
   project: (x, y, z) => viewer.project(x, y, z),
   // n Solves of the current lighting one after another, nothing drawn: the
-  // round trip as the page sees it, and the part spent decoding.
+  // round trip as the page sees it ({roundTrip, server} in ms, one per Solve).
   measureSolves: (n) => measureSolves(n),
 };
 window.relightPage = page;
@@ -427,7 +427,9 @@ async function sendRelight() {
     showError(e, "relight");
   } finally {
     inFlight = false;
-    if (pendingInputs !== null && scene === current) sendRelight();
+    // Inputs that came meanwhile, or the first relight of a scene opened
+    // while this one was in flight.
+    if (pendingInputs !== null && current?.controls) sendRelight();
     else page.busy = false;
   }
 }
