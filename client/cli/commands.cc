@@ -597,6 +597,10 @@ int StatusCmd(Context& ctx) {
   }
   std::printf("factor:         %s%s\n", FormatBytes(s.factor_bytes()).c_str(),
               s.resident() ? " (in memory)" : " (on disk, loaded on demand)");
+  if (s.has_energy_balance()) {
+    std::printf("energy balance: %.4f %.4f %.4f (absorbed / emitted, 1 when nothing escapes)\n",
+                s.energy_balance().r(), s.energy_balance().g(), s.energy_balance().b());
+  }
   std::printf("timings:        form factors %.2f s, factoring %.2f s, total %.2f s\n",
               s.timings().form_factors_s(), s.timings().factoring_s(), s.timings().total_s());
   std::printf("created:        %s\n", FormatTime(s.created_unix_ms()).c_str());

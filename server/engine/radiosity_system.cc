@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <new>
 #include <sstream>
 #include <tuple>
@@ -602,6 +603,28 @@ void RadiositySystem::IncidentFromPatches(std::span<const double> area_m2,
   } else {
     IncidentImpl(*double_systems(), report_, area_m2, reflectance, emission, radiosity, incident);
   }
+}
+
+std::array<double, kNumChannels> AbsorbedOverEmitted(std::span<const double> area_m2,
+                                                     std::span<const Rgb> reflectance,
+                                                     std::span<const float> emission,
+                                                     std::span<const float> incident) {
+  const std::size_t n = area_m2.size();
+  CHECK_EQ(reflectance.size(), n);
+  CHECK_EQ(emission.size(), n * kNumChannels);
+  CHECK_EQ(incident.size(), n * kNumChannels);
+  std::array<double, kNumChannels> emitted{}, absorbed{};
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t c = 0; c < kNumChannels; ++c) {
+      emitted[c] += area_m2[i] * emission[kNumChannels * i + c];
+      absorbed[c] += area_m2[i] * (1.0 - reflectance[i][c]) * incident[kNumChannels * i + c];
+    }
+  }
+  std::array<double, kNumChannels> ratio{};
+  for (std::size_t c = 0; c < kNumChannels; ++c) {
+    ratio[c] = emitted[c] > 0 ? absorbed[c] / emitted[c] : std::numeric_limits<double>::quiet_NaN();
+  }
+  return ratio;
 }
 
 }  // namespace relight::engine

@@ -180,4 +180,16 @@ class RadiositySystem {
   std::variant<std::vector<ChannelSystem<float>>, std::vector<ChannelSystem<double>>> systems_;
 };
 
+// The energy balance of one emission: per channel, the power the patches
+// absorb, sum_i A_i (1 - rho_i) H_i with H the incident light it produced
+// (IncidentFromPatches), over the power emitted, sum_i A_i E_i. In a closed
+// scene (every patch's hemisphere sees only other patches' fronts) it is 1
+// when the form factors lose nothing; an open scene is below 1 by what
+// escapes. NaN for a channel that emits nothing. Spans as
+// IncidentFromPatches takes them (CHECKed).
+std::array<double, kNumChannels> AbsorbedOverEmitted(std::span<const double> area_m2,
+                                                     std::span<const Rgb> reflectance,
+                                                     std::span<const float> emission,
+                                                     std::span<const float> incident);
+
 }  // namespace relight::engine

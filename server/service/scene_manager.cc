@@ -34,6 +34,16 @@ double Seconds(std::chrono::steady_clock::duration d) {
   return std::chrono::duration<double>(d).count();
 }
 
+// "energy balance (absorbed / emitted) 0.9987 0.9991 0.9985", or what
+// stands in for it when no surface emits.
+std::string EnergyBalanceText(const std::optional<std::array<double, 3>>& b) {
+  if (!b) return "energy balance: no emitting surface";
+  char text[96];
+  std::snprintf(text, sizeof text, "energy balance (absorbed / emitted) %.4f %.4f %.4f", (*b)[0],
+                (*b)[1], (*b)[2]);
+  return text;
+}
+
 std::string SceneKey(const UploadedScene& s) {
   std::string id = engine::ContentHash(s.scene, s.mesh_options, s.form_factor_options);
   if (s.solver_options.scalar == engine::Scalar::kDouble) id += "-f64";
@@ -218,6 +228,7 @@ void SceneManager::RunJob(Job job) {
           e.state = v1::READY;
           e.progress = 1;
           e.served = served;
+          e.energy_balance = served->energy_balance;
           e.factor_stored = stored.ok();
           e.factor_bytes = bytes;
           e.groups = served->group_names;
@@ -231,9 +242,9 @@ void SceneManager::RunJob(Job job) {
     const engine::AssemblyReport& r = served->system->report();
     const StatusOr<v1::SceneStatus> now = Get(job.id);
     const v1::StageTimings t = now.ok() ? now->timings() : v1::StageTimings();
-    RELIGHT_LOG("scene %s: READY, %d patches; form factors %.2f s, factoring %.2f s; %s",
+    RELIGHT_LOG("scene %s: READY, %d patches; form factors %.2f s, factoring %.2f s; %s; %s",
                 job.id.c_str(), served->num_patches(), t.form_factors_s(), t.factoring_s(),
-                r.ToString().c_str());
+                r.ToString().c_str(), EnergyBalanceText(served->energy_balance).c_str());
   } else {
     counted = Update(
         job.id,
@@ -427,6 +438,7 @@ StatusOr<std::shared_ptr<const ServedScene>> SceneManager::LoadFromStore(const s
   if (it == entries_.end()) return NotFoundError("scene " + id + " was deleted");
   Entry& e = it->second;
   if (!e.served) e.served = served;  // a concurrent load may have won
+  e.energy_balance = e.served->energy_balance;
   e.groups = served->group_names;
   e.num_surfaces = static_cast<uint32_t>(served->surfaces.size());
   e.last_used = ++lru_tick_;
@@ -899,6 +911,12 @@ v1::SceneStatus SceneManager::ToStatus(const Entry& e) {
   s.set_resident(e.served != nullptr);
   s.set_factor_bytes(e.factor_bytes);
   s.set_created_unix_ms(e.created_unix_ms);
+  if (e.energy_balance) {
+    v1::Rgb* b = s.mutable_energy_balance();
+    b->set_r(static_cast<float>((*e.energy_balance)[0]));
+    b->set_g(static_cast<float>((*e.energy_balance)[1]));
+    b->set_b(static_cast<float>((*e.energy_balance)[2]));
+  }
   return s;
 }
 

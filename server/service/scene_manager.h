@@ -183,11 +183,12 @@ class SceneManager {
     int64_t created_unix_ms = 0;
     uint64_t factor_bytes = 0;
     std::shared_ptr<engine::CancellationToken> cancel;
-    std::shared_ptr<const ServedScene> served;        // resident factor, if any
-    std::shared_ptr<const ServedLayout> layout;       // the luminaire layout, if any and loaded
-    std::shared_ptr<const ServedCalculations> calcs;  // made for `layout`, if any and loaded
-    bool layout_loaded = false;                       // `layout` and `calcs` say what the store has
-    uint64_t layout_version = 0;                      // as stored (known before loading)
+    std::shared_ptr<const ServedScene> served;            // resident factor, if any
+    std::optional<std::array<double, 3>> energy_balance;  // from `served`, once it was loaded
+    std::shared_ptr<const ServedLayout> layout;           // the luminaire layout, if any and loaded
+    std::shared_ptr<const ServedCalculations> calcs;      // made for `layout`, if any and loaded
+    bool layout_loaded = false;   // `layout` and `calcs` say what the store has
+    uint64_t layout_version = 0;  // as stored (known before loading)
     uint32_t num_luminaires = 0;
     bool factor_stored = false;  // loadable from the store
     uint64_t last_used = 0;      // LRU tick

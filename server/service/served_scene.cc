@@ -59,6 +59,39 @@ void DeriveGroupIncident(ServedScene* s) {
   }
 }
 
+// ServedScene::energy_balance. When every emitting surface is in a group,
+// the own emission is the sum of the groups' and its incident light the sum
+// of group_incident: no solve. Otherwise one solve of the own emission.
+Status DeriveEnergyBalance(ServedScene* s) {
+  const std::size_t stride = s->own_emission.size();
+  bool emits = false, ungrouped = false;
+  for (int p = 0; p < s->num_patches(); ++p) {
+    const int surface = s->mesh.patches[static_cast<std::size_t>(p)].surface;
+    for (int c = 0; c < 3; ++c) {
+      if (s->own_emission[3 * static_cast<std::size_t>(p) + c] > 0) {
+        emits = true;
+        ungrouped = ungrouped || s->surface_group[static_cast<std::size_t>(surface)] < 0;
+      }
+    }
+  }
+  if (!emits) {
+    s->energy_balance.reset();
+    return OkStatus();
+  }
+  std::vector<float> h(stride, 0.0f);
+  if (ungrouped) {
+    std::vector<float> b(stride);
+    RELIGHT_RETURN_IF_ERROR(s->system->Solve(s->own_emission, b));
+    s->system->IncidentFromPatches(s->patch_area, s->patch_rho, s->own_emission, b, h);
+  } else {
+    for (const std::vector<float>& g : s->group_incident) {
+      for (std::size_t k = 0; k < stride; ++k) h[k] += g[k];
+    }
+  }
+  s->energy_balance = engine::AbsorbedOverEmitted(s->patch_area, s->patch_rho, s->own_emission, h);
+  return OkStatus();
+}
+
 }  // namespace
 
 StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
@@ -89,6 +122,7 @@ StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
       }
     }
     DeriveGroupIncident(served.get());
+    RELIGHT_RETURN_IF_ERROR(DeriveEnergyBalance(served.get()));
     return std::shared_ptr<const ServedScene>(std::move(served));
   }
   served->group_responses.resize(served->group_names.size());
@@ -106,6 +140,7 @@ StatusOr<std::shared_ptr<const ServedScene>> BuildServedScene(
     }
   }
   DeriveGroupIncident(served.get());
+  RELIGHT_RETURN_IF_ERROR(DeriveEnergyBalance(served.get()));
   return std::shared_ptr<const ServedScene>(std::move(served));
 }
 

@@ -12,6 +12,7 @@
 // touching the factor (exact by linearity of B in E).
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -43,6 +44,12 @@ struct ServedScene {
   // lux; RadiositySystem::IncidentFromPatches of the group's emission and
   // response), so a group relight answers incident light by combination.
   std::vector<std::vector<float>> group_incident;
+  // The energy balance of the scene's own emission (every emitting surface
+  // at its emission, no luminaires): power absorbed over power emitted per
+  // channel (engine::AbsorbedOverEmitted). 1 in a closed scene whose form
+  // factors lose nothing; below 1 by what escapes an open one. Unset when no
+  // surface emits.
+  std::optional<std::array<double, 3>> energy_balance;
 
   int num_patches() const { return mesh.num_patches(); }
   // Resident bytes (factors as record::ResidentFactorBytes counts them,

@@ -8,12 +8,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <map>
 #include <memory>
 #include <numbers>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -347,6 +349,44 @@ TEST_F(LightingTest, LayoutSurvivesRestartBitIdentically) {
   EXPECT_EQ(client::Radiosity(after), client::Radiosity(before));
   ASSERT_EQ(after.incident_size(), before.incident_size());
   for (int k = 0; k < after.incident_size(); ++k) EXPECT_EQ(after.incident(k), before.incident(k));
+}
+
+// SceneStatus.energy_balance: absorbed over emitted for the scene's own
+// emission, 1 in a closed room (to 0.5 %, the pipeline's promise), whether
+// the emitter is in a group (from the group responses) or not (one solve);
+// unset without emission; after a restart unset until the factor is loaded,
+// then the same.
+TEST_F(LightingTest, SceneStatusReportsTheEnergyBalance) {
+  auto balance_of = [&](const std::string& id) -> std::optional<std::array<float, 3>> {
+    StatusOr<v1::SceneStatus> s = fx_.client().GetScene(id);
+    EXPECT_TRUE(s.ok()) << s.status().ToString();
+    if (!s.ok() || !s->has_energy_balance()) return std::nullopt;
+    return std::array<float, 3>{s->energy_balance().r(), s->energy_balance().g(),
+                                s->energy_balance().b()};
+  };
+  const std::string grouped =
+      UploadReady(Room(3, 3, 2.8,
+                       {Surf("floor", 0.3f), Surf("ceiling", 0.8f, 100, "cove"), Surf("w1", 0.6f),
+                        Surf("w2", 0.6f), Surf("w3", 0.5f), Surf("w4", 0.5f)}),
+                  0.5, "grouped");
+  const std::string ungrouped =
+      UploadReady(Room(3, 3, 2.8,
+                       {Surf("floor", 0.3f, 50), Surf("ceiling", 0.8f), Surf("w1", 0.6f),
+                        Surf("w2", 0.6f), Surf("w3", 0.5f), Surf("w4", 0.5f)}),
+                  0.5, "ungrouped");
+  const std::string dark = UploadReady(UniformRoom(3, 0.5f), 0.5, "dark");
+  for (const std::string& id : {grouped, ungrouped}) {
+    const auto b = balance_of(id);
+    ASSERT_TRUE(b.has_value()) << id;
+    for (float r : *b) EXPECT_NEAR(r, 1.0, 0.005) << id;
+  }
+  EXPECT_FALSE(balance_of(dark).has_value());
+
+  const auto before = balance_of(grouped);
+  fx_.Restart();
+  EXPECT_FALSE(balance_of(grouped).has_value()) << "not loaded yet after the restart";
+  RelightOwn(grouped);  // loads the factor from the store
+  EXPECT_EQ(balance_of(grouped), before);
 }
 
 // Bad layouts are INVALID_ARGUMENT naming the luminaire and field; the
