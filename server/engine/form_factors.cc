@@ -26,6 +26,16 @@ constexpr int kMaxCullFaces = 1024;
 // 4096 measured the same), small enough (50 KB) to stay in L2 and keep the
 // per-thread buffers small next to G.
 constexpr std::size_t kFlushRays = 1024;
+// Adaptive near-pair integration (CouplingJob::Unoccluded): a source piece
+// is split while its diameter exceeds kNearSplit times its distance to the
+// other patch's edges, at most kNearMaxDepth times (pieces 1/64 of the patch
+// across). Depth-first with an explicit stack of at most 3 pieces per level
+// plus one. Measured on a panel 1 cm under its ceiling (the energy-balance
+// test): 2 gives the converged balance (1 and 0.5 the same to 1e-5, 4 loses
+// 1.7 % more) for 40 % more form-factor time than no splitting on the
+// 2000-patch Cornell box (docs/scene.md).
+constexpr double kNearSplit = 2.0;
+constexpr int kNearMaxDepth = 6;
 
 struct Box {
   Vec3 lo{INFINITY, INFINITY, INFINITY}, hi{-INFINITY, -INFINITY, -INFINITY};
@@ -310,7 +320,30 @@ bool CouplingJob::MayOcclude(int i, int j) const {
   return false;
 }
 
+// The distance from x to the nearest point of polygon p's edges.
+double DistanceToEdges(Vec3 x, const PatchGeom& p) {
+  double best = INFINITY;
+  for (int a = 0; a < p.m; ++a) {
+    const Vec3 pa = p.c[static_cast<std::size_t>(a)];
+    const Vec3 e = p.c[static_cast<std::size_t>((a + 1) % p.m)] - pa;
+    const double ee = Dot(e, e);
+    const double t = ee > 0 ? std::clamp(Dot(x - pa, e) / ee, 0.0, 1.0) : 0.0;
+    best = std::min(best, Length(x - (pa + t * e)));
+  }
+  return best;
+}
+
 // A_s F(s -> o), unoccluded.
+//
+// Near pairs (surfaces a few millimetres to centimetres apart, or meeting
+// along an edge) are integrated adaptively: the point factor F(x -> o)
+// changes over the source on the scale of x's distance to o's edges, which
+// there is far below the patch size, and a fixed rule under-integrates it (a
+// panel 1 cm under its ceiling lost 4.7 % of its light). The source's
+// parameter square is split into quarters while a piece is larger than
+// kNearSplit times its centre's distance to o's edges, to kNearMaxDepth
+// levels, and each piece gets the near rule. A pair that needs no split
+// keeps the one near rule over the whole source, as before.
 double CouplingJob::Unoccluded(int s, int o) const {
   const PatchGeom& ps = g_[static_cast<std::size_t>(s)];
   const PatchGeom& po = g_[static_cast<std::size_t>(o)];
@@ -330,13 +363,43 @@ double CouplingJob::Unoccluded(int s, int o) const {
     return k >= 3 ? PointToPolygonFactor(x, ps.n, clipped, k) : 0.0;
   };
   if (dist >= o_.far_ratio * size && !clip) return ps.area * at_point(ps.centroid);
-  const Rule1D& r = dist >= o_.near_ratio * size ? mid_ : near_;
-  double sum = 0;
-  for (int a = 0; a < r.k; ++a) {
-    for (int b = 0; b < r.k; ++b) {
-      const double u = r.x[a], v = r.x[b];
-      sum += r.w[a] * r.w[b] * Jacobian(ps, u, v) * at_point(Bilinear(ps, u, v));
+  // The rule over the parameter square [u0, u0 + h] x [v0, v0 + h].
+  auto integrate = [&](const Rule1D& r, double u0, double v0, double h) {
+    double sum = 0;
+    for (int a = 0; a < r.k; ++a) {
+      for (int b = 0; b < r.k; ++b) {
+        const double u = u0 + h * r.x[a], v = v0 + h * r.x[b];
+        sum += r.w[a] * r.w[b] * Jacobian(ps, u, v) * at_point(Bilinear(ps, u, v));
+      }
     }
+    return h * h * sum;
+  };
+  if (dist >= o_.near_ratio * size) return integrate(mid_, 0, 0, 1);
+  struct Piece {
+    double u0, v0, h;
+    int depth;
+  };
+  const auto too_big = [&](const Piece& q) {
+    if (q.depth >= kNearMaxDepth) return false;
+    const Vec3 a = Bilinear(ps, q.u0, q.v0), b = Bilinear(ps, q.u0 + q.h, q.v0 + q.h);
+    const Vec3 c = Bilinear(ps, q.u0 + q.h, q.v0), d = Bilinear(ps, q.u0, q.v0 + q.h);
+    const double diameter = std::max(Length(b - a), Length(d - c));
+    const Vec3 centre = Bilinear(ps, q.u0 + 0.5 * q.h, q.v0 + 0.5 * q.h);
+    return diameter > kNearSplit * DistanceToEdges(centre, po);
+  };
+  Piece stack[4 * kNearMaxDepth + 1];
+  int top = 0;
+  stack[top++] = {0, 0, 1, 0};
+  double sum = 0;
+  while (top > 0) {
+    const Piece q = stack[--top];
+    if (!too_big(q)) {
+      sum += integrate(near_, q.u0, q.v0, q.h);
+      continue;
+    }
+    const double h = 0.5 * q.h;
+    for (int k = 0; k < 4; ++k)
+      stack[top++] = {q.u0 + h * (k & 1), q.v0 + h * (k >> 1), h, q.depth + 1};
   }
   return sum;
 }

@@ -41,6 +41,11 @@ class SceneBuilder {
     has_target_ = true;
     return *this;
   }
+  // Later faces keep the winding they are given.
+  SceneBuilder& AsGiven() {
+    has_target_ = false;
+    return *this;
+  }
   SceneBuilder& Poly(const std::string& surface, std::vector<Vec3> corners) {
     if (has_target_) {
       Vec3 c;
@@ -80,6 +85,48 @@ inline Scene UnitCubeInside(float rho = 0.5f) {
   b.Quad("x0", {0, 0, 0}, {0, 0, 1}, {0, 1, 1}, {0, 1, 0});
   b.Quad("x1", {1, 0, 0}, {1, 1, 0}, {1, 1, 1}, {1, 0, 1});
   return b.Build();
+}
+
+// An axis-aligned box [lo, hi] seen from outside: five or six faces facing
+// outwards on `surface` (without its bottom, z = lo.z, when `bottom` is
+// false: a box standing on a floor), the top on `top_surface` if given.
+// Turns b's FaceToward off (AsGiven).
+inline void BoxOutside(SceneBuilder& b, const std::string& surface, Vec3 lo, Vec3 hi,
+                       bool bottom = true, const std::string& top_surface = "") {
+  b.AsGiven();
+  const Vec3 c = 0.5 * (lo + hi);
+  auto face = [&](std::vector<Vec3> q, const std::string& on) {
+    Vec3 m;
+    for (const Vec3& p : q) m += 0.25 * p;
+    if (Dot(NewellNormal(q, 4), m - c) < 0) std::reverse(q.begin(), q.end());
+    b.Poly(on, q);
+  };
+  face({{lo.x, lo.y, hi.z}, {hi.x, lo.y, hi.z}, {hi.x, hi.y, hi.z}, {lo.x, hi.y, hi.z}},
+       top_surface.empty() ? surface : top_surface);
+  if (bottom)
+    face({{lo.x, lo.y, lo.z}, {hi.x, lo.y, lo.z}, {hi.x, hi.y, lo.z}, {lo.x, hi.y, lo.z}}, surface);
+  face({{lo.x, lo.y, lo.z}, {hi.x, lo.y, lo.z}, {hi.x, lo.y, hi.z}, {lo.x, lo.y, hi.z}}, surface);
+  face({{lo.x, hi.y, lo.z}, {hi.x, hi.y, lo.z}, {hi.x, hi.y, hi.z}, {lo.x, hi.y, hi.z}}, surface);
+  face({{lo.x, lo.y, lo.z}, {lo.x, hi.y, lo.z}, {lo.x, hi.y, hi.z}, {lo.x, lo.y, hi.z}}, surface);
+  face({{hi.x, lo.y, lo.z}, {hi.x, hi.y, lo.z}, {hi.x, hi.y, hi.z}, {hi.x, lo.y, hi.z}}, surface);
+}
+
+// The inside of the room [0, size.x] x [0, size.y] x [0, size.z], z up: a
+// floor, a ceiling and four walls facing inwards, one surface each, with
+// reflectances 0.3, 0.8, 0.6 (every one > 0, so an energy balance sees
+// every patch).
+inline void RoomInside(SceneBuilder& b, Vec3 size) {
+  b.Surface("floor", 0.3f);
+  b.Surface("ceiling", 0.8f);
+  b.Surface("walls", 0.6f);
+  b.FaceToward(0.5 * size);
+  const double x = size.x, y = size.y, z = size.z;
+  b.Quad("floor", {0, 0, 0}, {x, 0, 0}, {x, y, 0}, {0, y, 0});
+  b.Quad("ceiling", {0, 0, z}, {x, 0, z}, {x, y, z}, {0, y, z});
+  b.Quad("walls", {0, 0, 0}, {x, 0, 0}, {x, 0, z}, {0, 0, z});
+  b.Quad("walls", {0, y, 0}, {x, y, 0}, {x, y, z}, {0, y, z});
+  b.Quad("walls", {0, 0, 0}, {0, y, 0}, {0, y, z}, {0, 0, z});
+  b.Quad("walls", {x, 0, 0}, {x, y, 0}, {x, y, z}, {x, 0, z});
 }
 
 }  // namespace relight::engine::testing
