@@ -9,9 +9,11 @@
 
 #include <cstdio>
 #include <fstream>
+#include <iterator>
 #include <memory>
 #include <optional>
 #include <thread>
+#include <vector>
 
 #include "tests/faults/fault_test_util.h"
 #include "tests/faults/relightd_process.h"
@@ -208,7 +210,13 @@ TEST_F(CrashRestartTest, KillDuringFactorWriteNeverServesAPartialFactor) {
                           {"chunk rows, middle", 0.5, false},
                           {"COMMIT (last WAL frames, fsync)", 0.98, false},
                           {"checkpoint into the main file", 1.5, true}};
-  for (const Point& point : points) {
+  // Under the sanitizers (CI's second build) each point costs a factorization
+  // of the big scene at a tenth of the speed: two points there (one before
+  // the fsync, one after), all four in the optimized build.
+  const std::vector<Point> run = kUnderSanitizer
+                                     ? std::vector<Point>{points[1], points[3]}
+                                     : std::vector<Point>(std::begin(points), std::end(points));
+  for (const Point& point : run) {
     SCOPED_TRACE(point.what);
     auto factoring = WatchUntil(server_.client(), id, [](const v1::SceneStatus& s) {
       return s.state() == v1::FACTORING || s.state() == v1::READY || s.state() == v1::FAILED;
