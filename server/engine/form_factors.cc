@@ -146,6 +146,13 @@ Status CheckOptions(const FormFactorOptions& o) {
   return OkStatus();
 }
 
+// A square [u0, u0 + h] x [v0, v0 + h] of a source patch's parameter
+// square, `depth` splits down from the whole.
+struct Piece {
+  double u0, v0, h;
+  int depth;
+};
+
 // One worker's scratch for the rays of a row (kept per chunk of rows).
 struct RowBuffers {
   std::vector<RTCRay> rays;                         // first pass, rays_per_pair per queued pair
@@ -153,6 +160,8 @@ struct RowBuffers {
   std::vector<double> pending;                      // their unoccluded G
   std::vector<RTCRay> rays2;                        // second pass for partly occluded pairs
   std::vector<std::pair<std::size_t, int>> refine;  // (queued index, first-pass visible)
+  std::vector<Piece> pieces;                        // a near pair's source pieces
+  std::vector<RTCRay> rays3;                        // a near pair's rays from its pieces
 };
 
 class CouplingJob {
@@ -167,7 +176,16 @@ class CouplingJob {
   std::atomic<int64_t> facing{0}, traced{0}, refined{0}, rays_traced{0};
 
  private:
-  double Unoccluded(int s, int o) const;
+  double PointFactor(const PatchGeom& ps, const PatchGeom& po, bool clip, Vec3 x) const;
+  bool Clips(const PatchGeom& ps, const PatchGeom& po) const;
+  bool Near(int i, int j) const;
+  double PieceIntegral(const PatchGeom& ps, const PatchGeom& po, bool clip, const Rule1D& r,
+                       const Piece& q) const;
+  void NearPieces(const PatchGeom& ps, const PatchGeom& po, int min_depth,
+                  std::vector<Piece>* out) const;
+  // `pieces`: scratch for near pairs.
+  double Unoccluded(int s, int o, std::vector<Piece>* pieces) const;
+  double NearWithVisibility(int s, int o, RowBuffers& b);
   bool MayOcclude(int i, int j) const;
   void AddRays(int i, int j, int pass, std::vector<RTCRay>& rays) const;
   void Trace(std::vector<RTCRay>& rays);
@@ -333,54 +351,51 @@ double DistanceToEdges(Vec3 x, const PatchGeom& p) {
   return best;
 }
 
-// A_s F(s -> o), unoccluded.
-//
-// Near pairs (surfaces a few millimetres to centimetres apart, or meeting
-// along an edge) are integrated adaptively: the point factor F(x -> o)
-// changes over the source on the scale of x's distance to o's edges, which
-// there is far below the patch size, and a fixed rule under-integrates it (a
-// panel 1 cm under its ceiling lost 4.7 % of its light). The source's
-// parameter square is split into quarters while a piece is larger than
-// kNearSplit times its centre's distance to o's edges, to kNearMaxDepth
-// levels, and each piece gets the near rule. A pair that needs no split
-// keeps the one near rule over the whole source, as before.
-double CouplingJob::Unoccluded(int s, int o) const {
-  const PatchGeom& ps = g_[static_cast<std::size_t>(s)];
-  const PatchGeom& po = g_[static_cast<std::size_t>(o)];
-  // Does o reach below s's tangent plane? Then clip per point.
+// The point factor F(x -> o) for x on s (0 when x is behind o), clipped to
+// x's hemisphere when o reaches below s's plane (`clip`).
+double CouplingJob::PointFactor(const PatchGeom& ps, const PatchGeom& po, bool clip, Vec3 x) const {
+  if (Dot(po.n, x) - po.d <= tol_) return 0.0;  // x is behind o: o shows x its back
+  if (!clip) return PointToPolygonFactor(x, ps.n, po.c.data(), po.m);
+  Vec3 clipped[5];
+  const int k = ClipToHemisphere(x, ps.n, po.c.data(), po.m, clipped);
+  return k >= 3 ? PointToPolygonFactor(x, ps.n, clipped, k) : 0.0;
+}
+
+bool CouplingJob::Clips(const PatchGeom& ps, const PatchGeom& po) const {
   double lo = INFINITY;
   for (int a = 0; a < po.m; ++a)
     lo = std::min(lo, Dot(ps.n, po.c[static_cast<std::size_t>(a)]) - ps.d);
-  const bool clip = lo < 0;
-  const double dist = Length(po.centroid - ps.centroid);
-  const double size = std::max(ps.diameter, po.diameter);
+  return lo < 0;
+}
 
-  auto at_point = [&](Vec3 x) -> double {
-    if (Dot(po.n, x) - po.d <= tol_) return 0.0;  // x is behind o: o shows x its back
-    if (!clip) return PointToPolygonFactor(x, ps.n, po.c.data(), po.m);
-    Vec3 clipped[5];
-    const int k = ClipToHemisphere(x, ps.n, po.c.data(), po.m, clipped);
-    return k >= 3 ? PointToPolygonFactor(x, ps.n, clipped, k) : 0.0;
-  };
-  if (dist >= o_.far_ratio * size && !clip) return ps.area * at_point(ps.centroid);
-  // The rule over the parameter square [u0, u0 + h] x [v0, v0 + h].
-  auto integrate = [&](const Rule1D& r, double u0, double v0, double h) {
-    double sum = 0;
-    for (int a = 0; a < r.k; ++a) {
-      for (int b = 0; b < r.k; ++b) {
-        const double u = u0 + h * r.x[a], v = v0 + h * r.x[b];
-        sum += r.w[a] * r.w[b] * Jacobian(ps, u, v) * at_point(Bilinear(ps, u, v));
-      }
+bool CouplingJob::Near(int i, int j) const {
+  const PatchGeom& a = g_[static_cast<std::size_t>(i)];
+  const PatchGeom& b = g_[static_cast<std::size_t>(j)];
+  return Length(a.centroid - b.centroid) < o_.near_ratio * std::max(a.diameter, b.diameter);
+}
+
+// The rule r over the source piece q: integral of F(x -> o) dA_x there.
+double CouplingJob::PieceIntegral(const PatchGeom& ps, const PatchGeom& po, bool clip,
+                                  const Rule1D& r, const Piece& q) const {
+  double sum = 0;
+  for (int a = 0; a < r.k; ++a) {
+    for (int b = 0; b < r.k; ++b) {
+      const double u = q.u0 + q.h * r.x[a], v = q.v0 + q.h * r.x[b];
+      sum += r.w[a] * r.w[b] * Jacobian(ps, u, v) * PointFactor(ps, po, clip, Bilinear(ps, u, v));
     }
-    return h * h * sum;
-  };
-  if (dist >= o_.near_ratio * size) return integrate(mid_, 0, 0, 1);
-  struct Piece {
-    double u0, v0, h;
-    int depth;
-  };
-  const auto too_big = [&](const Piece& q) {
+  }
+  return q.h * q.h * sum;
+}
+
+// The pieces of the source for a near pair, depth first: a piece is split
+// into quarters while it is below min_depth or larger than kNearSplit times
+// its centre's distance to o's edges, to kNearMaxDepth levels.
+void CouplingJob::NearPieces(const PatchGeom& ps, const PatchGeom& po, int min_depth,
+                             std::vector<Piece>* out) const {
+  out->clear();
+  const auto split = [&](const Piece& q) {
     if (q.depth >= kNearMaxDepth) return false;
+    if (q.depth < min_depth) return true;
     const Vec3 a = Bilinear(ps, q.u0, q.v0), b = Bilinear(ps, q.u0 + q.h, q.v0 + q.h);
     const Vec3 c = Bilinear(ps, q.u0 + q.h, q.v0), d = Bilinear(ps, q.u0, q.v0 + q.h);
     const double diameter = std::max(Length(b - a), Length(d - c));
@@ -390,16 +405,95 @@ double CouplingJob::Unoccluded(int s, int o) const {
   Piece stack[4 * kNearMaxDepth + 1];
   int top = 0;
   stack[top++] = {0, 0, 1, 0};
-  double sum = 0;
   while (top > 0) {
     const Piece q = stack[--top];
-    if (!too_big(q)) {
-      sum += integrate(near_, q.u0, q.v0, q.h);
+    if (!split(q)) {
+      out->push_back(q);
       continue;
     }
     const double h = 0.5 * q.h;
     for (int k = 0; k < 4; ++k)
       stack[top++] = {q.u0 + h * (k & 1), q.v0 + h * (k >> 1), h, q.depth + 1};
+  }
+}
+
+// A_s F(s -> o), unoccluded.
+//
+// Near pairs (surfaces a few millimetres to centimetres apart, or meeting
+// along an edge) are integrated adaptively: the point factor F(x -> o)
+// changes over the source on the scale of x's distance to o's edges, which
+// there is far below the patch size, and a fixed rule under-integrates it (a
+// panel 1 cm under its ceiling kept 0.87 of its light in a closed room).
+// The source is split as NearPieces says and each piece gets the near rule.
+// A pair that needs no split keeps the one near rule over the whole source,
+// as before.
+double CouplingJob::Unoccluded(int s, int o, std::vector<Piece>* pieces) const {
+  const PatchGeom& ps = g_[static_cast<std::size_t>(s)];
+  const PatchGeom& po = g_[static_cast<std::size_t>(o)];
+  const bool clip = Clips(ps, po);  // o reaches below s's tangent plane: clip per point
+  const double dist = Length(po.centroid - ps.centroid);
+  const double size = std::max(ps.diameter, po.diameter);
+  if (dist >= o_.far_ratio * size && !clip) {
+    return ps.area * PointFactor(ps, po, clip, ps.centroid);
+  }
+  if (dist >= o_.near_ratio * size) return PieceIntegral(ps, po, clip, mid_, {0, 0, 1, 0});
+  NearPieces(ps, po, 0, pieces);
+  double sum = 0;
+  for (const Piece& q : *pieces) sum += PieceIntegral(ps, po, clip, near_, q);
+  return sum;
+}
+
+// A near pair that the first rays found partly blocked: the integral of
+// F(x -> o) V(x -> o) over the source, each piece of it (NearPieces, at
+// least 4 x 4 of them) weighted by its own visibility: of the rays from its
+// centre to o's visibility samples, the fraction unblocked among those the
+// kernel weighs (a sample of o behind s's plane, or a piece behind o's
+// plane, carries no light whether blocked or not: the clipped integral
+// already left it out). Where visibility changes across the source (the
+// sides of a panel 1 cm under its ceiling, the foot of a block) the product
+// of the unoccluded factor and one visibility fraction is not the integral
+// of their product.
+double CouplingJob::NearWithVisibility(int s, int o, RowBuffers& b) {
+  const PatchGeom& ps = g_[static_cast<std::size_t>(s)];
+  const PatchGeom& po = g_[static_cast<std::size_t>(o)];
+  const bool clip = Clips(ps, po);
+  NearPieces(ps, po, 2, &b.pieces);
+  const std::size_t per = static_cast<std::size_t>(rays_per_pair_);
+  const std::array<float, 3>* so = &samples_[static_cast<std::size_t>(o) * per];
+  b.rays3.clear();
+  for (const Piece& q : b.pieces) {
+    const Vec3 x = Bilinear(ps, q.u0 + 0.5 * q.h, q.v0 + 0.5 * q.h) + offset_ * ps.n;
+    for (std::size_t k = 0; k < per; ++k) {
+      RTCRay r;
+      r.org_x = static_cast<float>(x.x);
+      r.org_y = static_cast<float>(x.y);
+      r.org_z = static_cast<float>(x.z);
+      r.dir_x = so[k][0] - r.org_x;
+      r.dir_y = so[k][1] - r.org_y;
+      r.dir_z = so[k][2] - r.org_z;
+      r.tnear = 0.0f;
+      r.tfar = 1.0f;
+      r.time = 0.0f;
+      r.mask = 0xffffffffu;
+      r.id = 0;
+      r.flags = 0;
+      b.rays3.push_back(r);
+    }
+  }
+  Trace(b.rays3);
+  double sum = 0;
+  for (std::size_t p = 0; p < b.pieces.size(); ++p) {
+    int visible = 0, valid = 0;
+    for (std::size_t k = p * per; k < (p + 1) * per; ++k) {
+      const RTCRay& r = b.rays3[k];
+      const Vec3 dir{r.dir_x, r.dir_y, r.dir_z};
+      if (Dot(dir, ps.n) <= 0 || Dot(dir, po.n) >= 0) continue;
+      ++valid;
+      visible += r.tfar >= 0 ? 1 : 0;
+    }
+    if (visible > 0) {
+      sum += PieceIntegral(ps, po, clip, near_, b.pieces[p]) * visible / double(valid);
+    }
   }
   return sum;
 }
@@ -461,14 +555,24 @@ void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
   const double per = double(rays_per_pair_);
   // Pairs seen partly occluded get a second pass of rays (the ray count
   // adapts to the pair): their estimate has the largest variance, and they
-  // are a small fraction of the traced pairs.
+  // are a small fraction of the traced pairs. Near ones get visibility per
+  // piece of the source instead (NearWithVisibility).
   b.refine.clear();
   b.rays2.clear();
+  int64_t near_refined = 0;
   for (std::size_t p = 0; p < b.pair.size(); ++p) {
     const int v = Visible(b.rays, p);
-    if (o_.refine_partial && v > 0 && v < rays_per_pair_ && rays_per_pair_ > 1) {
+    const int j = b.pair[p];
+    const bool partial = o_.refine_partial && v > 0 && v < rays_per_pair_ && rays_per_pair_ > 1;
+    if (partial && Near(i, j)) {
+      const bool i_is_source =
+          SourceFirst(g_[static_cast<std::size_t>(i)], g_[static_cast<std::size_t>(j)]);
+      row[static_cast<std::size_t>(j)] = static_cast<float>(
+          i_is_source ? NearWithVisibility(i, j, b) : NearWithVisibility(j, i, b));
+      ++near_refined;
+    } else if (partial) {
       b.refine.push_back({p, v});
-      AddRays(i, b.pair[p], 1, b.rays2);
+      AddRays(i, j, 1, b.rays2);
     } else {
       row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / per);
     }
@@ -479,7 +583,8 @@ void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
     const int v = b.refine[q].second + Visible(b.rays2, q);
     row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / (2 * per));
   }
-  refined.fetch_add(static_cast<int64_t>(b.refine.size()), std::memory_order_relaxed);
+  refined.fetch_add(static_cast<int64_t>(b.refine.size()) + near_refined,
+                    std::memory_order_relaxed);
   b.rays.clear();
   b.pair.clear();
   b.pending.clear();
@@ -501,7 +606,7 @@ void CouplingJob::Row(int i, std::span<float> row, RowBuffers& b) {
     if (hi_i - pj.d <= tol_) continue;
     ++facing_here;
     const bool i_is_source = SourceFirst(pi, pj);
-    const double g = i_is_source ? Unoccluded(i, j) : Unoccluded(j, i);
+    const double g = i_is_source ? Unoccluded(i, j, &b.pieces) : Unoccluded(j, i, &b.pieces);
     if (!(g > 0)) continue;
     if (!MayOcclude(i, j)) {
       out = static_cast<float>(g);

@@ -264,12 +264,12 @@ TEST(FormFactorsTest, PanelFacingItsCeilingOneCentimetreAwayConservesEnergy) {
   // A cove: a 0.6 m light panel (a 2 cm thick box) whose emitting top faces
   // the ceiling 1 cm away, in a closed 3 x 3 x 2.8 m room; server defaults
   // (0.25 m patches, default quality). With one 4 x 4 rule per near pair it
-  // kept 0.870 of its light; integrated adaptively, 0.984. The rest is lost
-  // where the gap opens into the room: the rows of the panel's 2 cm sides
-  // and of the ceiling patches across the panel's edge sum to 0.89-0.95,
-  // because an unoccluded factor times a ray-estimated visibility is not
-  // exact where visibility varies across the source (issue #16 asks 0.5 %;
-  // per-point visibility for near, partly blocked pairs would close it).
+  // kept 0.870 of its light; integrated adaptively, 0.984; with visibility
+  // per piece for near, partly blocked pairs, 0.987. The rest is lost by the
+  // ceiling patches across the panel's edge (rows 0.96-0.97): far pairs
+  // whose 4 x 4 stratified visibility samples see one column of four blocked
+  // where a fifth of the patch is (issue #16 asks 0.5 %; visibility samples
+  // that adapt to where it changes would close it).
   SceneBuilder b;
   testing::RoomInside(b, {3, 3, 2.8});
   b.Surface("panel_top", 0.7f);
