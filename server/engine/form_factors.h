@@ -7,8 +7,10 @@
 // Lambert contour sum over the other patch's edges (the polygon clipped to
 // the hemisphere above x when it straddles s's plane), integrated with
 // Gauss-Legendre points on s (1, 2 x 2 or near_points x near_points by the
-// distance of the pair relative to its size), and V_ij is the fraction of
-// unoccluded rays between stratified sample points of the two patches. Of
+// distance of the pair relative to its size; near pairs on adaptively split
+// pieces of s), and V_ij is the fraction of unoccluded rays between
+// stratified sample points of the two patches (near pairs found partly
+// blocked: a fraction per piece of s, from rays out of its centre). Of
 // each pair the patch with the smaller area (ties: by centroid) is the
 // source, so the estimate depends on the two patches only, not on which is
 // the row or on their order in the mesh: G is stored once per unordered pair
