@@ -146,6 +146,25 @@ Status CheckOptions(const FormFactorOptions& o) {
   return OkStatus();
 }
 
+// The occlusion ray from x to y (both lifted off their surfaces): tfar = 1
+// ends it at y, so reaching y means unoccluded.
+RTCRay SegmentRay(const std::array<float, 3>& x, const std::array<float, 3>& y) {
+  RTCRay r;
+  r.org_x = x[0];
+  r.org_y = x[1];
+  r.org_z = x[2];
+  r.dir_x = y[0] - x[0];
+  r.dir_y = y[1] - x[1];
+  r.dir_z = y[2] - x[2];
+  r.tnear = 0.0f;
+  r.tfar = 1.0f;
+  r.time = 0.0f;
+  r.mask = 0xffffffffu;
+  r.id = 0;
+  r.flags = 0;
+  return r;
+}
+
 // A square [u0, u0 + h] x [v0, v0 + h] of a source patch's parameter
 // square, `depth` splits down from the whole.
 struct Piece {
@@ -462,23 +481,10 @@ double CouplingJob::NearWithVisibility(int s, int o, RowBuffers& b) {
   const std::array<float, 3>* so = &samples_[static_cast<std::size_t>(o) * per];
   b.rays3.clear();
   for (const Piece& q : b.pieces) {
-    const Vec3 x = Bilinear(ps, q.u0 + 0.5 * q.h, q.v0 + 0.5 * q.h) + offset_ * ps.n;
-    for (std::size_t k = 0; k < per; ++k) {
-      RTCRay r;
-      r.org_x = static_cast<float>(x.x);
-      r.org_y = static_cast<float>(x.y);
-      r.org_z = static_cast<float>(x.z);
-      r.dir_x = so[k][0] - r.org_x;
-      r.dir_y = so[k][1] - r.org_y;
-      r.dir_z = so[k][2] - r.org_z;
-      r.tnear = 0.0f;
-      r.tfar = 1.0f;
-      r.time = 0.0f;
-      r.mask = 0xffffffffu;
-      r.id = 0;
-      r.flags = 0;
-      b.rays3.push_back(r);
-    }
+    const Vec3 c = Bilinear(ps, q.u0 + 0.5 * q.h, q.v0 + 0.5 * q.h) + offset_ * ps.n;
+    const std::array<float, 3> x = {static_cast<float>(c.x), static_cast<float>(c.y),
+                                    static_cast<float>(c.z)};
+    for (std::size_t k = 0; k < per; ++k) b.rays3.push_back(SegmentRay(x, so[k]));
   }
   Trace(b.rays3);
   double sum = 0;
@@ -523,22 +529,7 @@ void CouplingJob::AddRays(int i, int j, int pass, std::vector<RTCRay>& rays) con
   const std::array<float, 3>* si = &samples_[static_cast<std::size_t>(i) * per];
   const std::array<float, 3>* sj = &samples_[static_cast<std::size_t>(j) * per];
   for (std::size_t k = 0; k < per; ++k) {
-    const std::array<float, 3>& x = si[k];
-    const std::array<float, 3>& y = sj[(k + shift) % per];
-    RTCRay r;
-    r.org_x = x[0];
-    r.org_y = x[1];
-    r.org_z = x[2];
-    r.dir_x = y[0] - x[0];
-    r.dir_y = y[1] - x[1];
-    r.dir_z = y[2] - x[2];
-    r.tnear = 0.0f;
-    r.tfar = 1.0f;  // the end point is lifted off j: reaching it means unoccluded
-    r.time = 0.0f;
-    r.mask = 0xffffffffu;
-    r.id = 0;
-    r.flags = 0;
-    rays.push_back(r);
+    rays.push_back(SegmentRay(si[k], sj[(k + shift) % per]));
   }
 }
 
