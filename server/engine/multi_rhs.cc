@@ -87,32 +87,43 @@ RELIGHT_AVX2 float HorizontalSum(__m256 v) {
 }
 
 // y[j0:j0+NC, r0:r0+NR] -= M[:, j0:j0+NC]^T x[:, r0:r0+NR]: NC columns of M
-// stream down together, each dotted with NR right-hand sides.
-template <int NC, int NR>
+// stream down together, each dotted with NR right-hand sides, 8 U rows per
+// step (U partial sums per dot product, so a single right-hand side still
+// has enough independent multiply-adds in flight to keep up with memory).
+template <int NC, int NR, int U = 1>
 RELIGHT_AVX2 void DotT(int rows, int j0, const float* m, int ld, const float* x, float* y, int r0,
                        int ldx) {
-  __m256 acc[NC][NR];
+  __m256 acc[NC][NR][U];
 #pragma GCC unroll 4
   for (int c = 0; c < NC; ++c)
 #pragma GCC unroll 4
-    for (int r = 0; r < NR; ++r) acc[c][r] = _mm256_setzero_ps();
+    for (int r = 0; r < NR; ++r)
+#pragma GCC unroll 2
+      for (int u = 0; u < U; ++u) acc[c][r][u] = _mm256_setzero_ps();
   int i = 0;
-  for (; i + 8 <= rows; i += 8) {
-    __m256 xv[NR];
+  for (; i + 8 * U <= rows; i += 8 * U) {
+    __m256 xv[NR][U];
 #pragma GCC unroll 4
-    for (int r = 0; r < NR; ++r) xv[r] = _mm256_loadu_ps(x + Idx(i, r0 + r, ldx));
+    for (int r = 0; r < NR; ++r)
+#pragma GCC unroll 2
+      for (int u = 0; u < U; ++u) xv[r][u] = _mm256_loadu_ps(x + Idx(i + 8 * u, r0 + r, ldx));
 #pragma GCC unroll 4
     for (int c = 0; c < NC; ++c) {
-      if ((i & 15) == 0)
+      if (U > 1 || (i & 15) == 0)
         _mm_prefetch(reinterpret_cast<const char*>(m + Idx(i + 256, j0 + c, ld)), _MM_HINT_T0);
-      const __m256 a = _mm256_loadu_ps(m + Idx(i, j0 + c, ld));
+#pragma GCC unroll 2
+      for (int u = 0; u < U; ++u) {
+        const __m256 a = _mm256_loadu_ps(m + Idx(i + 8 * u, j0 + c, ld));
 #pragma GCC unroll 4
-      for (int r = 0; r < NR; ++r) acc[c][r] = _mm256_fmadd_ps(a, xv[r], acc[c][r]);
+        for (int r = 0; r < NR; ++r) acc[c][r][u] = _mm256_fmadd_ps(a, xv[r][u], acc[c][r][u]);
+      }
     }
   }
   for (int c = 0; c < NC; ++c) {
     for (int r = 0; r < NR; ++r) {
-      float s = HorizontalSum(acc[c][r]);
+      __m256 sum = acc[c][r][0];
+      for (int u = 1; u < U; ++u) sum = _mm256_add_ps(sum, acc[c][r][u]);
+      float s = HorizontalSum(sum);
       for (int k = i; k < rows; ++k) s += m[Idx(k, j0 + c, ld)] * x[Idx(k, r0 + r, ldx)];
       y[Idx(j0 + c, r0 + r, ldx)] -= s;
     }
@@ -134,8 +145,8 @@ RELIGHT_AVX2 void UpdateT(int rows, int cols, const float* m, int ld, const floa
       } else if (left >= 2) {
         DotT<4, 2>(rows, j0, m, ld, x, y, r0, ldx);
         r0 += 2;
-      } else {
-        DotT<4, 1>(rows, j0, m, ld, x, y, r0, ldx);
+      } else {  // 16 rows a step: 0.7-0.8x the time of 8 (one core, 4000 x 4000)
+        DotT<4, 1, 2>(rows, j0, m, ld, x, y, r0, ldx);
         r0 += 1;
       }
     }

@@ -12,6 +12,7 @@
 
 #include "server/common/check.h"
 #include "server/engine/blas.h"
+#include "server/engine/multi_rhs.h"
 #include "server/engine/parallel.h"
 
 namespace relight::engine {
@@ -105,9 +106,10 @@ StatusOr<std::vector<double>> RowRescale(const RadiosityInput& in, AssemblyRepor
 
 // Grow-only per-thread scratch, so steady-state solves never fault in fresh
 // pages (which costs far more than the solve at these sizes).
+// Slot 0: the black patches' emission; slot 1 + k: factor k's block.
 template <typename T>
 T* Scratch(int slot, std::size_t size) {
-  thread_local HugeBuffer<T> buffers[2];
+  thread_local HugeBuffer<T> buffers[1 + kNumChannels];
   HugeBuffer<T>& buf = buffers[slot];
   if (buf.size() < size) buf = HugeBuffer<T>(std::max(size, buf.size() * 2));
   return buf.data();
@@ -434,38 +436,41 @@ Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> em
     auto columns = [&](std::size_t k) {
       return static_cast<int>(factor_channels[k].size()) * count;
     };
-    // Solves columns [first, first + ncols) of factor k; `threads` as in
-    // RfpCholesky::SolveMany.
-    auto solve_factor = [&](std::size_t k, int first, int ncols, int threads) {
-      const ChannelSystem<T>& sys = systems[k];
+    // Column c of factor k's block: emission c / nc, channel
+    // channels[c % nc] (nc = channels.size()). Returns the column's emission
+    // and radiosity, and the channel's offset in each patch's RGB triple.
+    auto column = [&](std::size_t k, int c) {
       const std::vector<int>& channels = factor_channels[k];
       const int nc = static_cast<int>(channels.size());
+      const auto e = static_cast<std::size_t>(c / nc);
+      return std::tuple{emission[e].data(), radiosity[e].data(),
+                        static_cast<std::size_t>(channels[static_cast<std::size_t>(c % nc)])};
+    };
+    auto at = [](std::int32_t patch, std::size_t channel) {
+      return static_cast<std::size_t>(patch) * kNumChannels + channel;
+    };
+    // Columns [first, first + ncols) of factor k: `load` sets the
+    // radiosity of its black patches and returns the right-hand sides (null
+    // when the factor has no active patch), `store` writes the solution
+    // back. `own_kernels`: the black patches' light through the
+    // few-right-hand-side kernel on this thread rather than OpenBLAS, whose
+    // threads spin on the other cores for a while after each call and would
+    // take them from the solve that follows (RfpCholesky::SolveTogether).
+    auto load = [&](std::size_t k, int first, int ncols, bool own_kernels) -> T* {
+      const ChannelSystem<T>& sys = systems[k];
       const int na = static_cast<int>(sys.active.size());
       const int np = static_cast<int>(sys.passive.size());
-      // Column (e, ci) of the block: emission e, channel channels[ci]; local
-      // column `col` of this call is column first + col of the block.
-      // The column's emission and radiosity, and the channel's offset in
-      // each patch's RGB triple.
-      auto column = [&](int col) {
-        const int c = first + col;
-        const auto e = static_cast<std::size_t>(c / nc);
-        return std::tuple{emission[e].data(), radiosity[e].data(),
-                          static_cast<std::size_t>(channels[static_cast<std::size_t>(c % nc)])};
-      };
-      auto at = [](std::int32_t patch, std::size_t channel) {
-        return static_cast<std::size_t>(patch) * kNumChannels + channel;
-      };
       for (int col = 0; col < ncols; ++col) {  // rho = 0: B = E exactly
-        const auto [e, b, ch] = column(col);
+        const auto [e, b, ch] = column(k, first + col);
         for (int p = 0; p < np; ++p) {
           const std::size_t i = at(sys.passive[static_cast<std::size_t>(p)], ch);
           b[i] = e[i];
         }
       }
-      if (na == 0) return;
-      T* w = Scratch<T>(0, static_cast<std::size_t>(na) * ncols);
+      if (na == 0) return nullptr;
+      T* w = Scratch<T>(1 + static_cast<int>(k), static_cast<std::size_t>(na) * ncols);
       for (int col = 0; col < ncols; ++col) {
-        const auto [e, b, ch] = column(col);
+        const auto [e, b, ch] = column(k, first + col);
         T* wc = w + static_cast<std::size_t>(col) * na;
         for (int a = 0; a < na; ++a) {
           const auto ia = static_cast<std::size_t>(a);
@@ -473,20 +478,31 @@ Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> em
         }
       }
       if (np > 0) {  // W += C E_0: the emission of black patches lights the rest
-        T* e0 = Scratch<T>(1, static_cast<std::size_t>(np) * ncols);
+        T* e0 = Scratch<T>(0, static_cast<std::size_t>(np) * ncols);
         for (int col = 0; col < ncols; ++col) {
-          const auto [e, b, ch] = column(col);
+          const auto [e, b, ch] = column(k, first + col);
           for (int p = 0; p < np; ++p) {
             e0[static_cast<std::size_t>(col) * np + p] =
                 static_cast<T>(e[at(sys.passive[static_cast<std::size_t>(p)], ch)]);
           }
         }
+        if constexpr (std::is_same_v<T, float>) {
+          if (own_kernels) {  // W -= C (-E_0)
+            for (std::size_t v = 0; v < static_cast<std::size_t>(np) * ncols; ++v) e0[v] = -e0[v];
+            MultiRhsUpdate('N', na, np, sys.passive_coupling.data(), na, e0, w, ncols, na);
+            return w;
+          }
+        }
         blas::Ops<T>::gemm('N', 'N', na, ncols, np, T(1), sys.passive_coupling.data(), na, e0, np,
                            T(1), w, na);
       }
-      sys.factor.SolveMany(w, ncols, na, threads);
+      return w;
+    };
+    auto store = [&](std::size_t k, int first, int ncols, const T* w) {
+      const ChannelSystem<T>& sys = systems[k];
+      const int na = static_cast<int>(sys.active.size());
       for (int col = 0; col < ncols; ++col) {
-        const auto [e, b, ch] = column(col);
+        const auto [e, b, ch] = column(k, first + col);
         const T* wc = w + static_cast<std::size_t>(col) * na;
         for (int a = 0; a < na; ++a) {
           const auto ia = static_cast<std::size_t>(a);
@@ -494,19 +510,32 @@ Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> em
         }
       }
     };
+    // `threads` as in RfpCholesky::SolveMany.
+    auto solve_factor = [&](std::size_t k, int first, int ncols, int threads) {
+      T* w = load(k, first, ncols, false);
+      if (w == nullptr) return;
+      systems[k].factor.SolveMany(w, ncols, static_cast<int>(systems[k].active.size()), threads);
+      store(k, first, ncols, w);
+    };
     // A few columns per factor: each factor's solve is one core's work
     // (RfpCholesky's multi-RHS kernels), so the factors run side by side on
     // the cores, one whole factor per task; the factors left over when
     // they do not divide evenly among the cores are split by columns, so no
     // core idles through the last one (3 factors on 2 cores: f0 | f1, then
-    // half of f2 each). Otherwise one factor at a time, each on every core.
+    // half of f2 each). One column per factor (a single dense request), or
+    // one factor for every channel: too little work for a core per factor,
+    // so every core works on all the factors at once, each update cut into
+    // chunks (RfpCholesky::SolveTogether). Otherwise (double, small
+    // factors, large batches) one factor at a time, each on every core.
     const int cores = HardwareThreads();
     const int num_factors = static_cast<int>(systems.size());
     bool side_by_side = num_factors > 1 && cores > 1;
+    bool together = cores > 1;
     for (int k = 0; k < num_factors; ++k) {
-      side_by_side =
-          side_by_side && systems[static_cast<std::size_t>(k)].factor.UsesMultiRhsKernels(
-                              columns(static_cast<std::size_t>(k)));
+      const RfpCholesky<T>& f = systems[static_cast<std::size_t>(k)].factor;
+      const int cols = columns(static_cast<std::size_t>(k));
+      side_by_side = side_by_side && f.UsesMultiRhsKernels(cols);
+      together = together && f.UsesMultiRhsKernels(cols, 1);
     }
     if (side_by_side) {
       struct Task {
@@ -534,6 +563,19 @@ Status RadiositySystem::SolveColumnsImpl(std::span<const std::span<const IO>> em
         }
       });
       if (out_of_memory) throw std::bad_alloc();
+    } else if (together) {
+      std::vector<typename RfpCholesky<T>::Columns> parts;
+      std::vector<std::size_t> factors;
+      for (std::size_t k = 0; k < systems.size(); ++k) {
+        T* w = load(k, 0, columns(k), true);
+        if (w == nullptr) continue;
+        parts.push_back(
+            {&systems[k].factor, w, columns(k), static_cast<int>(systems[k].active.size())});
+        factors.push_back(k);
+      }
+      RfpCholesky<T>::SolveTogether(parts.data(), static_cast<int>(parts.size()));
+      for (std::size_t p = 0; p < parts.size(); ++p)
+        store(factors[p], 0, parts[p].nrhs, parts[p].b);
     } else {
       for (std::size_t k = 0; k < systems.size(); ++k) solve_factor(k, 0, columns(k), 0);
     }

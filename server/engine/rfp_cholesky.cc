@@ -1,10 +1,16 @@
 #include "server/engine/rfp_cholesky.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
+#include <memory>
 #include <string>
+#include <thread>
 #include <type_traits>
+#include <vector>
 
+#include "server/common/check.h"
 #include "server/engine/blas.h"
 #include "server/engine/multi_rhs.h"
 #include "server/engine/parallel.h"
@@ -133,8 +139,8 @@ class Factorizer {
 struct BlasKernels {
   static constexpr int kLeaf = kSolveLeaf;
   template <typename T>
-  static void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs,
-                     int ldx) {
+  void Update(char trans, int rows, int cols, const T* m, int ld, const T* x, T* y, int nrhs,
+              int ldx) const {
     if (rows == 0 || cols == 0) return;
     const int out_rows = trans == 'N' ? rows : cols;
     const int inner = trans == 'N' ? cols : rows;
@@ -145,7 +151,7 @@ struct BlasKernels {
     }
   }
   template <typename T>
-  static void Leaf(char uplo, char trans, int n, const T* a, int ld, T* x, int nrhs, int ldx) {
+  void Leaf(char uplo, char trans, int n, const T* a, int ld, T* x, int nrhs, int ldx) const {
     if (nrhs == 1) {
       blas::Ops<T>::trsv(uplo, trans, n, a, ld, x);
     } else {
@@ -157,12 +163,12 @@ struct BlasKernels {
 // The few-right-hand-side kernels (multi_rhs.h), float only, one thread.
 struct MultiRhsKernels {
   static constexpr int kLeaf = 64;
-  static void Update(char trans, int rows, int cols, const float* m, int ld, const float* x,
-                     float* y, int nrhs, int ldx) {
+  void Update(char trans, int rows, int cols, const float* m, int ld, const float* x, float* y,
+              int nrhs, int ldx) const {
     MultiRhsUpdate(trans, rows, cols, m, ld, x, y, nrhs, ldx);
   }
-  static void Leaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
-                   int ldx) {
+  void Leaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
+            int ldx) const {
     MultiRhsTriangularLeaf(uplo, trans, n, a, ld, x, nrhs, ldx);
   }
 };
@@ -174,10 +180,11 @@ struct MultiRhsKernels {
 // the triangle through ?gemv / ?gemm, which OpenBLAS threads, and leaves only
 // small diagonal blocks to ?trsv / ?trsm.
 template <typename K, typename T>
-void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int nrhs, int ldx) {
+void TriangularSolve(const K& k, char uplo, char trans, const T* a, int n, int ld, T* x, int nrhs,
+                     int ldx) {
   if (n == 0) return;
   if (n <= K::kLeaf) {
-    K::Leaf(uplo, trans, n, a, ld, x, nrhs, ldx);
+    k.Leaf(uplo, trans, n, a, ld, x, nrhs, ldx);
     return;
   }
   const int m = SplitPoint(n);
@@ -194,31 +201,186 @@ void TriangularSolve(char uplo, char trans, const T* a, int n, int ld, T* x, int
   T* x1 = x;
   T* x2 = x + m;
   if (forward) {  // x2 -= op(A)21 x1, op(A)21 = A21 (L,N) or A12^T (U,T)
-    TriangularSolve<K>(uplo, trans, a11, m, ld, x1, nrhs, ldx);
-    K::Update(trans, off_rows, off_cols, off, ld, x1, x2, nrhs, ldx);
-    TriangularSolve<K>(uplo, trans, a22, r, ld, x2, nrhs, ldx);
+    TriangularSolve(k, uplo, trans, a11, m, ld, x1, nrhs, ldx);
+    k.Update(trans, off_rows, off_cols, off, ld, x1, x2, nrhs, ldx);
+    TriangularSolve(k, uplo, trans, a22, r, ld, x2, nrhs, ldx);
   } else {  // x1 -= op(A)12 x2, op(A)12 = A12 (U,N) or A21^T (L,T)
-    TriangularSolve<K>(uplo, trans, a22, r, ld, x2, nrhs, ldx);
-    K::Update(trans, off_rows, off_cols, off, ld, x2, x1, nrhs, ldx);
-    TriangularSolve<K>(uplo, trans, a11, m, ld, x1, nrhs, ldx);
+    TriangularSolve(k, uplo, trans, a22, r, ld, x2, nrhs, ldx);
+    k.Update(trans, off_rows, off_cols, off, ld, x2, x1, nrhs, ldx);
+    TriangularSolve(k, uplo, trans, a11, m, ld, x1, nrhs, ldx);
   }
 }
 
 // The L L^T solve on the three RFP pieces (T1 = L11, S = L21, T2 = L22^T).
 template <typename K, typename T>
-void SolveRfp(const T* t1, const T* s, const T* t2, int n1, int n2, int ld, T* b, int nrhs,
-              int ldb) {
+void SolveRfp(const K& k, const T* t1, const T* s, const T* t2, int n1, int n2, int ld, T* b,
+              int nrhs, int ldb) {
   T* b1 = b;
   T* b2 = b + n1;
   // L Y = B:   Y1 = L11^-1 B1;  B2 -= L21 Y1;  Y2 = L22^-1 B2  (L22 = T2^T)
-  TriangularSolve<K>('L', 'N', t1, n1, ld, b1, nrhs, ldb);
-  K::Update('N', n2, n1, s, ld, b1, b2, nrhs, ldb);
-  TriangularSolve<K>('U', 'T', t2, n2, ld, b2, nrhs, ldb);
+  TriangularSolve(k, 'L', 'N', t1, n1, ld, b1, nrhs, ldb);
+  k.Update('N', n2, n1, s, ld, b1, b2, nrhs, ldb);
+  TriangularSolve(k, 'U', 'T', t2, n2, ld, b2, nrhs, ldb);
   // L^T X = Y: X2 = L22^-T Y2;  Y1 -= L21^T X2;  X1 = L11^-T Y1
-  TriangularSolve<K>('U', 'N', t2, n2, ld, b2, nrhs, ldb);
-  K::Update('T', n2, n1, s, ld, b2, b1, nrhs, ldb);
-  TriangularSolve<K>('L', 'T', t1, n1, ld, b1, nrhs, ldb);
+  TriangularSolve(k, 'U', 'N', t2, n2, ld, b2, nrhs, ldb);
+  k.Update('T', n2, n1, s, ld, b2, b1, nrhs, ldb);
+  TriangularSolve(k, 'L', 'T', t1, n1, ld, b1, nrhs, ldb);
 }
+
+// The few-right-hand-side solve recorded instead of run: the recursion
+// appends its leaves and updates, in order, to a plan, and SolveTogether runs
+// the plans of several factors at once. An update is split along op(M)'s
+// rows into chunks of about kChunkBytes of M that any thread may run; the
+// cuts fall on the kernels' own row (16) and column (4) groups, so a chunked
+// update computes exactly what one MultiRhsUpdate call over it does.
+struct SolveStep {
+  bool leaf;
+  char uplo;       // leaf: the stored triangle
+  char trans;      // leaf: op(A) = A^T; update: op(M) = M^T
+  int rows, cols;  // update: M's shape; leaf: the order in rows
+  const float* m;
+  int ld;
+  const float* x;  // update only
+  float* y;        // update: y -= op(M) x; leaf: the right-hand sides
+  int nrhs, ldx;
+  int chunks;
+
+  void Run(int chunk) const {
+    if (leaf) {
+      MultiRhsTriangularLeaf(uplo, trans, rows, m, ld, y, nrhs, ldx);
+      return;
+    }
+    const bool by_rows = trans == 'N';
+    const int out = by_rows ? rows : cols;
+    const int unit = by_rows ? 16 : 4;
+    const int o0 =
+        chunk == 0 ? 0 : static_cast<int>(std::int64_t{out} * chunk / chunks) / unit * unit;
+    const int o1 = chunk + 1 == chunks
+                       ? out
+                       : static_cast<int>(std::int64_t{out} * (chunk + 1) / chunks) / unit * unit;
+    if (by_rows) {
+      MultiRhsUpdate('N', o1 - o0, cols, m + o0, ld, x, y + o0, nrhs, ldx);
+    } else {
+      MultiRhsUpdate('T', rows, o1 - o0, m + static_cast<std::size_t>(o0) * ld, ld, x, y + o0, nrhs,
+                     ldx);
+    }
+  }
+};
+
+struct PlanKernels {
+  static constexpr int kLeaf = MultiRhsKernels::kLeaf;
+  static constexpr std::size_t kChunkBytes = 256 << 10;
+  // A y -= M x chunk reads this many rows of each of M's columns: shorter
+  // column pieces defeat the hardware prefetcher.
+  static constexpr int kMinChunkRows = 512;
+  std::vector<SolveStep>* plan;
+
+  void Update(char trans, int rows, int cols, const float* m, int ld, const float* x, float* y,
+              int nrhs, int ldx) const {
+    if (rows == 0 || cols == 0) return;
+    const int groups = trans == 'N' ? std::max(1, rows / kMinChunkRows) : (cols + 3) / 4;
+    const std::size_t bytes = static_cast<std::size_t>(rows) * cols * sizeof(float);
+    const int chunks = static_cast<int>(std::clamp<std::size_t>(
+        (bytes + kChunkBytes - 1) / kChunkBytes, 1, static_cast<std::size_t>(groups)));
+    plan->push_back({false, 'L', trans, rows, cols, m, ld, x, y, nrhs, ldx, chunks});
+  }
+  void Leaf(char uplo, char trans, int n, const float* a, int ld, float* x, int nrhs,
+            int ldx) const {
+    plan->push_back({true, uplo, trans, n, n, a, ld, nullptr, x, nrhs, ldx, 1});
+  }
+};
+
+// Runs several factors' plans on the calling thread and the helper threads.
+// Each factor's steps run in order (a step starts when every chunk of the
+// one before is done). A thread takes the next unclaimed chunk of its own
+// ("home") factor, or else of the least advanced other one, so with three
+// factors on two cores each core streams a factor of its own and both share
+// the third, and while one thread runs a factor's leaf the other streams
+// updates. No thread waits on a thread that never came: a participant that
+// arrives late finds less, or nothing, left to do. Threads that find
+// nothing to claim (every chunk of every current step taken) spin briefly,
+// then yield.
+class TeamSolve {
+ public:
+  explicit TeamSolve(std::vector<std::vector<SolveStep>> plans)
+      : plans_(std::move(plans)), state_(plans_.size()) {
+    for (std::size_t f = 0; f < plans_.size(); ++f) {
+      state_[f].counters = std::make_unique<Counters[]>(plans_[f].size());
+    }
+  }
+
+  void Participate() {
+    const int nf = static_cast<int>(plans_.size());
+    // Each participant streams a factor of its own while it can (no two
+    // threads on one block), then helps the least advanced of the others.
+    const int home = arrivals_.fetch_add(1, std::memory_order_relaxed) % std::max(1, nf);
+    for (int idle = 0;;) {
+      // The home factor, then the others by progress, least advanced first.
+      int order[kMaxFactors];
+      int steps[kMaxFactors];
+      int live = 0;
+      for (int f = 0; f < nf; ++f) {
+        const int s = state_[static_cast<std::size_t>(f)].step.load(std::memory_order_acquire);
+        const int total = static_cast<int>(plans_[static_cast<std::size_t>(f)].size());
+        if (s == total) continue;
+        steps[f] = s;
+        int at = live++;
+        const auto ahead = [&](int g) {
+          if (g == home) return false;
+          if (f == home) return true;
+          return std::int64_t{steps[g]} * total >
+                 std::int64_t{s} * static_cast<int>(plans_[static_cast<std::size_t>(g)].size());
+        };
+        for (; at > 0 && ahead(order[at - 1]); --at) order[at] = order[at - 1];
+        order[at] = f;
+      }
+      if (live == 0) return;
+      bool worked = false;
+      for (int i = 0; i < live && !worked; ++i) {
+        const auto f = static_cast<std::size_t>(order[i]);
+        const auto s = static_cast<std::size_t>(steps[order[i]]);
+        const SolveStep& step = plans_[f][s];
+        Counters& c = state_[f].counters[s];
+        const int chunk = c.next.fetch_add(1, std::memory_order_relaxed);
+        if (chunk >= step.chunks) continue;
+        step.Run(chunk);
+        if (c.done.fetch_add(1, std::memory_order_acq_rel) + 1 == step.chunks) {
+          state_[f].step.store(static_cast<int>(s) + 1, std::memory_order_release);
+        }
+        worked = true;
+      }
+      if (worked) {
+        idle = 0;
+      } else if (++idle < 256) {
+        CpuRelax();
+      } else {
+        std::this_thread::yield();
+      }
+    }
+  }
+
+  static constexpr int kMaxFactors = 8;
+
+ private:
+  struct alignas(64) Counters {
+    std::atomic<int> next{0};  // chunks claimed
+    std::atomic<int> done{0};  // chunks finished
+  };
+  struct alignas(64) Factor {
+    std::atomic<int> step{0};  // the step now running; plan size when finished
+    std::unique_ptr<Counters[]> counters;
+  };
+
+  static void CpuRelax() {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+  }
+
+  std::vector<std::vector<SolveStep>> plans_;
+  std::vector<Factor> state_;
+  std::atomic<int> arrivals_{0};
+};
 
 }  // namespace
 
@@ -313,9 +475,9 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb, int threads) const {
       const int parts = std::min({threads > 0 ? threads : HardwareThreads(), (nrhs + 1) / 2});
       RunOnAllCores(parts, [&](int p) {
         const int c0 = nrhs * p / parts, c1 = nrhs * (p + 1) / parts;
-        SolveRfp<MultiRhsKernels>(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
-                                  BlockStart(data_.data(), t2_), n1_, n2_, ld_,
-                                  b + static_cast<std::size_t>(c0) * ldb, c1 - c0, ldb);
+        SolveRfp(MultiRhsKernels{}, BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
+                 BlockStart(data_.data(), t2_), n1_, n2_, ld_,
+                 b + static_cast<std::size_t>(c0) * ldb, c1 - c0, ldb);
       });
       return;
     }
@@ -348,9 +510,37 @@ void RfpCholesky<T>::SolveMany(T* b, int nrhs, int ldb, int threads) const {
 }
 
 template <typename T>
+void RfpCholesky<T>::SolveTogether(const Columns* parts, int count, int threads) {
+  CHECK_LE(count, TeamSolve::kMaxFactors);
+  bool kernels = std::is_same_v<T, float>;
+  for (int k = 0; k < count; ++k) {
+    CHECK(parts[k].factor->factored());
+    kernels = kernels && parts[k].factor->UsesMultiRhsKernels(parts[k].nrhs, 1);
+  }
+  if constexpr (std::is_same_v<T, float>) {
+    if (kernels) {
+      std::vector<std::vector<SolveStep>> plans(static_cast<std::size_t>(count));
+      for (int k = 0; k < count; ++k) {
+        const RfpCholesky& f = *parts[k].factor;
+        const float* base = f.data_.data();
+        SolveRfp(PlanKernels{&plans[static_cast<std::size_t>(k)]}, BlockStart(base, f.t1_),
+                 BlockStart(base, f.s_), BlockStart(base, f.t2_), f.n1_, f.n2_, f.ld_, parts[k].b,
+                 parts[k].nrhs, parts[k].ldb);
+      }
+      TeamSolve team(std::move(plans));
+      RunOnAllCores(std::min(threads > 0 ? threads : HardwareThreads(), HardwareThreads()),
+                    [&](int) { team.Participate(); });
+      return;
+    }
+  }
+  for (int k = 0; k < count; ++k)
+    parts[k].factor->SolveMany(parts[k].b, parts[k].nrhs, parts[k].ldb);
+}
+
+template <typename T>
 void RfpCholesky<T>::SolvePieces(T* b, int nrhs, int ldb) const {
-  SolveRfp<BlasKernels>(BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
-                        BlockStart(data_.data(), t2_), n1_, n2_, ld_, b, nrhs, ldb);
+  SolveRfp(BlasKernels{}, BlockStart(data_.data(), t1_), BlockStart(data_.data(), s_),
+           BlockStart(data_.data(), t2_), n1_, n2_, ld_, b, nrhs, ldb);
 }
 
 template class RfpCholesky<float>;

@@ -85,6 +85,27 @@ class RfpCholesky {
   // kernels win; above it the few-right-hand-side kernels do (measured at
   // n = 2000 and 4000: docs/performance.md, "Small batches").
   static constexpr int kMinMultiRhsOrder = 3000;
+  // One factor's share of SolveTogether: nrhs columns of b (leading
+  // dimension ldb >= the factor's n), solved in place.
+  struct Columns {
+    const RfpCholesky* factor;
+    T* b;
+    int nrhs;
+    int ldb;
+  };
+  // Solves several factors at once, each for its own columns, with up to
+  // `threads` threads (0: every core) working on all of them: each factor's
+  // recursive solve is recorded as a list of steps, every update is cut into
+  // chunks that any thread may run, and a thread with nothing left in one
+  // factor's current step (its leaf, say) takes chunks of another's. This
+  // is the path of one dense RGB request (one column on each of three
+  // factors): one factor after another through OpenBLAS's threaded ?gemv
+  // leaves the cores idle in every small ?trsv and in each call's start and
+  // end (docs/performance.md, "Solver"). Same results, bit for bit, as
+  // SolveMany on one thread. REQUIRES: every factor factored(); at most 8
+  // parts. Unless every part has UsesMultiRhsKernels(nrhs, 1) (so always in
+  // double), the parts go through SolveMany one after another instead.
+  static void SolveTogether(const Columns* parts, int count, int threads = 0);
   // Whether SolveMany(nrhs, threads) takes the few-right-hand-side kernels:
   // 2..kMaxMultiRhs columns, or one column on one thread (a piece of a
   // batch spread over the cores, where a ?gemv would compete for them).

@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "server/engine/rfp_cholesky.h"
@@ -86,15 +87,22 @@ TEST(MultiRhsTest, TriangularLeafSolvesEveryForm) {
   }
 }
 
-TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {
-  const int n = RfpCholesky<float>::kMinMultiRhsOrder + 1;
+// A factored, diagonally dominant random matrix of order n.
+RfpCholesky<float> RandomFactor(int n, uint32_t seed) {
   RfpCholesky<float> m(n);
-  std::mt19937 rng(6);
+  std::mt19937 rng(seed);
   std::uniform_real_distribution<float> u(0, 1);
   for (int j = 0; j < n; ++j) {
     for (int i = j; i < n; ++i) m.Set(i, j, i == j ? 2.0f * float(n) : u(rng));
   }
-  ASSERT_TRUE(m.Factorize().ok());
+  EXPECT_TRUE(m.Factorize().ok());
+  return m;
+}
+
+TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {
+  const int n = RfpCholesky<float>::kMinMultiRhsOrder + 1;
+  const RfpCholesky<float> m = RandomFactor(n, 6);
+  ASSERT_TRUE(m.factored());
   for (int nrhs : {1, 2, 7}) {
     for (int threads : {0, 1}) {
       if (nrhs == 1 && threads == 0) continue;  // the ?gemv path itself
@@ -113,6 +121,45 @@ TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {
       EXPECT_LT(err / scale, 1e-5) << "nrhs " << nrhs << " threads " << threads;
     }
   }
+}
+
+// SolveTogether (one dense request: a column on each channel factor, every
+// core on all of them) computes exactly what each factor's own solve on one
+// thread does, for factors of odd and even order and several column counts,
+// whether the helper threads join in or are busy with another caller's
+// solve (three callers at once: some run theirs alone).
+TEST(MultiRhsTest, SolveTogetherEqualsEachFactorAloneBitForBit) {
+  if (!HasMultiRhsKernels()) GTEST_SKIP() << "no AVX2/FMA";
+  const int n1 = RfpCholesky<float>::kMinMultiRhsOrder + 1;
+  const int n2 = RfpCholesky<float>::kMinMultiRhsOrder + 40;
+  const RfpCholesky<float> f1 = RandomFactor(n1, 8), f2 = RandomFactor(n2, 9);
+  struct Part {
+    const RfpCholesky<float>* factor;
+    int nrhs;
+  };
+  const Part layout[] = {{&f1, 1}, {&f2, 1}, {&f1, 3}};
+  std::vector<std::vector<float>> b, want;
+  for (const Part& p : layout) {
+    b.push_back(Random(static_cast<std::size_t>(p.factor->n()) * p.nrhs,
+                       static_cast<uint32_t>(b.size() + 10)));
+    want.push_back(b.back());
+    p.factor->SolveMany(want.back().data(), p.nrhs, p.factor->n(), /*threads=*/1);
+  }
+  auto solve = [&](int threads) {
+    std::vector<std::vector<float>> x = b;
+    std::vector<RfpCholesky<float>::Columns> parts;
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      parts.push_back({layout[k].factor, x[k].data(), layout[k].nrhs, layout[k].factor->n()});
+    }
+    RfpCholesky<float>::SolveTogether(parts.data(), static_cast<int>(parts.size()), threads);
+    return x;
+  };
+  for (int threads : {0, 1}) EXPECT_EQ(solve(threads), want) << "threads " << threads;
+  std::vector<std::vector<std::vector<float>>> got(3);
+  std::vector<std::thread> callers;
+  for (auto& g : got) callers.emplace_back([&] { g = solve(0); });
+  for (auto& t : callers) t.join();
+  for (const auto& g : got) EXPECT_EQ(g, want) << "concurrent callers";
 }
 
 }  // namespace

@@ -222,14 +222,26 @@ TEST(RadiositySystemTest, BatchEqualsSingleSolves) {
 // Above RfpCholesky's kMinMultiRhsOrder a float batch runs its channel
 // factors side by side on the cores (the third split by columns on two
 // cores), through the few-right-hand-side kernels; it must still equal the
-// single solves, which take OpenBLAS's ?gemv.
+// single solves, which run the three factors together on every core
+// (RfpCholesky::SolveTogether) and gather the black patches' light through
+// the kernels rather than OpenBLAS.
 TEST(RadiositySystemTest, SideBySideBatchEqualsSingleSolves) {
   const int n = RfpCholesky<float>::kMinMultiRhsOrder + 7;
-  const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 14));
+  SyntheticOptions options = RandomOptions(n, 14);
+  options.zero_rho_fraction = 0.1;  // black patches: the passive coupling, both ways
+  const SyntheticSystem sys = MakeSyntheticSystem(options);
   auto solver = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kFloat});
   ASSERT_TRUE(solver.ok());
   ASSERT_EQ(solver->report().num_factors, 3);
   ExpectBatchEqualsSingleSolves(*solver, n, 5, 60, 1e-5);
+  // And the single float solve against the double one.
+  auto exact = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kDouble});
+  ASSERT_TRUE(exact.ok());
+  const std::vector<float> e = RandomEmission(n, 0.2, 61);
+  std::vector<float> b(e.size()), want(e.size());
+  ASSERT_TRUE(solver->Solve(e, b).ok());
+  ASSERT_TRUE(exact->Solve(e, want).ok());
+  EXPECT_LT(RelativeError(b, want), 1e-5);
 }
 
 // SolveColumns reads each emission from, and writes each radiosity to, a
