@@ -6,11 +6,16 @@
 
 namespace relight::client {
 
-std::unique_ptr<Client> Client::Connect(const ConnectOptions& o) {
-  std::shared_ptr<grpc::ChannelCredentials> creds;
+grpc::ChannelArguments ChannelArguments() {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetMaxSendMessageSize(64 << 20);
+  return args;
+}
+
+std::unique_ptr<Client> Client::Connect(const ConnectOptions& o) {
+  std::shared_ptr<grpc::ChannelCredentials> creds;
+  grpc::ChannelArguments args = ChannelArguments();
   if (o.tls) {
     grpc::SslCredentialsOptions ssl;
     ssl.pem_root_certs = o.root_cert_pem;

@@ -75,6 +75,12 @@ struct Patches {
 // stream), so a client never draws garbage.
 StatusOr<Patches> AssemblePatches(const std::vector<v1::PatchChunk>& chunks);
 
+// The arguments of every channel Connect opens (the 64 MiB message limits;
+// gRPC's HTTP/2 defaults otherwise): for code that opens its own channel to
+// a relightd, or measures gRPC alone the way this library uses it
+// (relight-load's echo_1 phase).
+grpc::ChannelArguments ChannelArguments();
+
 class RelightStream;
 
 class Client {

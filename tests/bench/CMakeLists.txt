@@ -5,5 +5,5 @@ target_link_libraries(relight-bench PRIVATE relight_testing relight_engine PkgCo
                       relight_client relight_warnings)
 
 # The serving benchmark: a C++ client over loopback against relightd.
-add_executable(relight-load relight_load.cc)
+add_executable(relight-load relight_load.cc grpc_echo.cc)
 target_link_libraries(relight-load PRIVATE relight_client relight_cli_core relight_service relight_warnings)

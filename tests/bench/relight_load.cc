@@ -4,6 +4,7 @@
 //
 //   relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]
 //                [--seconds S] [--streams K] [--quick] [--json FILE]
+//                [--phases P[,P...]]
 //
 // It uploads the built-in Cornell box at N patches, with three more emitter
 // groups (the red and green walls and the floor made faintly emissive) so
@@ -14,8 +15,13 @@
 //   groups_1    one stream of group-scale requests (the fast path): relights/s
 //   single      one dense relight, end to end, against the engine's own solve
 //               time plus the payload transfer time measured in the same run
-// with p50/p99 latencies. The JSON object's keys are in docs/benchmark.md
-// (section "serving").
+// with p50/p99 latencies. --phases P,... runs only those; two more run only
+// when named there:
+//   luminaires_1  one stream of circuit-level requests after a layout of 8
+//                 luminaires on 4 circuits (the fast path, like groups_1)
+//   echo_1        gRPC alone (grpc_echo.h): messages of groups_1's sizes on a
+//                 callback-API stream, the floor groups_1 is read against
+// The JSON object's keys are in docs/benchmark.md (section "serving").
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -36,6 +42,7 @@
 #include "client/client.h"
 #include "server/common/log.h"
 #include "server/service/server.h"
+#include "tests/bench/grpc_echo.h"
 #include "tests/bench/json_writer.h"
 
 namespace relight::bench {
@@ -55,6 +62,13 @@ struct Flags {
   bool soak = false;  // --soak: the bounded load run instead of the phases
   int requests = 0;   // --soak: requests per stream (0: --seconds decides)
   int in_flight = 4;  // --soak: requests each stream keeps in flight
+  // --phases: the phases to run, by their JSON names (when unset, the four
+  // of a plain run; luminaires_1 and echo_1 run only when named).
+  std::vector<std::string> phases;
+  bool Runs(const std::string& phase) const {
+    if (phases.empty()) return phase != "luminaires_1" && phase != "echo_1";
+    return std::find(phases.begin(), phases.end(), phase) != phases.end();
+  }
 };
 
 [[noreturn]] void Usage(const std::string& why) {
@@ -63,6 +77,8 @@ struct Flags {
                "usage: relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]\n"
                "                    [--seconds S] [--streams K] [--quick] [--json FILE]\n"
                "                    [--batch-window-us US]   (with --spawn)\n"
+               "                    [--phases P[,P...]]   (dense_1 dense_k groups_1 "
+               "luminaires_1 echo_1 single)\n"
                "                    [--soak [--requests M] [--in-flight W]]  (N = --streams)\n",
                why.c_str());
   std::exit(2);
@@ -92,7 +108,16 @@ Flags ParseFlags(int argc, char** argv) {
       f.json_path = value();
     else if (a == "--batch-window-us")
       f.batch_window_us = std::atoi(value().c_str());
-    else if (a == "--soak")
+    else if (a == "--phases") {
+      std::stringstream list(value());
+      for (std::string p; std::getline(list, p, ',');) {
+        if (p != "dense_1" && p != "dense_k" && p != "groups_1" && p != "luminaires_1" &&
+            p != "echo_1" && p != "single") {
+          Usage("unknown phase " + p);
+        }
+        f.phases.push_back(p);
+      }
+    } else if (a == "--soak")
       f.soak = true;
     else if (a == "--requests")
       f.requests = std::atoi(value().c_str());
@@ -130,6 +155,30 @@ client::SceneData CornellWithGroups() {
     }
   }
   return std::move(scene).value();
+}
+
+// Eight isotropic luminaires 5 cm under the ceiling, two on each of four
+// circuits: a layout whose circuit relights take the group fast path (the
+// requests name circuits only, so each answer sums the 8 luminaire
+// responses; the groups stay off).
+// Returns the circuit names.
+StatusOr<std::vector<std::string>> AddLuminaires(client::Client& c, const std::string& id) {
+  v1::UpdateLayoutRequest req;
+  req.set_scene_id(id);
+  req.set_replace(true);
+  std::vector<std::string> circuits;
+  for (int k = 0; k < 8; ++k) {
+    v1::Luminaire* l = req.add_luminaires();
+    l->set_name("L" + std::to_string(k));
+    l->set_circuit("circuit" + std::to_string(k / 2));
+    if (k % 2 == 0) circuits.push_back(l->circuit());
+    l->mutable_photometry()->set_isotropic_lm(20.0 + k);
+    l->mutable_position_m()->set_x(0.1 + 0.12 * (k % 4));
+    l->mutable_position_m()->set_y(0.5);
+    l->mutable_position_m()->set_z(0.15 + 0.25 * (k / 4));
+  }
+  RELIGHT_RETURN_IF_ERROR(c.UpdateLayout(req).status());
+  return circuits;
 }
 
 struct Phase {
@@ -523,14 +572,79 @@ int Main(int argc, char** argv) {
   serving.Set("streams", flags.streams);
   serving.Set("seconds_per_phase", flags.seconds);
   serving.Set("ready_s", ready_s);
-  const Phase d1 = Run(*c, 1, flags.seconds, dense);
-  Report("dense_1", d1, serving);
-  const Phase dk = Run(*c, flags.streams, flags.seconds, dense);
-  Report("dense_k", dk, serving);
-  std::printf("  %d streams / 1 stream throughput: %.2fx\n", flags.streams, dk.rate() / d1.rate());
-  serving.Set("dense_k_over_1", dk.rate() / d1.rate());
-  const Phase g1 = Run(*c, 1, flags.seconds, groups);
-  Report("groups_1", g1, serving);
+  uint64_t errors = 0;
+  Phase d1, dk;
+  if (flags.Runs("dense_1")) {
+    d1 = Run(*c, 1, flags.seconds, dense);
+    Report("dense_1", d1, serving);
+    errors += d1.errors;
+  }
+  if (flags.Runs("dense_k")) {
+    dk = Run(*c, flags.streams, flags.seconds, dense);
+    Report("dense_k", dk, serving);
+    errors += dk.errors;
+  }
+  if (flags.Runs("dense_1") && flags.Runs("dense_k")) {
+    std::printf("  %d streams / 1 stream throughput: %.2fx\n", flags.streams,
+                dk.rate() / d1.rate());
+    serving.Set("dense_k_over_1", dk.rate() / d1.rate());
+  }
+  if (flags.Runs("groups_1")) {
+    const Phase g1 = Run(*c, 1, flags.seconds, groups);
+    Report("groups_1", g1, serving);
+    errors += g1.errors;
+  }
+  if (flags.Runs("luminaires_1")) {
+    StatusOr<std::vector<std::string>> circuits = AddLuminaires(*c, id);
+    if (!circuits.ok()) {
+      std::fprintf(stderr, "relight-load: layout: %s\n", circuits.status().ToString().c_str());
+      return 1;
+    }
+    auto levels = [&](int, uint64_t k) {
+      v1::RelightRequest r;
+      r.set_scene_id(id);
+      r.set_request_id(k);
+      r.set_encoding(v1::FLOAT_LE_BYTES);
+      for (std::size_t i = 0; i < circuits->size(); ++i) {
+        v1::Rgb s;
+        const float v = float((k + i) % 10) / 10.0f;
+        s.set_r(v);
+        s.set_g(v);
+        s.set_b(v);
+        (*r.mutable_groups()->mutable_scales())[(*circuits)[i]] = s;
+      }
+      return r;
+    };
+    const Phase l1 = Run(*c, 1, flags.seconds, levels);
+    Report("luminaires_1", l1, serving);
+    errors += l1.errors;
+  }
+  if (flags.Runs("echo_1")) {
+    // gRPC alone, messages of a group request's and its response's sizes.
+    const v1::RelightRequest req = groups(0, 1);
+    v1::RelightResponse resp;
+    resp.set_radiosity_le(std::string(3 * sizeof(float) * static_cast<std::size_t>(n), '\0'));
+    resp.set_num_patches(static_cast<uint32_t>(n));
+    resp.set_request_id(1);
+    resp.set_server_ms(0.1);
+    resp.set_path(v1::GROUP_RESPONSES);
+    resp.set_batch_size(1);
+    const EchoResult e = RunGrpcEcho(req.ByteSizeLong(), resp.ByteSizeLong(), flags.seconds);
+    Phase p;
+    p.requests = e.requests;
+    p.errors = e.errors;
+    p.seconds = e.seconds;
+    p.latency_ms = e.latency_ms;
+    Report("echo_1", p, serving);
+    errors += p.errors;
+  }
+  if (!flags.Runs("single")) {
+    if (!flags.json_path.empty()) std::ofstream(flags.json_path) << json.Dump() << "\n";
+    c.reset();
+    spawned.reset();
+    if (!tmp.empty()) std::filesystem::remove_all(tmp);
+    return errors == 0 ? 0 : 1;
+  }
 
   // Single request end to end vs engine solve + payload transfer, same run.
   // Transfer: a group request moves the same response bytes with no solve;
@@ -606,7 +720,7 @@ int Main(int argc, char** argv) {
   c.reset();
   spawned.reset();
   if (!tmp.empty()) std::filesystem::remove_all(tmp);
-  return (d1.errors + dk.errors + g1.errors) == 0 ? 0 : 1;
+  return errors == 0 ? 0 : 1;
 }
 
 }  // namespace
