@@ -11,6 +11,10 @@ namespace {
 
 // The channel pattern of k over 24 floats (8 triples): three vectors of
 // k0 k1 k2 k0 k1 k2 k0 k1 | k2 k0 k1 k2 k0 k1 k2 k0 | k1 k2 k0 k1 k2 k0 k1 k2.
+// kAdd false: the same arithmetic onto zeros instead of `o` (o is only
+// written), so the first term of a sum is bit for bit what adding it to a
+// zeroed array gives, without zeroing and re-reading the array.
+template <bool kAdd>
 __attribute__((target("avx2,fma"))) void AddScaledAvx2(float* o, const float* r, std::size_t values,
                                                        const engine::Rgb& k) {
   const __m256 k0 = _mm256_setr_ps(k[0], k[1], k[2], k[0], k[1], k[2], k[0], k[1]);
@@ -18,13 +22,16 @@ __attribute__((target("avx2,fma"))) void AddScaledAvx2(float* o, const float* r,
   const __m256 k2 = _mm256_setr_ps(k[1], k[2], k[0], k[1], k[2], k[0], k[1], k[2]);
   std::size_t i = 0;
   for (; i + 24 <= values; i += 24) {
-    _mm256_storeu_ps(o + i, _mm256_fmadd_ps(k0, _mm256_loadu_ps(r + i), _mm256_loadu_ps(o + i)));
+    _mm256_storeu_ps(o + i, _mm256_fmadd_ps(k0, _mm256_loadu_ps(r + i),
+                                            kAdd ? _mm256_loadu_ps(o + i) : _mm256_setzero_ps()));
     _mm256_storeu_ps(o + i + 8,
-                     _mm256_fmadd_ps(k1, _mm256_loadu_ps(r + i + 8), _mm256_loadu_ps(o + i + 8)));
+                     _mm256_fmadd_ps(k1, _mm256_loadu_ps(r + i + 8),
+                                     kAdd ? _mm256_loadu_ps(o + i + 8) : _mm256_setzero_ps()));
     _mm256_storeu_ps(o + i + 16,
-                     _mm256_fmadd_ps(k2, _mm256_loadu_ps(r + i + 16), _mm256_loadu_ps(o + i + 16)));
+                     _mm256_fmadd_ps(k2, _mm256_loadu_ps(r + i + 16),
+                                     kAdd ? _mm256_loadu_ps(o + i + 16) : _mm256_setzero_ps()));
   }
-  for (; i < values; ++i) o[i] += k[i % 3] * r[i];
+  for (; i < values; ++i) o[i] = (kAdd ? o[i] : 0.0f) + k[i % 3] * r[i];
 }
 
 // Each of 8 points' value spread over its triple: the lanes 0 0 0 1 1 1 2 2 |
@@ -64,28 +71,38 @@ V4 Load(const float* p) {
   return v;
 }
 
+template <bool kAdd = true>
 void Axpy(float* o, const V4& kv, const V4& v) {
-  const V4 x = Load(o) + kv * v;
+  const V4 x = (kAdd ? Load(o) : V4{0, 0, 0, 0}) + kv * v;
   std::memcpy(o, &x, sizeof x);
 }
 
-}  // namespace
-
-void AddScaled(float* o, const float* r, std::size_t triples, const engine::Rgb& k) {
+template <bool kAdd>
+void AddScaledTo(float* o, const float* r, std::size_t triples, const engine::Rgb& k) {
   const std::size_t values = 3 * triples;
   if (CpuHasAvx2Fma()) {
-    AddScaledAvx2(o, r, values, k);
+    AddScaledAvx2<kAdd>(o, r, values, k);
     return;
   }
   const V4 k0 = {k[0], k[1], k[2], k[0]}, k1 = {k[1], k[2], k[0], k[1]},
            k2 = {k[2], k[0], k[1], k[2]};
   std::size_t i = 0;
   for (; i + 12 <= values; i += 12) {
-    Axpy(o + i, k0, Load(r + i));
-    Axpy(o + i + 4, k1, Load(r + i + 4));
-    Axpy(o + i + 8, k2, Load(r + i + 8));
+    Axpy<kAdd>(o + i, k0, Load(r + i));
+    Axpy<kAdd>(o + i + 4, k1, Load(r + i + 4));
+    Axpy<kAdd>(o + i + 8, k2, Load(r + i + 8));
   }
-  for (; i < values; ++i) o[i] += k[i % 3] * r[i];
+  for (; i < values; ++i) o[i] = (kAdd ? o[i] : 0.0f) + k[i % 3] * r[i];
+}
+
+}  // namespace
+
+void AddScaled(float* o, const float* r, std::size_t triples, const engine::Rgb& k) {
+  AddScaledTo<true>(o, r, triples, k);
+}
+
+void SetScaled(float* o, const float* r, std::size_t triples, const engine::Rgb& k) {
+  AddScaledTo<false>(o, r, triples, k);
 }
 
 void AddScaledWhite(float* o, const float* r, std::size_t points, const engine::Rgb& k) {

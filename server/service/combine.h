@@ -17,6 +17,10 @@ namespace relight::service {
 // out[3 i + c] += k[c] * in[3 i + c] over `triples` RGB triples.
 void AddScaled(float* out, const float* in, std::size_t triples, const engine::Rgb& k);
 
+// out[3 i + c] = k[c] * in[3 i + c]: bit for bit what AddScaled gives onto
+// zeros, without reading `out` (the first term of a combination).
+void SetScaled(float* out, const float* in, std::size_t triples, const engine::Rgb& k);
+
 // out[3 i + c] += k[c] * in[i] over `points` values (a white quantity given
 // once per point, added to RGB triples).
 void AddScaledWhite(float* out, const float* in, std::size_t points, const engine::Rgb& k);

@@ -337,11 +337,21 @@ void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s, std::s
   CHECK(plan.path == RelightPlan::Path::kGroupResponses);
   CHECK_EQ(plan.group_scales.size(), s.group_responses.size());
   CHECK_EQ(b.size(), 3 * Index(s.num_patches()));
-  std::fill(b.begin(), b.end(), 0.0f);
+  // The first group sets b (no zeroing pass over the 96 KB of an 8000-patch
+  // answer and no re-read of it); the rest add to it.
+  bool set = false;
   for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
     if (IsZero(plan.group_scales[g])) continue;
-    AddScaled(b, s.group_responses[g], plan.group_scales[g]);
+    const std::vector<float>& r = s.group_responses[g];
+    CHECK_EQ(r.size(), b.size());
+    if (set) {
+      service::AddScaled(b.data(), r.data(), b.size() / 3, plan.group_scales[g]);
+    } else {
+      service::SetScaled(b.data(), r.data(), b.size() / 3, plan.group_scales[g]);
+      set = true;
+    }
   }
+  if (!set) std::fill(b.begin(), b.end(), 0.0f);
   AddLuminaireRadiosity(plan, b);
 }
 

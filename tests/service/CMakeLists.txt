@@ -41,6 +41,9 @@ add_test(NAME service_taken_port
                  --relightd $<TARGET_FILE:relightd>)
 set_tests_properties(service_taken_port PROPERTIES TIMEOUT 120)
 
+relight_test(service_combine_test combine_test.cc LIBS relight_service)
+add_test(NAME service_combine_baseline_cpu COMMAND service_combine_test)
+set_tests_properties(service_combine_baseline_cpu PROPERTIES ENVIRONMENT RELIGHT_CPU_BASELINE=1)
 relight_test(service_config_test config_test.cc LIBS relightd_config relight_service_testing)
 relight_test(service_lighting_test lighting_test.cc LIBS relight_service_testing)
 relight_test(service_calculations_test calculations_test.cc LIBS relight_service_testing)
