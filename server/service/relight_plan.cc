@@ -337,22 +337,27 @@ void CombineGroupResponses(const RelightPlan& plan, const ServedScene& s, std::s
   CHECK(plan.path == RelightPlan::Path::kGroupResponses);
   CHECK_EQ(plan.group_scales.size(), s.group_responses.size());
   CHECK_EQ(b.size(), 3 * Index(s.num_patches()));
-  // The first group sets b (no zeroing pass over the 96 KB of an 8000-patch
-  // answer and no re-read of it); the rest add to it.
+  // The first term sets b (no zeroing pass over the 96 KB of an 8000-patch
+  // answer and no re-read of it); the rest add to it. Groups, then
+  // luminaires, as the solve path's FinishRadiosity adds them.
   bool set = false;
-  for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
-    if (IsZero(plan.group_scales[g])) continue;
-    const std::vector<float>& r = s.group_responses[g];
+  auto add = [&](const std::vector<float>& r, const engine::Rgb& k) {
+    if (IsZero(k)) return;
     CHECK_EQ(r.size(), b.size());
     if (set) {
-      service::AddScaled(b.data(), r.data(), b.size() / 3, plan.group_scales[g]);
+      service::AddScaled(b.data(), r.data(), b.size() / 3, k);
     } else {
-      service::SetScaled(b.data(), r.data(), b.size() / 3, plan.group_scales[g]);
+      service::SetScaled(b.data(), r.data(), b.size() / 3, k);
       set = true;
     }
+  };
+  for (std::size_t g = 0; g < plan.group_scales.size(); ++g) {
+    add(s.group_responses[g], plan.group_scales[g]);
+  }
+  for (std::size_t l = 0; l < plan.luminaire_scales.size(); ++l) {
+    add(plan.layout->luminaires[l].response->radiosity, plan.luminaire_scales[l]);
   }
   if (!set) std::fill(b.begin(), b.end(), 0.0f);
-  AddLuminaireRadiosity(plan, b);
 }
 
 namespace {
