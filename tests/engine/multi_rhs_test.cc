@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "server/engine/huge_buffer.h"
 #include "server/engine/rfp_cholesky.h"
 
 namespace relight::engine {
@@ -87,16 +88,20 @@ TEST(MultiRhsTest, TriangularLeafSolvesEveryForm) {
   }
 }
 
-// A factored, diagonally dominant random matrix of order n.
+// A factored, diagonally dominant pseudo-random matrix of order n (a hash
+// fills the packed array: a generator per element costs seconds under the
+// sanitizers at these orders).
 RfpCholesky<float> RandomFactor(int n, uint32_t seed) {
-  RfpCholesky<float> m(n);
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(0, 1);
-  for (int j = 0; j < n; ++j) {
-    for (int i = j; i < n; ++i) m.Set(i, j, i == j ? 2.0f * float(n) : u(rng));
+  HugeBuffer<float> data(RfpCholesky<float>::PackedSize(n));
+  for (std::size_t v = 0; v < data.size(); ++v) {
+    const uint32_t h = (static_cast<uint32_t>(v) ^ seed) * 2654435761u;
+    data.data()[v] = static_cast<float>(h >> 8) / 16777216.0f;
   }
-  EXPECT_TRUE(m.Factorize().ok());
-  return m;
+  auto m = RfpCholesky<float>::FromRfpArray(n, false, std::move(data));
+  EXPECT_TRUE(m.ok());
+  for (int i = 0; i < n; ++i) m->Set(i, i, 2.0f * float(n));
+  EXPECT_TRUE(m->Factorize().ok());
+  return std::move(*m);
 }
 
 TEST(MultiRhsTest, RfpSolveAboveTheThresholdMatchesSingleColumns) {

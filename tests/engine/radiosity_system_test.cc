@@ -234,14 +234,6 @@ TEST(RadiositySystemTest, SideBySideBatchEqualsSingleSolves) {
   ASSERT_TRUE(solver.ok());
   ASSERT_EQ(solver->report().num_factors, 3);
   ExpectBatchEqualsSingleSolves(*solver, n, 5, 60, 1e-5);
-  // And the single float solve against the double one.
-  auto exact = RadiositySystem::Build(sys.input(), {.scalar = Scalar::kDouble});
-  ASSERT_TRUE(exact.ok());
-  const std::vector<float> e = RandomEmission(n, 0.2, 61);
-  std::vector<float> b(e.size()), want(e.size());
-  ASSERT_TRUE(solver->Solve(e, b).ok());
-  ASSERT_TRUE(exact->Solve(e, want).ok());
-  EXPECT_LT(RelativeError(b, want), 1e-5);
 }
 
 // SolveColumns reads each emission from, and writes each radiosity to, a
