@@ -137,6 +137,7 @@ Status MeasureSolver(const engine::RadiosityInput& input, Scalar scalar, int rep
   j.Set("factor_gflops", factor_gflops);
   j.Set("factor_peak_ratio", factor_gflops / peak);
   j.Set("rows_rescaled", rep.rows_rescaled);
+  j.Set("max_row_excess", rep.max_row_excess);
   j.Set("solve_1_ms", solve_1 * 1e3);
   j.Set("solve_8_ms_per_rhs", solve_8 * 1e3);
   j.Set("solve_16_ms_per_rhs", solve_16 * 1e3);
