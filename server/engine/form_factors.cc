@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <new>
 #include <thread>
 #include <vector>
@@ -57,6 +58,7 @@ struct PatchGeom {
   double area = 0;
   Vec3 centroid;
   double diameter = 0;
+  bool parallelogram = false;  // constant Jacobian: samples uniform in (u, v) are uniform in area
 };
 
 // One quadrature rule on [0,1]: Gauss-Legendre, exact for degree 2k-1.
@@ -165,6 +167,40 @@ RTCRay SegmentRay(const std::array<float, 3>& x, const std::array<float, 3>& y) 
   return r;
 }
 
+// A visibility sample: the point of cell `cell` of a k x k grid on q's
+// parameter square, jittered by the hash h within the middle `width` of the
+// cell (on a triangle, area-uniform on its collapsed quad); `density` is
+// proportional to the area per parameter area there (so a weight times it
+// is per area), 1 where that is constant (parallelograms, and triangles,
+// whose remap makes their samples area-uniform).
+struct Sample {
+  Vec3 x;
+  double density;
+};
+
+Sample StratifiedSample(const PatchGeom& q, int k, int cell, uint64_t h, double width) {
+  const double margin = 0.5 * (1 - width);
+  const int cx = cell % k, cy = cell / k;
+  const double u = (cx + margin + width * Unit(h)) / k;
+  double v = (cy + margin + width * Unit(SplitMix(h))) / k;
+  if (q.m == 3) v = 1 - std::sqrt(1 - v);
+  return {Bilinear(q, u, v), q.m == 3 || q.parallelogram ? 1.0 : Jacobian(q, u, v)};
+}
+
+std::array<float, 3> ToFloat(Vec3 x) {
+  return {static_cast<float>(x.x), static_cast<float>(x.y), static_cast<float>(x.z)};
+}
+
+// A hash of a point's coordinates' bits, chained onto h.
+uint64_t HashPoint(uint64_t h, Vec3 x) {
+  for (const double c : {x.x, x.y, x.z}) {
+    uint64_t bits;
+    std::memcpy(&bits, &c, sizeof(bits));
+    h = SplitMix(h ^ bits);
+  }
+  return h;
+}
+
 // A square [u0, u0 + h] x [v0, v0 + h] of a source patch's parameter
 // square, `depth` splits down from the whole.
 struct Piece {
@@ -174,13 +210,14 @@ struct Piece {
 
 // One worker's scratch for the rays of a row (kept per chunk of rows).
 struct RowBuffers {
-  std::vector<RTCRay> rays;                         // first pass, rays_per_pair per queued pair
-  std::vector<int> pair;                            // queued pairs' columns j
-  std::vector<double> pending;                      // their unoccluded G
-  std::vector<RTCRay> rays2;                        // second pass for partly occluded pairs
-  std::vector<std::pair<std::size_t, int>> refine;  // (queued index, first-pass visible)
-  std::vector<Piece> pieces;                        // a near pair's source pieces
-  std::vector<RTCRay> rays3;                        // a near pair's rays from its pieces
+  std::vector<RTCRay> rays;         // first pass, rays_per_pair per queued pair
+  std::vector<int> pair;            // queued pairs' columns j
+  std::vector<double> pending;      // their unoccluded G
+  std::vector<RTCRay> rays2;        // second pass for partly occluded pairs
+  std::vector<double> weights2;     // their kernel weights
+  std::vector<std::size_t> refine;  // their queued indices
+  std::vector<Piece> pieces;        // a near pair's source pieces
+  std::vector<RTCRay> rays3;        // a near pair's rays from its pieces
 };
 
 class CouplingJob {
@@ -206,7 +243,9 @@ class CouplingJob {
   double Unoccluded(int s, int o, std::vector<Piece>* pieces) const;
   double NearWithVisibility(int s, int o, RowBuffers& b);
   bool MayOcclude(int i, int j) const;
-  void AddRays(int i, int j, int pass, std::vector<RTCRay>& rays) const;
+  void AddRays(int i, int j, std::vector<RTCRay>& rays) const;
+  void AddRefineRays(int i, int j, RowBuffers& b) const;
+  double RefinedVisibility(std::size_t q, const RowBuffers& b) const;
   void Trace(std::vector<RTCRay>& rays);
   int Visible(const std::vector<RTCRay>& rays, std::size_t pair) const;
   void Flush(int i, std::span<float> row, RowBuffers& b);
@@ -257,6 +296,7 @@ void CouplingJob::Prepare() {
     q.d = Dot(p.normal, p.centroid_m);
     q.area = p.area_m2;
     q.centroid = p.centroid_m;
+    q.parallelogram = q.m == 4 && Length(q.c[0] + q.c[2] - q.c[1] - q.c[3]) <= tol_;
     for (int a = 0; a < 4; ++a) {
       for (int b = a + 1; b < 4; ++b) {
         q.diameter = std::max(q.diameter, Length(q.c[static_cast<std::size_t>(a)] -
@@ -271,18 +311,12 @@ void CouplingJob::Prepare() {
   samples_.resize(static_cast<std::size_t>(n_) * static_cast<std::size_t>(rays_per_pair_));
   for (int i = 0; i < n_; ++i) {
     const PatchGeom& q = g_[static_cast<std::size_t>(i)];
-    for (int cy = 0; cy < k; ++cy) {
-      for (int cx = 0; cx < k; ++cx) {
-        const uint64_t h = SplitMix((uint64_t(i) << 16) ^ uint64_t(cy * k + cx));
-        // Jitter within the middle 80% of the cell: keeps points off the
-        // patch edges, where rays would graze neighbouring faces.
-        double u = (cx + 0.1 + 0.8 * Unit(h)) / k;
-        double v = (cy + 0.1 + 0.8 * Unit(SplitMix(h))) / k;
-        if (q.m == 3) v = 1 - std::sqrt(1 - v);  // area-uniform on the collapsed quad
-        const Vec3 x = Bilinear(q, u, v) + offset_ * q.n;
-        samples_[static_cast<std::size_t>(i * rays_per_pair_ + cy * k + cx)] = {
-            static_cast<float>(x.x), static_cast<float>(x.y), static_cast<float>(x.z)};
-      }
+    for (int cell = 0; cell < rays_per_pair_; ++cell) {
+      const uint64_t h = SplitMix((uint64_t(i) << 16) ^ uint64_t(cell));
+      // Jitter within the middle 80% of the cell: keeps points off the
+      // patch edges, where rays would graze neighbouring faces.
+      const Sample x = StratifiedSample(q, k, cell, h, 0.8);
+      samples_[static_cast<std::size_t>(i * rays_per_pair_ + cell)] = ToFloat(x.x + offset_ * q.n);
     }
   }
 
@@ -518,19 +552,85 @@ void CouplingJob::Trace(std::vector<RTCRay>& rays) {
   rays_traced.fetch_add(static_cast<int64_t>(rays.size()), std::memory_order_relaxed);
 }
 
-// Appends the rays_per_pair_ rays of pair (i, j): sample k of i to sample
-// (k + shift) of j, the shift a hash of the pair (and of the pass), so
-// neighbouring pairs do not reuse one alignment of the strata and a second
-// pass draws different segments between the same points.
-void CouplingJob::AddRays(int i, int j, int pass, std::vector<RTCRay>& rays) const {
+// Appends the first rays_per_pair_ rays of pair (i, j): sample k of i to
+// sample (k + shift) of j, the shift a hash of the pair, so neighbouring
+// pairs do not reuse one alignment of the strata.
+void CouplingJob::AddRays(int i, int j, std::vector<RTCRay>& rays) const {
   const std::size_t per = static_cast<std::size_t>(rays_per_pair_);
-  const std::size_t shift = static_cast<std::size_t>(
-      (uint64_t(i) * 31 + uint64_t(j) * 17 + uint64_t(pass) * (per / 2 + 1)) % per);
+  const std::size_t shift = static_cast<std::size_t>((uint64_t(i) * 31 + uint64_t(j) * 17) % per);
   const std::array<float, 3>* si = &samples_[static_cast<std::size_t>(i) * per];
   const std::array<float, 3>* sj = &samples_[static_cast<std::size_t>(j) * per];
-  for (std::size_t k = 0; k < per; ++k) {
-    rays.push_back(SegmentRay(si[k], sj[(k + shift) % per]));
+  // In place (one resize, not a push_back per ray: out-of-line push_back
+  // calls showed as 8 % of the stage's profile on the Cornell box).
+  const std::size_t base = rays.size();
+  rays.resize(base + per);
+  RTCRay* out = rays.data() + base;
+  for (std::size_t k = 0; k < per; ++k) out[k] = SegmentRay(si[k], sj[(k + shift) % per]);
+}
+
+// Appends the second pass of a partly blocked pair (i, j): rays_per_pair_
+// rays between points stratified on both patches afresh for this pair, and
+// their kernel weights. A patch's own samples are the same for every pair,
+// so an unlucky draw (a column of four samples in the fifth of a patch that
+// a panel's edge covers) errs alike in every pair of its row, and the row
+// sum with it; fresh points make each pair's error its own, and they average out
+// along a row. The points are a hash of the two patches' centroids (the
+// source's first), so the estimate is a function of the pair, not of patch
+// order. Rays run from the source's points to the other's.
+void CouplingJob::AddRefineRays(int i, int j, RowBuffers& b) const {
+  const PatchGeom& pi = g_[static_cast<std::size_t>(i)];
+  const PatchGeom& pj = g_[static_cast<std::size_t>(j)];
+  const bool i_is_source = SourceFirst(pi, pj);
+  const PatchGeom& ps = i_is_source ? pi : pj;
+  const PatchGeom& po = i_is_source ? pj : pi;
+  const uint64_t seed = HashPoint(HashPoint(0, ps.centroid), po.centroid);
+  const int k = o_.visibility_grid, per = rays_per_pair_;
+  const int shift = static_cast<int>(seed % uint64_t(per));
+  const std::size_t base = b.rays2.size();
+  b.rays2.resize(base + static_cast<std::size_t>(per));
+  b.weights2.resize(b.rays2.size());
+  RTCRay* rays = b.rays2.data() + base;
+  double* weights = b.weights2.data() + base;
+  for (int cell = 0; cell < per; ++cell) {
+    // Nearly the whole cell (unbiased up to its 1% rims), still off the
+    // patch's own edges.
+    const Sample x = StratifiedSample(ps, k, cell, SplitMix(seed + 2 * uint64_t(cell)), 0.98);
+    const int other = (cell + shift) % per;
+    const Sample y = StratifiedSample(po, k, other, SplitMix(seed + 2 * uint64_t(other) + 1), 0.98);
+    const Vec3 d = y.x - x.x;
+    const double dd = Dot(d, d);
+    // cos at x times cos at y over r^2 (per area on both patches): the
+    // kernel of G at this pair of points; 0 where one point is behind the
+    // other's plane (no light goes along that segment, blocked or not).
+    weights[cell] = std::max(0.0, Dot(d, ps.n)) * std::max(0.0, -Dot(d, po.n)) / (dd * dd) *
+                    x.density * y.density;
+    rays[cell] = SegmentRay(ToFloat(x.x + offset_ * ps.n), ToFloat(y.x + offset_ * po.n));
   }
+}
+
+// The visibility of the q-th refined pair of b: the kernel-weighted
+// fraction of its second-pass rays that are unblocked, i.e. the estimate of
+// (integral of K V) / (integral of K) over the two patches, K the point to
+// point kernel, which is what scales the unoccluded G to the occluded one.
+// An unweighted fraction is the same where K is nearly constant, but where
+// visibility correlates with K it is not: through the 1 cm gap between a
+// panel and its ceiling a ceiling point reaches the walls only along
+// grazing rays, which carry almost no light, and counting them as average
+// rays made the covered ceiling patches' rows sum to 1.003 and more. If no
+// ray carries weight (samples behind the planes), the plain fraction.
+double CouplingJob::RefinedVisibility(std::size_t q, const RowBuffers& b) const {
+  const std::size_t per = static_cast<std::size_t>(rays_per_pair_);
+  double weight = 0, visible_weight = 0;
+  int visible = 0;
+  for (std::size_t r = q * per; r < (q + 1) * per; ++r) {
+    const bool hit = b.rays2[r].tfar < 0;
+    weight += b.weights2[r];
+    if (!hit) {
+      visible_weight += b.weights2[r];
+      ++visible;
+    }
+  }
+  return weight > 0 ? visible_weight / weight : visible / double(per);
 }
 
 int CouplingJob::Visible(const std::vector<RTCRay>& rays, std::size_t pair) const {
@@ -546,10 +646,13 @@ void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
   const double per = double(rays_per_pair_);
   // Pairs seen partly occluded get a second pass of rays (the ray count
   // adapts to the pair): their estimate has the largest variance, and they
-  // are a small fraction of the traced pairs. Near ones get visibility per
+  // are a small fraction of the traced pairs. The first pass only finds
+  // them: its points are the patches' own, shared by every pair of the row
+  // (AddRefineRays says why that matters). Near ones get visibility per
   // piece of the source instead (NearWithVisibility).
   b.refine.clear();
   b.rays2.clear();
+  b.weights2.clear();
   int64_t near_refined = 0;
   for (std::size_t p = 0; p < b.pair.size(); ++p) {
     const int v = Visible(b.rays, p);
@@ -562,17 +665,17 @@ void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
           i_is_source ? NearWithVisibility(i, j, b) : NearWithVisibility(j, i, b));
       ++near_refined;
     } else if (partial) {
-      b.refine.push_back({p, v});
-      AddRays(i, j, 1, b.rays2);
+      b.refine.push_back(p);
+      AddRefineRays(i, j, b);
     } else {
       row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / per);
     }
   }
   Trace(b.rays2);
   for (std::size_t q = 0; q < b.refine.size(); ++q) {
-    const std::size_t p = b.refine[q].first;
-    const int v = b.refine[q].second + Visible(b.rays2, q);
-    row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / (2 * per));
+    const std::size_t p = b.refine[q];
+    row[static_cast<std::size_t>(b.pair[p])] =
+        static_cast<float>(b.pending[p] * RefinedVisibility(q, b));
   }
   refined.fetch_add(static_cast<int64_t>(b.refine.size()) + near_refined,
                     std::memory_order_relaxed);
@@ -604,7 +707,7 @@ void CouplingJob::Row(int i, std::span<float> row, RowBuffers& b) {
       continue;
     }
     ++traced_here;
-    AddRays(i, j, 0, b.rays);
+    AddRays(i, j, b.rays);
     b.pair.push_back(j);
     b.pending.push_back(g);
     if (b.rays.size() >= kFlushRays) Flush(i, row, b);

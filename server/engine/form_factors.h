@@ -9,13 +9,16 @@
 // Gauss-Legendre points on s (1, 2 x 2 or near_points x near_points by the
 // distance of the pair relative to its size; near pairs on adaptively split
 // pieces of s), and V_ij is the fraction of unoccluded rays between
-// stratified sample points of the two patches (near pairs found partly
-// blocked: a fraction per piece of s, from rays out of its centre). Of
+// stratified sample points of the two patches (pairs found partly blocked:
+// near ones a fraction per piece of s, from rays out of its centre; others
+// the kernel-weighted fraction of a second set of rays between points drawn
+// for the pair). Of
 // each pair the patch with the smaller area (ties: by centroid) is the
 // source, so the estimate depends on the two patches only, not on which is
 // the row or on their order in the mesh: G is stored once per unordered pair
-// and is symmetric bit for bit. (Visibility rays do depend on patch indices:
-// their jitter is seeded by them.)
+// and is symmetric bit for bit. (The first visibility rays do depend on
+// patch indices: their jitter is seeded by them; the second pass of a
+// partly blocked pair is seeded by the two patches' centroids.)
 // Pairs that cannot exchange light (one behind the other's plane, coplanar
 // patches) are skipped and stay 0. Rays are traced only when some scene face
 // could lie between the two patches (a conservative test on the faces'
@@ -48,7 +51,9 @@ struct FormFactorOptions {
   // each patch). 1..16.
   int visibility_grid = 4;
   // Pairs whose first rays are partly blocked get as many rays again (the
-  // ray count adapts to the pair where the estimate is uncertain).
+  // ray count adapts to the pair where the estimate is uncertain), between
+  // points drawn afresh for the pair, and their kernel-weighted unblocked
+  // fraction replaces the first estimate (docs/scene.md, "Visibility").
   bool refine_partial = true;
   // Source quadrature per side for near pairs (centroid distance below
   // near_ratio x the larger patch diameter). 1..8.

@@ -265,11 +265,10 @@ TEST(FormFactorsTest, PanelFacingItsCeilingOneCentimetreAwayConservesEnergy) {
   // the ceiling 1 cm away, in a closed 3 x 3 x 2.8 m room; server defaults
   // (0.25 m patches, default quality). With one 4 x 4 rule per near pair it
   // kept 0.870 of its light; integrated adaptively, 0.984; with visibility
-  // per piece for near, partly blocked pairs, 0.987. The rest is lost by the
-  // ceiling patches across the panel's edge (rows 0.96-0.97): far pairs
-  // whose 4 x 4 stratified visibility samples see one column of four blocked
-  // where a fifth of the patch is (issue #16 asks 0.5 %; visibility samples
-  // that adapt to where it changes would close it).
+  // per piece for near, partly blocked pairs, 0.987; with the second pass of
+  // far, partly blocked pairs drawn afresh per pair and weighted by the
+  // kernel, 0.998 (the ceiling patches across the panel's edge had summed to
+  // 0.96-0.97, those it covers to 1.003). Issue #16 asks 0.5 %.
   SceneBuilder b;
   testing::RoomInside(b, {3, 3, 2.8});
   b.Surface("panel_top", 0.7f);
@@ -279,7 +278,7 @@ TEST(FormFactorsTest, PanelFacingItsCeilingOneCentimetreAwayConservesEnergy) {
   scene.surfaces[3].emission_w_m2 = {1000, 1000, 1000};
   ASSERT_TRUE(ValidateScene(scene).ok()) << ValidateScene(scene).ToString();
   const Computed c = Compute(scene, {.max_edge_m = 0.25});
-  ExpectBalanced(EnergyBalance(scene, c), 0.02, "panel 1 cm under the ceiling");
+  ExpectBalanced(EnergyBalance(scene, c), 0.005, "panel 1 cm under the ceiling");
 }
 
 TEST(FormFactorsTest, BoxesStandingOnTheFloorConserveEnergy) {
