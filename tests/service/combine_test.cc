@@ -26,7 +26,8 @@ TEST(CombineTest, SetScaledIsAddScaledOntoZerosBitForBit) {
     std::vector<float> added(in.size(), 0.0f), set(in.size(), std::nanf(""));
     AddScaled(added.data(), in.data(), triples, k);
     SetScaled(set.data(), in.data(), triples, k);
-    EXPECT_EQ(0, std::memcmp(added.data(), set.data(), in.size() * sizeof(float)))
+    // (memcmp only on non-empty arrays: an empty vector's data() may be null.)
+    EXPECT_TRUE(in.empty() || std::memcmp(added.data(), set.data(), in.size() * sizeof(float)) == 0)
         << triples << " triples";
   }
 }
