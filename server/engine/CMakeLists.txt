@@ -9,6 +9,7 @@ add_library(relight_engine
   direct_lighting.cc
   embree_scene.cc
   form_factors.cc
+  job_cost.cc
   mesher.cc
   multi_rhs.cc
   parallel.cc

@@ -12,6 +12,7 @@
 
 #include "server/common/check.h"
 #include "server/engine/blas.h"
+#include "server/engine/job_cost.h"
 #include "server/engine/multi_rhs.h"
 #include "server/engine/parallel.h"
 
@@ -202,6 +203,30 @@ class SystemBuilder {
   int n_;
 };
 
+ChannelGrouping GroupChannels(std::span<const Rgb> reflectance) {
+  ChannelGrouping g;
+  for (int c = 0; c < kNumChannels; ++c) {
+    int match = -1;
+    for (std::size_t k = 0; k < g.representative.size() && match < 0; ++k) {
+      const int r = g.representative[k];
+      bool same = true;
+      for (const Rgb& rho : reflectance) {
+        if (rho[static_cast<std::size_t>(c)] != rho[static_cast<std::size_t>(r)]) {
+          same = false;
+          break;
+        }
+      }
+      if (same) match = static_cast<int>(k);
+    }
+    if (match < 0) {
+      match = static_cast<int>(g.representative.size());
+      g.representative.push_back(c);
+    }
+    g.channel_factor[static_cast<std::size_t>(c)] = match;
+  }
+  return g;
+}
+
 StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
                                                  const SolverOptions& options,
                                                  const JobHooks& hooks) {
@@ -212,27 +237,9 @@ StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
   AssemblyReport& report = out.report_;
   RELIGHT_ASSIGN_OR_RETURN(std::vector<double> scale, RowRescale(input, report));
 
-  // Channels with bit-identical reflectance columns share a factor.
-  std::vector<int> representative;
-  for (int c = 0; c < kNumChannels; ++c) {
-    int match = -1;
-    for (std::size_t k = 0; k < representative.size() && match < 0; ++k) {
-      const int r = representative[k];
-      bool same = true;
-      for (const Rgb& rho : input.reflectance) {
-        if (rho[static_cast<std::size_t>(c)] != rho[static_cast<std::size_t>(r)]) {
-          same = false;
-          break;
-        }
-      }
-      if (same) match = static_cast<int>(k);
-    }
-    if (match < 0) {
-      match = static_cast<int>(representative.size());
-      representative.push_back(c);
-    }
-    report.channel_factor[static_cast<std::size_t>(c)] = match;
-  }
+  const ChannelGrouping grouping = GroupChannels(input.reflectance);
+  const std::vector<int>& representative = grouping.representative;
+  report.channel_factor = grouping.channel_factor;
   report.num_factors = static_cast<int>(representative.size());
 
   auto build = [&](auto tag) -> Status {
@@ -240,6 +247,19 @@ StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
     std::vector<ChannelSystem<T>> systems;
     SystemBuilder<T> builder(input, scale);
     const int nf = report.num_factors;
+    // Progress is the share of all factorizations' flops done (na^3 / 3 each).
+    struct {
+      std::vector<double> of, before;
+      double total = 0;
+    } flops;
+    for (int c : representative) {
+      int64_t na = 0;
+      for (const Rgb& rho : input.reflectance) na += rho[static_cast<std::size_t>(c)] > 0;
+      flops.before.push_back(flops.total);
+      flops.of.push_back(CholeskyFlops(na));
+      flops.total += flops.of.back();
+    }
+    if (flops.total == 0) flops.total = 1;  // nothing reflects: no factorization runs
     for (int k = 0; k < nf; ++k) {
       const int c = representative[static_cast<std::size_t>(k)];
       auto t0 = std::chrono::steady_clock::now();
@@ -249,7 +269,11 @@ StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
       JobHooks sub;
       sub.cancel = hooks.cancel;
       if (hooks.progress) {
-        sub.progress = [&hooks, k, nf](double f) { hooks.progress((k + f) / nf); };
+        sub.progress = [&hooks, &flops, k](double f) {
+          hooks.progress((flops.before[static_cast<std::size_t>(k)] +
+                          f * flops.of[static_cast<std::size_t>(k)]) /
+                         flops.total);
+        };
       }
       t0 = std::chrono::steady_clock::now();
       int failed_row = -1;

@@ -180,6 +180,15 @@ class RadiositySystem {
   std::variant<std::vector<ChannelSystem<float>>, std::vector<ChannelSystem<double>>> systems_;
 };
 
+// Which channels share a factor: those whose reflectance columns are
+// bit-identical. channel_factor[c] is channel c's factor; representative[k]
+// is the first channel of factor k (the one its system is assembled from).
+struct ChannelGrouping {
+  std::array<int, kNumChannels> channel_factor{};
+  std::vector<int> representative;
+};
+ChannelGrouping GroupChannels(std::span<const Rgb> reflectance);
+
 // The energy balance of one emission: per channel, the power the patches
 // absorb, sum_i A_i (1 - rho_i) H_i with H the incident light it produced
 // (IncidentFromPatches), over the power emitted, sum_i A_i E_i. In a closed

@@ -1,6 +1,5 @@
 #include "tests/bench/machine.h"
 
-#include <cblas.h>
 #include <immintrin.h>
 #include <sys/resource.h>
 
@@ -12,30 +11,12 @@
 #include <vector>
 
 #include "server/engine/huge_buffer.h"
+#include "server/engine/job_cost.h"
 
 namespace relight::bench {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-template <typename T, typename Gemm>
-double GemmGflops(int m, int repeats, Gemm gemm) {
-  const std::size_t size = static_cast<std::size_t>(m) * m;
-  engine::HugeBuffer<T> a(size), b(size), c(size);
-  for (std::size_t i = 0; i < size; ++i) {
-    a[i] = T(1) + T(i % 7) * T(0.01);
-    b[i] = T(1) - T(i % 5) * T(0.01);
-    c[i] = T(0);
-  }
-  gemm(m, a.data(), b.data(), c.data());  // warm-up: threads, pages
-  double best = 1e30;
-  for (int r = 0; r < repeats; ++r) {
-    const auto t0 = Clock::now();
-    gemm(m, a.data(), b.data(), c.data());
-    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count());
-  }
-  return 2.0 * m * double(m) * m / best / 1e9;
-}
 
 // XOR-reduce 256-bit words: integer ops keep the loop free of floating-point
 // dependencies, four accumulators hide latency, the result defeats DCE.
@@ -70,16 +51,13 @@ uint64_t ReadScalar(const std::byte* p, std::size_t bytes) {
 
 }  // namespace
 
+// The engine's own measurement, which the server's time model uses too.
 double MeasureSgemmGflops(int m, int repeats) {
-  return GemmGflops<float>(m, repeats, [](int n, const float* a, const float* b, float* c) {
-    cblas_sgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, n, n, n, 1.0f, a, n, b, n, 0.0f, c, n);
-  });
+  return engine::MeasureGemmGflops(engine::Scalar::kFloat, m, repeats);
 }
 
 double MeasureDgemmGflops(int m, int repeats) {
-  return GemmGflops<double>(m, repeats, [](int n, const double* a, const double* b, double* c) {
-    cblas_dgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, n, n, n, 1.0, a, n, b, n, 0.0, c, n);
-  });
+  return engine::MeasureGemmGflops(engine::Scalar::kDouble, m, repeats);
 }
 
 double MeasureReadGbps(std::size_t bytes, int threads, int repeats) {

@@ -1,5 +1,6 @@
 relight_test(engine_rfp_cholesky_test rfp_cholesky_test.cc)
 relight_test(engine_radiosity_system_test radiosity_system_test.cc)
+relight_test(engine_job_cost_test job_cost_test.cc)
 relight_test(engine_iterative_solvers_test iterative_solvers_test.cc)
 relight_test(engine_form_factors_test form_factors_test.cc)
 relight_test(engine_scene_test scene_test.cc)
