@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <new>
+#include <numeric>
 #include <thread>
 #include <vector>
 
@@ -761,6 +762,18 @@ std::string FormFactorStats::ToString() const {
   return buf;
 }
 
+namespace {
+
+// A stride near n / golden ratio that is coprime to n (1 for n <= 2), so
+// that t -> t * stride mod n visits every row once, well spread.
+int RowStride(int n) {
+  int s = std::max(1, static_cast<int>(0.618 * n));
+  while (std::gcd(s, n) != 1) ++s;
+  return s;
+}
+
+}  // namespace
+
 StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh,
                                             const FormFactorOptions& options, const JobHooks& hooks,
                                             FormFactorStats* stats) {
@@ -783,7 +796,14 @@ StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh
   const int64_t total_pairs = int64_t(n) * (n - 1) / 2;
   std::atomic<int64_t> pairs_done{0};
   const std::thread::id caller = std::this_thread::get_id();
-  // Longest rows first (row i has i pairs) so the dynamic chunks even out.
+  // Rows in a scrambled order, row (t * stride) mod n at step t with the
+  // stride coprime to n, so that every stretch of the run mixes rows of all
+  // surfaces and the fraction of pairs done grows at a steady pace: in mesh
+  // order the cost of a pair varies several-fold from surface to surface
+  // (the Cornell box's first fifth of pairs took a tenth of the time), and
+  // the ETA built on that fraction was off as much. Rows are independent, so
+  // G is the same in any order; the last chunks are short next to the run.
+  const int stride = RowStride(n);
   constexpr int kGrain = 4;
   ParallelFor(
       0, n, kGrain,
@@ -795,7 +815,7 @@ StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh
         buffers.rays.reserve(kFlushRays + 256);
         int64_t done = 0;
         for (int t = begin; t < end; ++t) {
-          const int i = n - 1 - t;
+          const int i = static_cast<int>(int64_t(t) * stride % n);
           job.Row(i, g.row(i), buffers);
           done += i;
         }
