@@ -128,8 +128,10 @@ StatusOr<Mesh> MeshScene(const Scene& scene, const MeshOptions& options,
   }
   const int64_t count = CountPatches(scene, h);
   if (count > limits.max_patches) {
-    return InvalidArgumentError("mesh: " + std::to_string(count) + " patches exceed the limit of " +
-                                std::to_string(limits.max_patches));
+    return InvalidArgumentError(
+        "mesh: " + std::to_string(count) + " patches exceed the limit of " +
+        std::to_string(limits.max_patches) +
+        (limits.max_patches_reason.empty() ? "" : " (" + limits.max_patches_reason + ")"));
   }
 
   Mesh mesh;

@@ -53,6 +53,9 @@ struct SceneLimits {
   int64_t max_faces = 1'000'000;
   int64_t max_surfaces = 65'536;
   int64_t max_patches = 20'000;
+  // Why max_patches is what it is (a server derives it from its memory),
+  // appended to the mesher's error in parentheses; empty: nothing appended.
+  std::string max_patches_reason{};
   // A face whose area is below min_face_area_rel * (scene bounding-box
   // diagonal)^2 is degenerate (zero or near-zero area).
   double min_face_area_rel = 1e-12;

@@ -17,10 +17,12 @@ usage: relightd [--key=value | --key value]...
   --allow-insecure-remote    allow plaintext on a non-loopback address
   --db=PATH                  SQLite cache file (default ./relight.db)
   --cache-budget-mb=N        cache size budget, least recently used out (0 = unlimited)
-  --memory-budget-mb=N       resident factors budget (default 8192)
+  --memory-budget-mb=N       resident factors budget (default half of the machine's memory)
+  --job-memory-mb=N          memory one factorization may use (default 85% of the machine's);
+                             it sets how many patches a scene may have
   --threads=N                cores to use (default all)
   --factor-queue=N           queued + running factorizations (default 16)
-  --max-patches=N            patches per scene (default 20000)
+  --max-patches=N            patches per scene (default 0: what --job-memory-mb holds)
   --max-upload-mb=N          bytes per upload (default 256)
   --max-message-mb=N         gRPC message size limit (default 64)
   --batch-window-us=N        solve batching window (default 1000)
@@ -83,6 +85,9 @@ Status Apply(const std::string& key, const std::string& value, service::ServerOp
   } else if (key == "memory-budget-mb") {
     RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 1, &v));
     o->scenes.memory_budget_bytes = static_cast<uint64_t>(v) << 20;
+  } else if (key == "job-memory-mb") {
+    RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 1, &v));
+    o->scenes.job_memory_bytes = static_cast<uint64_t>(v) << 20;
   } else if (key == "threads") {
     RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 0, &v));
     o->threads = static_cast<int>(v);
@@ -90,7 +95,7 @@ Status Apply(const std::string& key, const std::string& value, service::ServerOp
     RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 1, &v));
     o->scenes.max_queued_jobs = static_cast<int>(v);
   } else if (key == "max-patches") {
-    RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 1, &v));
+    RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 0, &v));
     o->scenes.limits.scene.max_patches = v;
   } else if (key == "max-upload-mb") {
     RELIGHT_RETURN_IF_ERROR(ParseInt(key, value, 1, &v));

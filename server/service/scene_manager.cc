@@ -7,6 +7,7 @@
 // clang-format on
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <limits>
 #include <map>
@@ -16,12 +17,11 @@
 #include "server/common/log.h"
 #include "server/engine/content_hash.h"
 #include "server/engine/form_factors.h"
+#include "server/engine/parallel.h"
 
 namespace relight::service {
 namespace {
 
-// Share of the pipeline's progress bar per stage (form factors dominate).
-constexpr double kFormFactorShare = 0.8;
 constexpr auto kNotifyEvery = std::chrono::milliseconds(100);
 
 int64_t UnixMs() {
@@ -65,16 +65,111 @@ UploadLimits ServingLimits(UploadLimits limits) {
   return limits;
 }
 
+// The memory defaults (0 in the options) from the machine's memory.
+SceneManagerOptions WithMemoryDefaults(SceneManagerOptions o) {
+  uint64_t memory = engine::PhysicalMemoryBytes();
+  if (memory == 0) memory = uint64_t{16} << 30;  // unknown: assume a 16 GB machine
+  if (o.memory_budget_bytes == 0) o.memory_budget_bytes = memory / 2;
+  if (o.job_memory_bytes == 0) o.job_memory_bytes = memory / 100 * 85;
+  return o;
+}
+
+engine::Scalar ScalarOf(const UploadedScene& s) { return s.solver_options.scalar; }
+
+// A job's GEMM rate is measured (a few tens of milliseconds) only when its
+// factorization is predicted to take seconds; smaller jobs use the prior.
+constexpr double kMeasureGemmAboveFlops = 1e11;
+// Rates learned from jobs shorter than this are noise.
+constexpr double kLearnFromStageS = 0.5;
+
 }  // namespace
 
 SceneManager::SceneManager(const SceneManagerOptions& options, storage::SceneStore* store)
-    : options_(options),
+    : options_(WithMemoryDefaults(options)),
       store_(store),
-      pool_(static_cast<std::size_t>(std::max(1, options.factor_workers))) {}
+      pool_(static_cast<std::size_t>(std::max(1, options.factor_workers))) {
+  for (engine::Scalar s : {engine::Scalar::kFloat, engine::Scalar::kDouble}) {
+    rates_[static_cast<int>(s)] = engine::MachineRates::Prior(engine::HardwareThreads(), s);
+  }
+}
+
+engine::SceneLimits SceneManager::MeshLimits(const UploadedScene& scene) const {
+  engine::SceneLimits limits = options_.limits.scene;
+  std::vector<engine::Rgb> rho;
+  bool reflects = false;
+  for (const engine::Surface& surf : scene.scene.surfaces) {
+    rho.push_back(surf.reflectance);
+    for (float r : surf.reflectance) reflects = reflects || r > 0;
+  }
+  // A scene black everywhere has no coupling and no factor; it is held to
+  // the one-channel count, which bounds what its mesh may cost.
+  const int channels =
+      reflects ? static_cast<int>(engine::GroupChannels(rho).representative.size()) : 1;
+  const engine::Scalar scalar = ScalarOf(scene);
+  const int64_t fits = engine::MaxPatchesWithin(options_.job_memory_bytes, channels, scalar);
+  if (limits.max_patches == 0 || fits < limits.max_patches) {
+    const int per_pair = 4 + channels * (scalar == engine::Scalar::kFloat ? 4 : 8);
+    limits.max_patches = fits;
+    limits.max_patches_reason = "the most this server's job memory budget of " +
+                                engine::GigabytesText(options_.job_memory_bytes) + " holds for " +
+                                std::to_string(channels) + " distinct reflectance channel(s) in " +
+                                std::string(engine::ScalarName(scalar)) +
+                                ": the coupling and the factors take " + std::to_string(per_pair) +
+                                " bytes per patch pair; --job-memory-mb sets the budget";
+  }
+  return limits;
+}
+
+engine::MachineRates SceneManager::RatesFor(const engine::JobShape& shape) {
+  const int k = static_cast<int>(shape.scalar);
+  double flops = 0;
+  for (int64_t order : shape.factor_orders) flops += engine::CholeskyFlops(order);
+  {
+    MutexLock lock(&mu_);
+    if (gemm_measured_[k] || flops < kMeasureGemmAboveFlops) return rates_[k];
+  }
+  // Outside the lock: BLAS on every thread for a moment (this job's own
+  // thread is about to use them all anyway).
+  const double gflops = engine::MeasureGemmGflops(shape.scalar, 1536, 2);
+  MutexLock lock(&mu_);
+  if (!gemm_measured_[k]) {
+    gemm_measured_[k] = true;
+    rates_[k].gemm_gflops = gflops;
+    RELIGHT_LOG("%s GEMM measured at %.1f GFLOP/s for the factorization time model",
+                std::string(engine::ScalarName(shape.scalar)).c_str(), gflops);
+  }
+  return rates_[k];
+}
+
+void SceneManager::LearnRates(const Job& job, double finishing_s) {
+  MutexLock lock(&mu_);
+  engine::MachineRates& r = rates_[static_cast<int>(job.shape.scalar)];
+  const double n = static_cast<double>(job.shape.num_patches);
+  if (job.form_factors_s > kLearnFromStageS) {
+    r.pairs_per_s = n * (n - 1) / 2 / job.form_factors_s;
+  }
+  const engine::StagePrediction predicted = engine::PredictStages(job.shape, r);
+  // Halfway (geometrically) to what this job measured: one odd job (a busy
+  // host) does not throw the next one's ETA far off.
+  if (job.factoring_s > kLearnFromStageS && predicted.factoring_s() > 0) {
+    r.factor_correction *= std::sqrt(predicted.factoring_s() / job.factoring_s);
+  }
+  if (finishing_s > kLearnFromStageS && predicted.finishing_s > 0) {
+    r.finish_bytes_per_s *= std::sqrt(predicted.finishing_s / finishing_s);
+  }
+}
 
 StatusOr<std::unique_ptr<SceneManager>> SceneManager::Create(const SceneManagerOptions& options,
                                                              storage::SceneStore* store) {
   std::unique_ptr<SceneManager> m(new SceneManager(options, store));
+  const SceneManagerOptions& o = m->options_;
+  RELIGHT_LOG(
+      "memory: a factorization job may use %s (at most %lld patches with 3 float "
+      "channels), resident scenes %s",
+      engine::GigabytesText(o.job_memory_bytes).c_str(),
+      static_cast<long long>(
+          engine::MaxPatchesWithin(o.job_memory_bytes, 3, engine::Scalar::kFloat)),
+      engine::GigabytesText(o.memory_budget_bytes).c_str());
   RELIGHT_RETURN_IF_ERROR(m->Restore());
   return m;
 }
@@ -145,8 +240,8 @@ StatusOr<SceneManager::SubmitResult> SceneManager::Submit(UploadedScene scene) {
   }
   if (!info.ok() && info.status().code() != StatusCode::kNotFound) return info.status();
 
-  RELIGHT_ASSIGN_OR_RETURN(
-      engine::Mesh mesh, engine::MeshScene(scene.scene, scene.mesh_options, options_.limits.scene));
+  RELIGHT_ASSIGN_OR_RETURN(engine::Mesh mesh,
+                           engine::MeshScene(scene.scene, scene.mesh_options, MeshLimits(scene)));
   if (!info.ok()) {  // acknowledged uploads are durable before the reply
     if (Status s = record::PutScene(*store_, id, scene, mesh);
         !s.ok()) {  // e.g. disk full: refused, not registered
@@ -218,6 +313,9 @@ void SceneManager::RunJob(Job job) {
     // A scene refactored from the store (its factor was unusable) keeps the
     // layout stored with it.
     LoadLayoutIfNeeded(*served);
+    if (served->system->num_patches() > 0 && !job.shape.factor_orders.empty()) {
+      LearnRates(job, Seconds(Clock::now() - job.factored));
+    }
     const uint64_t bytes = record::ResidentFactorBytes(*served->system);
     // Counters change in the same critical section as the state, so whoever
     // sees READY also sees the factorization counted.
@@ -267,48 +365,6 @@ void SceneManager::RunJob(Job job) {
 
 Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* out) {
   const std::string& id = job.id;
-  auto stage = [&](v1::SceneState state) {
-    Update(
-        id,
-        [&](Entry& e) {
-          const Clock::time_point now = Clock::now();
-          if (e.state == v1::QUEUED) {
-            e.timings.set_queued_s(Seconds(now - e.enqueued));
-            e.job_started = now;
-          } else if (e.state == v1::FORM_FACTORS) {
-            e.timings.set_form_factors_s(Seconds(now - e.stage_started));
-          }
-          e.state = state;
-          e.stage_started = now;
-        },
-        true);
-  };
-  auto progress_hooks = [&](double begin, double share) {
-    engine::JobHooks hooks;
-    hooks.cancel = job.cancel.get();
-    hooks.progress = [this, &id, begin, share](double f) {
-      Update(
-          id, [&](Entry& e) { e.progress = std::max(e.progress, begin + share * f); }, false);
-    };
-    return hooks;
-  };
-
-  stage(v1::FORM_FACTORS);
-  // A scene black everywhere (the direct-only validation rooms of lighting
-  // standards) reflects nothing: no form factors, no factor; its luminaires
-  // still give every patch its direct illuminance.
-  bool reflects = false;
-  for (const engine::Surface& surf : job.scene.scene.surfaces) {
-    for (float r : surf.reflectance) reflects = reflects || r > 0;
-  }
-  engine::FormFactorStats ff_stats;
-  engine::SymmetricCoupling coupling;
-  if (reflects) {
-    RELIGHT_ASSIGN_OR_RETURN(
-        coupling, engine::ComputeCoupling(job.scene.scene, job.mesh, job.scene.form_factor_options,
-                                          progress_hooks(0, kFormFactorShare), &ff_stats));
-  }
-  stage(v1::FACTORING);
   const int n = job.mesh.num_patches();
   std::vector<double> area(static_cast<std::size_t>(n));
   std::vector<engine::Rgb> rho(static_cast<std::size_t>(n));
@@ -318,13 +374,85 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
     rho[static_cast<std::size_t>(i)] =
         job.scene.scene.surfaces[static_cast<std::size_t>(p.surface)].reflectance;
   }
-  const auto t0 = Clock::now();
+  // A scene black everywhere (the direct-only validation rooms of lighting
+  // standards) reflects nothing: no form factors, no factor; its luminaires
+  // still give every patch its direct illuminance.
+  bool reflects = false;
+  for (const engine::Surface& surf : job.scene.scene.surfaces) {
+    for (float r : surf.reflectance) reflects = reflects || r > 0;
+  }
+  // The time model of this job (the ETA) and room for its peak memory.
+  job.shape = engine::ShapeOf(rho, job.scene.solver_options.scalar);
+  const engine::JobShape& shape = job.shape;
+  engine::StagePrediction prediction = engine::PredictStages(shape, RatesFor(shape));
+  if (!reflects) prediction = {};
+  {
+    MutexLock lock(&mu_);
+    const uint64_t peak = engine::PeakBytes(shape).total();
+    EvictLocked("", options_.job_memory_bytes > peak ? options_.job_memory_bytes - peak : 0);
+  }
+
+  // The ETA's stages; `state` is what clients see (kFinishing is FACTORING).
+  auto stage = [&](engine::JobStage job_stage, v1::SceneState state) {
+    const Clock::time_point now = Clock::now();
+    Update(
+        id,
+        [&](Entry& e) {
+          if (e.state == v1::QUEUED) {
+            e.timings.set_queued_s(Seconds(now - e.enqueued));
+            e.job_started = now;
+          } else if (e.state == v1::FORM_FACTORS && state != v1::FORM_FACTORS) {
+            e.timings.set_form_factors_s(Seconds(now - e.stage_started));
+          }
+          if (e.state != state) e.stage_started = now;
+          e.state = state;
+          e.prediction = prediction;
+          e.job_stage = job_stage;
+          e.job_stage_started = now;
+          e.stage_fraction = 0;
+          e.first_fraction = 0;
+          e.progress = std::max(e.progress, JobProgress(e, now));
+        },
+        true);
+    return now;
+  };
+  auto stage_hooks = [&] {
+    engine::JobHooks hooks;
+    hooks.cancel = job.cancel.get();
+    hooks.progress = [this, &id](double f) {
+      Update(
+          id,
+          [&](Entry& e) {
+            const Clock::time_point now = Clock::now();
+            if (e.stage_fraction == 0 && f > 0) {
+              e.first_fraction = f;
+              e.first_report = now;
+            }
+            e.stage_fraction = f;
+            e.progress = std::max(e.progress, JobProgress(e, now));
+          },
+          false);
+    };
+    return hooks;
+  };
+
+  const Clock::time_point ff_start = stage(engine::JobStage::kFormFactors, v1::FORM_FACTORS);
+  engine::FormFactorStats ff_stats;
+  engine::SymmetricCoupling coupling;
+  if (reflects) {
+    RELIGHT_ASSIGN_OR_RETURN(
+        coupling, engine::ComputeCoupling(job.scene.scene, job.mesh, job.scene.form_factor_options,
+                                          stage_hooks(), &ff_stats));
+  }
+  const Clock::time_point t0 = stage(engine::JobStage::kFactoring, v1::FACTORING);
+  job.form_factors_s = Seconds(t0 - ff_start);
   RELIGHT_ASSIGN_OR_RETURN(
       engine::RadiositySystem system,
       engine::RadiositySystem::Build({area, rho, reflects ? &coupling : nullptr},
-                                     job.scene.solver_options,
-                                     progress_hooks(kFormFactorShare, 1 - kFormFactorShare)));
+                                     job.scene.solver_options, stage_hooks()));
   coupling = engine::SymmetricCoupling();  // release G before the responses
+  job.factored = stage(engine::JobStage::kFinishing, v1::FACTORING);
+  job.factoring_s = Seconds(job.factored - t0);
 
   RELIGHT_ASSIGN_OR_RETURN(
       std::shared_ptr<const ServedScene> served,
@@ -475,6 +603,10 @@ void SceneManager::FillReadyFromStoreLocked(Entry& e, const storage::SceneInfo& 
 }
 
 void SceneManager::EvictLocked(const std::string& keep) {
+  EvictLocked(keep, options_.memory_budget_bytes);
+}
+
+void SceneManager::EvictLocked(const std::string& keep, uint64_t budget) {
   // Layouts and calculation objects stay in memory (needed to answer as
   // soon as the factor is back), but count against the budget, so factors
   // make room for them.
@@ -484,7 +616,7 @@ void SceneManager::EvictLocked(const std::string& keep) {
     if (e.layout) resident += e.layout->resident_bytes();
     if (e.calcs) resident += e.calcs->resident_bytes();
   }
-  while (resident > options_.memory_budget_bytes) {
+  while (resident > budget) {
     Entry* victim = nullptr;
     for (auto& [id, e] : entries_) {
       if (!e.served || id == keep || !e.factor_stored) continue;  // unstored factors stay
@@ -493,7 +625,7 @@ void SceneManager::EvictLocked(const std::string& keep) {
     if (victim == nullptr) break;
     resident -= victim->served->resident_bytes();
     RELIGHT_LOG("scene %s: evicted from memory (budget %llu bytes)", victim->id.c_str(),
-                static_cast<unsigned long long>(options_.memory_budget_bytes));
+                static_cast<unsigned long long>(budget));
     victim->served.reset();
   }
 }
@@ -883,6 +1015,21 @@ bool SceneManager::Update(const std::string& id, const std::function<void(Entry&
   return true;
 }
 
+double SceneManager::RemainingS(const Entry& e, Clock::time_point now) {
+  engine::StageProgress p;
+  p.fraction = e.stage_fraction;
+  p.elapsed_s = Seconds(now - e.job_stage_started);
+  p.first_fraction = e.first_fraction;
+  if (e.stage_fraction > 0) p.since_first_s = Seconds(now - e.first_report);
+  return engine::RemainingSeconds(e.prediction, e.job_stage, p);
+}
+
+double SceneManager::JobProgress(const Entry& e, Clock::time_point now) {
+  const double elapsed = Seconds(now - e.job_started);
+  const double left = RemainingS(e, now);
+  return elapsed + left > 0 ? elapsed / (elapsed + left) : 0;
+}
+
 v1::SceneStatus SceneManager::ToStatus(const Entry& e) {
   v1::SceneStatus s;
   s.set_scene_id(e.id);
@@ -890,12 +1037,11 @@ v1::SceneStatus SceneManager::ToStatus(const Entry& e) {
   s.set_state(e.state);
   s.set_failure(e.failure);
   s.set_progress(e.progress);
-  double eta = -1;
+  double eta = -1;  // queued: it depends on the jobs ahead
   if (e.state == v1::READY) {
     eta = 0;
-  } else if ((e.state == v1::FORM_FACTORS || e.state == v1::FACTORING) && e.progress > 0.01) {
-    const double elapsed = Seconds(Clock::now() - e.job_started);
-    eta = elapsed * (1 - e.progress) / e.progress;
+  } else if (e.state == v1::FORM_FACTORS || e.state == v1::FACTORING) {
+    eta = RemainingS(e, Clock::now());
   }
   s.set_eta_s(eta);
   s.set_num_patches(e.num_patches);

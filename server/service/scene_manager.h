@@ -62,6 +62,7 @@
 #include "server/common/status.h"
 #include "server/engine/embree_scene.h"
 #include "server/engine/factor_hooks.h"
+#include "server/engine/job_cost.h"
 #include "server/record/record_codec.h"
 #include "server/service/served_calculations.h"
 #include "server/service/served_layout.h"
@@ -72,10 +73,24 @@
 namespace relight::service {
 
 struct SceneManagerOptions {
-  UploadLimits limits;
+  // limits.scene.max_patches 0 (the default here): derived per scene from
+  // job_memory_bytes, the most patches whose factorization fits in it with
+  // the scene's distinct channels (engine::MaxPatchesWithin). A positive
+  // value is a cap of its own as well.
+  UploadLimits limits = [] {
+    UploadLimits l;
+    l.scene.max_patches = 0;
+    return l;
+  }();
   int factor_workers = 1;    // concurrent factorizations (each uses all BLAS threads)
   int max_queued_jobs = 16;  // QUEUED + running; more is RESOURCE_EXHAUSTED
-  uint64_t memory_budget_bytes = uint64_t{8} << 30;  // resident factors and responses
+  // Resident factors and responses; 0: half of the machine's memory
+  // (engine::PhysicalMemoryBytes).
+  uint64_t memory_budget_bytes = 0;
+  // What one factorization job may hold at its peak (G and every channel's
+  // factor, engine::PeakBytes); 0: 85% of the machine's memory. Resident
+  // scenes are evicted to make room when a job starts.
+  uint64_t job_memory_bytes = 0;
   LayoutLimits layout_limits;
   CalcLimits calc_limits;
   engine::PointFactorOptions point_factors;  // num_threads 0: all
@@ -176,6 +191,13 @@ class SceneManager {
     v1::SceneState state = v1::QUEUED;
     std::string failure;
     double progress = 0;
+    // Of the running job, for the ETA: the stages' predicted seconds, the
+    // stage it is in (kFinishing is still FACTORING to clients), since when,
+    // and how far (fraction of its pairs or flops).
+    engine::StagePrediction prediction;
+    engine::JobStage job_stage = engine::JobStage::kFormFactors;
+    Clock::time_point job_stage_started, first_report;
+    double stage_fraction = 0, first_fraction = 0;  // now, at the first report
     Clock::time_point enqueued, stage_started, job_started;
     v1::StageTimings timings;
     uint32_t num_patches = 0, num_surfaces = 0;
@@ -200,9 +222,23 @@ class SceneManager {
     UploadedScene scene;
     engine::Mesh mesh;
     std::shared_ptr<engine::CancellationToken> cancel;
+    // Filled in by RunPipeline, for LearnRates once the factor is stored.
+    engine::JobShape shape{};
+    double form_factors_s = 0, factoring_s = 0;
+    Clock::time_point factored{};
   };
 
   SceneManager(const SceneManagerOptions& options, storage::SceneStore* store);
+  // `scene`'s mesh limits: options_.limits.scene with max_patches derived
+  // from the job memory budget (see SceneManagerOptions) when it is 0 or
+  // the budget allows fewer.
+  engine::SceneLimits MeshLimits(const UploadedScene& scene) const;
+  // The rates the job's time model uses now, with the GEMM rate of its
+  // scalar measured once when the job is large enough for it to matter.
+  engine::MachineRates RatesFor(const engine::JobShape& shape) EXCLUDES(mu_);
+  // Learns from a finished job: its form-factor pair rate, how its
+  // factorization compared with the model, and its finishing rate.
+  void LearnRates(const Job& job, double finishing_s) EXCLUDES(mu_);
   Status Restore() EXCLUDES(mu_);
   // Queues the job; RESOURCE_EXHAUSTED when full.
   Status EnqueueLocked(Entry& e, Job job) REQUIRES(mu_);
@@ -232,8 +268,15 @@ class SceneManager {
   bool Update(const std::string& id, const std::function<void(Entry&)>& change, bool force_notify)
       EXCLUDES(mu_);
   static v1::SceneStatus ToStatus(const Entry& e);
-  // Drops least-recently-used resident scenes (not `keep`).
+  // Of a job in FORM_FACTORS or FACTORING at `now`: the seconds it has left
+  // (engine::RemainingSeconds), and the share of its time that is done,
+  // elapsed / (elapsed + left), which is what the progress bar shows.
+  static double RemainingS(const Entry& e, Clock::time_point now);
+  static double JobProgress(const Entry& e, Clock::time_point now);
+  // Drops least-recently-used resident scenes (not `keep`) until the
+  // resident bytes are at most `budget` (default: the memory budget).
   void EvictLocked(const std::string& keep) REQUIRES(mu_);
+  void EvictLocked(const std::string& keep, uint64_t budget) REQUIRES(mu_);
 
   const SceneManagerOptions options_;
   storage::SceneStore* const store_;
@@ -256,6 +299,9 @@ class SceneManager {
   uint64_t next_token_ GUARDED_BY(mu_) = 1;
   std::map<uint64_t, std::string> token_scene_ GUARDED_BY(mu_);
   uint64_t lru_tick_ GUARDED_BY(mu_) = 0;
+  // Per scalar (float, double): the time model's rates, learned from jobs.
+  engine::MachineRates rates_[2] GUARDED_BY(mu_);
+  bool gemm_measured_[2] GUARDED_BY(mu_) = {false, false};
   bool shut_down_ GUARDED_BY(mu_) = false;
 };
 

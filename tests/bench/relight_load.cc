@@ -4,7 +4,7 @@
 //
 //   relight-load [--server ADDR | --spawn] [--token-file F] [--patches N]
 //                [--seconds S] [--streams K] [--quick] [--json FILE]
-//                [--phases P[,P...]]
+//                [--phases P[,P...]] [--ready-only]
 //
 // It uploads the built-in Cornell box at N patches, with three more emitter
 // groups (the red and green walls and the floor made faintly emissive) so
@@ -21,6 +21,11 @@
 //                 luminaires on 4 circuits (the fast path, like groups_1)
 //   echo_1        gRPC alone (grpc_echo.h): messages of groups_1's sizes on a
 //                 callback-API stream, the floor groups_1 is read against
+// Before the phases it reports the pipeline: READY time, each stage's time,
+// how far the server's ETA was from the time that turned out to be left
+// (worst over the samples after the first 10% of each stage), and with
+// --spawn the process's peak RSS. --ready-only stops there (the scale runs of
+// docs/scale.md).
 // The JSON object's keys are in docs/benchmark.md (section "serving").
 #include <algorithm>
 #include <atomic>
@@ -33,6 +38,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <thread>
@@ -59,9 +65,10 @@ struct Flags {
   int streams = 8;
   int batch_window_us = -1;  // --spawn: the server's batching window (-1: default)
   std::string json_path;
-  bool soak = false;  // --soak: the bounded load run instead of the phases
-  int requests = 0;   // --soak: requests per stream (0: --seconds decides)
-  int in_flight = 4;  // --soak: requests each stream keeps in flight
+  bool soak = false;        // --soak: the bounded load run instead of the phases
+  bool ready_only = false;  // --ready-only: upload, wait for READY, report the pipeline
+  int requests = 0;         // --soak: requests per stream (0: --seconds decides)
+  int in_flight = 4;        // --soak: requests each stream keeps in flight
   // --phases: the phases to run, by their JSON names (when unset, the four
   // of a plain run; luminaires_1 and echo_1 run only when named).
   std::vector<std::string> phases;
@@ -79,7 +86,8 @@ struct Flags {
                "                    [--batch-window-us US]   (with --spawn)\n"
                "                    [--phases P[,P...]]   (dense_1 dense_k groups_1 "
                "luminaires_1 echo_1 single)\n"
-               "                    [--soak [--requests M] [--in-flight W]]  (N = --streams)\n",
+               "                    [--soak [--requests M] [--in-flight W]]  (N = --streams)\n"
+               "                    [--ready-only]\n",
                why.c_str());
   std::exit(2);
 }
@@ -117,7 +125,9 @@ Flags ParseFlags(int argc, char** argv) {
         }
         f.phases.push_back(p);
       }
-    } else if (a == "--soak")
+    } else if (a == "--ready-only")
+      f.ready_only = true;
+    else if (a == "--soak")
       f.soak = true;
     else if (a == "--requests")
       f.requests = std::atoi(value().c_str());
@@ -179,6 +189,61 @@ StatusOr<std::vector<std::string>> AddLuminaires(client::Client& c, const std::s
   }
   RELIGHT_RETURN_IF_ERROR(c.UpdateLayout(req).status());
   return circuits;
+}
+
+// The server's ETAs seen while a scene was being factored, and how far they
+// were from the time that turned out to be left.
+class EtaTimeline {
+ public:
+  void Add(const v1::SceneStatus& s, Clock::time_point t) {
+    samples_.push_back({s.state(), s.eta_s(), t});
+  }
+  struct Error {
+    int samples = 0;
+    double min = 0, max = 0;  // (ETA - actual time left) / actual time left
+  };
+  // Over the samples of `state` after the first 10% of that stage's time
+  // (the stage runs from its first sample to the first sample after it, or
+  // to `ready`).
+  Error StageError(v1::SceneState state, Clock::time_point ready) const {
+    Error e;
+    std::optional<Clock::time_point> begin, end;
+    for (const Sample& s : samples_) {
+      if (s.state == state && !begin) begin = s.t;
+      if (begin && s.state != state && !end) end = s.t;
+    }
+    if (!begin) return e;
+    if (!end) end = ready;
+    const Clock::time_point from = *begin + (*end - *begin) / 10;
+    for (const Sample& s : samples_) {
+      if (s.state != state || s.t < from || s.eta_s < 0) continue;
+      const double left = std::chrono::duration<double>(ready - s.t).count();
+      if (left <= 0.05) continue;  // the last moments: any rounding is 100%
+      const double err = (s.eta_s - left) / left;
+      e.min = e.samples == 0 ? err : std::min(e.min, err);
+      e.max = e.samples == 0 ? err : std::max(e.max, err);
+      ++e.samples;
+    }
+    return e;
+  }
+
+ private:
+  struct Sample {
+    v1::SceneState state;
+    double eta_s;
+    Clock::time_point t;
+  };
+  std::vector<Sample> samples_;
+};
+
+// VmHWM of this process, MiB (0 if unreadable).
+double PeakRssMib() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::atof(line.c_str() + 6) / 1024.0;
+  }
+  return 0;
 }
 
 struct Phase {
@@ -505,7 +570,15 @@ int Main(int argc, char** argv) {
   }
   std::fprintf(stderr, "uploaded %s: %u patches, %s\n", up->scene_id().c_str(), up->num_patches(),
                up->cache_hit() ? "cache hit" : "factorizing");
-  auto ready = c->WaitReady(up->scene_id(), [](const v1::SceneStatus& s) {
+  EtaTimeline timeline;
+  const bool trace = std::getenv("RELIGHT_LOAD_TRACE") != nullptr;
+  auto ready = c->WaitReady(up->scene_id(), [&](const v1::SceneStatus& s) {
+    timeline.Add(s, Clock::now());
+    if (trace) {
+      std::fprintf(stderr, "\ntrace %.3f %s %.4f %.3f",
+                   std::chrono::duration<double>(Clock::now() - t_up).count(),
+                   v1::SceneState_Name(s.state()).c_str(), s.progress(), s.eta_s());
+    }
     std::fprintf(stderr, "\r  %-12s %5.1f%%  ETA %5.0f s   ",
                  v1::SceneState_Name(s.state()).c_str(), 100 * s.progress(), s.eta_s());
   });
@@ -514,7 +587,8 @@ int Main(int argc, char** argv) {
     std::fprintf(stderr, "relight-load: %s\n", ready.status().ToString().c_str());
     return 1;
   }
-  const double ready_s = std::chrono::duration<double>(Clock::now() - t_up).count();
+  const Clock::time_point t_ready = Clock::now();
+  const double ready_s = std::chrono::duration<double>(t_ready - t_up).count();
   const int n = static_cast<int>(ready->num_patches());
   const std::string id = up->scene_id();
   std::printf(
@@ -522,6 +596,39 @@ int Main(int argc, char** argv) {
       "groups\n",
       n, ready_s, ready->timings().form_factors_s(), ready->timings().factoring_s(),
       ready->emitter_groups_size());
+  Json pipeline;
+  pipeline.Set("patches", n);
+  pipeline.Set("ready_s", ready_s);
+  pipeline.Set("form_factors_s", ready->timings().form_factors_s());
+  pipeline.Set("factoring_s", ready->timings().factoring_s());
+  if (!up->cache_hit()) {
+    for (const auto& [state, name] :
+         {std::pair{v1::FORM_FACTORS, "form_factors"}, std::pair{v1::FACTORING, "factoring"}}) {
+      const EtaTimeline::Error e = timeline.StageError(state, t_ready);
+      if (e.samples == 0) continue;
+      std::printf(
+          "  ETA during %s (after its first 10%%, %d samples): %+.0f%% to %+.0f%% of the "
+          "time left\n",
+          name, e.samples, 100 * e.min, 100 * e.max);
+      pipeline.Set(std::string(name) + "_eta_error_min", e.min);
+      pipeline.Set(std::string(name) + "_eta_error_max", e.max);
+    }
+  }
+  if (flags.spawn) {
+    const double rss = PeakRssMib();
+    std::printf("  peak RSS of this process (server and client): %.0f MiB\n", rss);
+    pipeline.Set("peak_rss_mib", rss);
+  }
+  if (flags.ready_only) {
+    Json json;
+    json.Set("version", 1);
+    json.Set("pipeline", std::move(pipeline));
+    if (!flags.json_path.empty()) std::ofstream(flags.json_path) << json.Dump() << "\n";
+    c.reset();
+    spawned.reset();
+    if (!tmp.empty()) std::filesystem::remove_all(tmp);
+    return 0;
+  }
 
   std::mt19937 rng(1);
   std::vector<std::vector<float>> emissions(16);
@@ -567,6 +674,7 @@ int Main(int argc, char** argv) {
     if (!tmp.empty()) std::filesystem::remove_all(tmp);
     return rc;
   }
+  json.Set("pipeline", std::move(pipeline));
   Json& serving = json.Set("serving", Json());
   serving.Set("patches", n);
   serving.Set("streams", flags.streams);

@@ -190,7 +190,9 @@ std::vector<UploadCase> Cases() {
       {"TooManyPatches",
        [] { return BoxWithOptions([](auto& o) { o.meshing.set_max_edge_m(0.001f); }); },
        kInvalid,
-       {"mesh: 6000000 patches exceed the limit of 20000"}},
+       // The limit is what the job memory budget (85% of this machine's
+       // memory by default) holds, so only its explanation is fixed.
+       {"mesh: 6000000 patches exceed the limit of ", "job memory budget of", "--job-memory-mb"}},
       // --- counts and bytes against the header ---
       {"CountsDeclaredNotSent",
        [] { return HeaderOnly([](auto&) {}); },

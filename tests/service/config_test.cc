@@ -19,6 +19,11 @@ TEST(ConfigTest, DefaultsAreLoopbackAndLocalDatabase) {
   EXPECT_EQ(o.listen_address, "127.0.0.1:50051");
   EXPECT_EQ(o.db_path, "./relight.db");
   EXPECT_TRUE(o.token.empty());
+  // Memory limits default to 0: the scene manager derives them from the
+  // machine's memory (and the patch limit from the job's).
+  EXPECT_EQ(o.scenes.memory_budget_bytes, 0u);
+  EXPECT_EQ(o.scenes.job_memory_bytes, 0u);
+  EXPECT_EQ(o.scenes.limits.scene.max_patches, 0);
 }
 
 TEST(ConfigTest, FlagsOverrideTheConfigFile) {
@@ -26,7 +31,7 @@ TEST(ConfigTest, FlagsOverrideTheConfigFile) {
   {
     std::ofstream f(dir.File("relightd.conf"));
     f << "# comment\nlisten = 127.0.0.1:6000\ndb = /tmp/a.db  # trailing comment\n"
-         "max-batch = 8\nbatch-window-us = 250\nmemory-budget-mb = 16\n";
+         "max-batch = 8\nbatch-window-us = 250\nmemory-budget-mb = 16\njob-memory-mb = 24\n";
     std::ofstream t(dir.File("token"));
     t << "abc123\n";
   }
@@ -41,6 +46,7 @@ TEST(ConfigTest, FlagsOverrideTheConfigFile) {
   EXPECT_EQ(o.batching.max_batch, 8);
   EXPECT_EQ(o.batching.window.count(), 250);
   EXPECT_EQ(o.scenes.memory_budget_bytes, uint64_t{16} << 20);
+  EXPECT_EQ(o.scenes.job_memory_bytes, uint64_t{24} << 20);
   EXPECT_EQ(o.token, "abc123");  // trailing newline stripped
   EXPECT_TRUE(o.allow_insecure_remote);
 }

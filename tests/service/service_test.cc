@@ -10,10 +10,12 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <regex>
 #include <sstream>
 #include <thread>
 
 #include "health.grpc.pb.h"
+#include "server/engine/job_cost.h"
 #include "tests/service/service_fixture.h"
 
 namespace relight::testing {
@@ -204,6 +206,37 @@ TEST_P(ServiceTest, StoredSceneIsServedAfterTheLimitsAreLowered) {
   auto second = fx_.client().Solve(r);
   ASSERT_TRUE(second.ok()) << second.status().ToString();
   EXPECT_EQ(client::Radiosity(*first), client::Radiosity(*second));
+}
+
+// The patch limit is what the job memory budget holds: a scene that fits
+// is factored, a finer mesh of it is refused at upload with the count the
+// budget allows for its channels and why, and nothing of it is stored.
+TEST_P(ServiceTest, PatchLimitIsWhatTheJobMemoryBudgetHolds) {
+  const int n = DirectSolver(BoxScene(), BoxUploadOptions()).num_patches();
+  // Enough for n patches with three channels, whatever the box's are.
+  const uint64_t budget = engine::PeakBytes({n, {n, n, n}, engine::Scalar::kFloat}).total();
+  fx_.options().scenes.job_memory_bytes = budget;
+  fx_.Restart();
+  UploadReady();
+  auto fine = fx_.client().Upload(BoxScene(), BoxUploadOptions(0.05));
+  ASSERT_FALSE(fine.ok());
+  EXPECT_EQ(fine.status().code(), StatusCode::kInvalidArgument);
+  const std::string& m = fine.status().message();
+  std::smatch match;
+  ASSERT_TRUE(std::regex_search(m, match,
+                                std::regex("mesh: ([0-9]+) patches exceed the limit of ([0-9]+) "
+                                           "\\(the most this server's job memory budget of "
+                                           "[0-9.]+ GB holds for ([1-3]) distinct reflectance "
+                                           "channel\\(s\\) in float: .*--job-memory-mb")))
+      << m;
+  const int channels = std::stoi(match[3]);
+  EXPECT_EQ(std::stoll(match[2]),
+            engine::MaxPatchesWithin(budget, channels, engine::Scalar::kFloat));
+  EXPECT_GT(std::stoll(match[1]), std::stoll(match[2]));
+  EXPECT_GE(std::stoll(match[2]), n);
+  auto scenes = fx_.client().ListScenes();
+  ASSERT_TRUE(scenes.ok());
+  EXPECT_EQ(scenes->size(), 1u);  // only the one that fits
 }
 
 TEST_P(ServiceTest, BadRequestsGetTheirOwnErrorAndTheStreamStaysOpen) {
