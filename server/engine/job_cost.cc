@@ -108,8 +108,9 @@ MachineRates MachineRates::Prior(int threads, Scalar scalar) {
   r.gemm_gflops = (scalar == Scalar::kFloat ? 100.0 : 50.0) * t;
   r.assembly_entries_per_s = 2e8 * t;
   // SQLite with synchronous=FULL on a virtual disk: 0.4-0.9 GB of factors
-  // written at 0.7-0.9 GB/s.
-  r.finish_bytes_per_s = 8e8;
+  // were written at 0.7-0.9 GB/s, 15 GB (50,000 patches, the page cache
+  // squeezed by the factors themselves) at 0.56 GB/s.
+  r.finish_bytes_per_s = 5.5e8;
   return r;
 }
 
