@@ -265,6 +265,7 @@ StatusOr<RadiositySystem> RadiositySystem::Build(const RadiosityInput& input,
       auto t0 = std::chrono::steady_clock::now();
       ChannelSystem<T> sys = builder.Assemble(c);
       report.assembly_s += SecondsSince(t0);
+      if (k + 1 == nf && input.coupling_done) input.coupling_done();
       report.factor_active_patches.push_back(static_cast<int>(sys.active.size()));
       JobHooks sub;
       sub.cancel = hooks.cancel;

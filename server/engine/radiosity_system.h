@@ -19,6 +19,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <string>
 #include <variant>
@@ -46,6 +47,11 @@ struct RadiosityInput {
   // lighting standards are): then nothing couples, B = E, and the system
   // has no factor to compute.
   const SymmetricCoupling* coupling = nullptr;
+  // Called once, on Build's thread, as soon as the last channel is assembled
+  // (before its factorization): G is not read after that, so its owner may
+  // free it (the largest buffer of the job next to the factors). May be
+  // empty. Not called when Build fails before that point.
+  std::function<void()> coupling_done{};
 };
 
 struct SolverOptions {

@@ -446,11 +446,14 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
   }
   const Clock::time_point t0 = stage(engine::JobStage::kFactoring, v1::FACTORING);
   job.form_factors_s = Seconds(t0 - ff_start);
+  // G is freed as soon as the last channel is assembled, so the last
+  // factorization and everything after it run without it.
+  engine::RadiosityInput input{area, rho, reflects ? &coupling : nullptr};
+  input.coupling_done = [&coupling] { coupling = engine::SymmetricCoupling(); };
   RELIGHT_ASSIGN_OR_RETURN(
       engine::RadiositySystem system,
-      engine::RadiositySystem::Build({area, rho, reflects ? &coupling : nullptr},
-                                     job.scene.solver_options, stage_hooks()));
-  coupling = engine::SymmetricCoupling();  // release G before the responses
+      engine::RadiositySystem::Build(input, job.scene.solver_options, stage_hooks()));
+  coupling = engine::SymmetricCoupling();  // (already, unless nothing reflects)
   job.factored = stage(engine::JobStage::kFinishing, v1::FACTORING);
   job.factoring_s = Seconds(job.factored - t0);
 

@@ -209,6 +209,35 @@ void ExpectBatchEqualsSingleSolves(const RadiositySystem& solver, int n, int cou
   }
 }
 
+// The coupling's owner may free G once the last channel is assembled: the
+// callback comes once, after every assembly, and the system is the same.
+TEST(RadiositySystemTest, CouplingIsReleasedAfterTheLastAssemblyAndNotReadAgain) {
+  const int n = 300;
+  SyntheticOptions o = RandomOptions(n, 5);
+  o.zero_rho_fraction = 0.1;
+  const SyntheticSystem sys = MakeSyntheticSystem(o);
+  const auto plain = RadiositySystem::Build(sys.input());
+  ASSERT_TRUE(plain.ok());
+  SymmetricCoupling copy(n);
+  std::copy(sys.coupling.packed().begin(), sys.coupling.packed().end(), copy.packed().begin());
+  RadiosityInput in{sys.area_m2, sys.reflectance, &copy};
+  int calls = 0;
+  in.coupling_done = [&] {
+    ++calls;
+    copy = SymmetricCoupling();  // what the pipeline does: frees G
+  };
+  const auto released = RadiositySystem::Build(in);
+  ASSERT_TRUE(released.ok()) << released.status().ToString();
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(copy.n(), 0);
+  EXPECT_EQ(released->report().num_factors, 3);
+  const std::vector<float> e = RandomEmission(n, 0.2, 3);
+  std::vector<float> a(e.size()), b(e.size());
+  ASSERT_TRUE(plain->Solve(e, a).ok());
+  ASSERT_TRUE(released->Solve(e, b).ok());
+  EXPECT_EQ(a, b);
+}
+
 TEST(RadiositySystemTest, BatchEqualsSingleSolves) {
   const int n = 700;
   const SyntheticSystem sys = MakeSyntheticSystem(RandomOptions(n, 12));
