@@ -5,6 +5,7 @@ pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 
 add_library(relight_engine
   calc_grid.cc
+  contact_lines.cc
   content_hash.cc
   direct_lighting.cc
   embree_scene.cc

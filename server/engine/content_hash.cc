@@ -66,6 +66,7 @@ std::string ContentHash(const Scene& scene, const MeshOptions& mesh_options,
   c.Tag("mesh");
   c.Put(mesh_options.max_edge_m);
   c.Put(mesh_options.target_patches);
+  c.Put(static_cast<uint8_t>(mesh_options.grade_contacts ? 1 : 0));
   c.Tag("form-factors");
   c.Put(ff.visibility_grid);
   c.Put(static_cast<uint8_t>(ff.refine_partial ? 1 : 0));

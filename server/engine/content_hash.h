@@ -5,12 +5,10 @@
 // (docs/scene.md lists the exact byte stream): the engine format version,
 // the canonical scene (vertices, faces and surfaces in their given order,
 // every number as its IEEE bytes, names length-prefixed), the meshing
-// options, and the form-factor options that change results
-// (visibility_grid, refine_partial, near_points, near_ratio, far_ratio; not
-// ray_api or
-// num_threads, which give the same G bit for bit). A version bump makes
-// every
-// old entry a cache miss.
+// options (grade_contacts among them), and the form-factor options that
+// change results (visibility_grid, refine_partial, near_points, near_ratio,
+// far_ratio; not ray_api or num_threads, which give the same G bit for
+// bit). A version bump makes every old entry a cache miss.
 //
 // Thread-safe (pure function).
 #pragma once
@@ -24,8 +22,9 @@
 namespace relight::engine {
 
 // Bump when the mesher, the form-factor method or the stored layout change
-// results for an unchanged scene.
-inline constexpr int kEngineFormatVersion = 1;
+// results for an unchanged scene. 2: contact grading in the mesher (and
+// MeshOptions::grade_contacts in the stream).
+inline constexpr int kEngineFormatVersion = 2;
 
 // XXH3-128 of the canonical byte stream, as 32 lower-case hex digits.
 std::string ContentHash(const Scene& scene, const MeshOptions& mesh_options,

@@ -4,6 +4,9 @@
 #include <cmath>
 #include <map>
 #include <tuple>
+#include <vector>
+
+#include "server/engine/contact_lines.h"
 
 namespace relight::engine {
 namespace {
@@ -11,6 +14,17 @@ namespace {
 struct Grid {
   int64_t a = 1, b = 1;  // quads: a x b cells; triangles: a = b = k, k^2 cells
 };
+
+// Contact grading (docs/scene.md, "Meshing"): two levels of halving, so the
+// patches along a contact line are a quarter of the normal edge; a cell is
+// halved while the centre's distance to a line is below its own size, which
+// leaves a band of quarter-size patches about h/2 wide on each side of the
+// line and one of half-size patches beyond it.
+constexpr int kContactLevels = 2;
+constexpr double kContactReach = 1.0;
+// Faces closer than this fraction of the scene's diagonal touch (the
+// Cornell box's light hangs 0.5 mm under its ceiling, 5e-4 of the diagonal).
+constexpr double kContactGapRel = 1e-3;
 
 int64_t Cells(double length_m, double h) {
   // Saturate: a tiny h in the bisection must not overflow.
@@ -32,12 +46,167 @@ Grid FaceGrid(const Scene& scene, const Face& f, double h) {
   return g;
 }
 
-int64_t CountPatches(const Scene& scene, double h) {
-  int64_t total = 0;
+// A face's contact lines, as the mesher uses them.
+struct FaceContacts {
+  // Lines whose neighbourhood is refined by halving cells (quadtree): on a
+  // quad those across its interior, on a triangle all of them.
+  std::vector<const ContactLine*> refine;
+  // Quads: bit k set when edge k (corners k -> k + 1) is graded by the
+  // spacing of its rows or columns (tensor grading).
+  unsigned graded_edges = 0;
+  bool any() const { return graded_edges != 0 || !refine.empty(); }
+};
+
+std::vector<FaceContacts> ContactsByFace(const Scene& scene,
+                                         const std::vector<ContactLine>& lines) {
+  std::vector<FaceContacts> by_face(scene.faces.size());
+  for (const ContactLine& l : lines) {
+    FaceContacts& fc = by_face[static_cast<std::size_t>(l.face)];
+    if (l.edge >= 0 && scene.faces[static_cast<std::size_t>(l.face)].num_vertices == 4) {
+      fc.graded_edges |= 1u << l.edge;
+    } else {
+      fc.refine.push_back(&l);
+    }
+  }
+  return by_face;
+}
+
+double SegmentDistance(Vec3 p, Vec3 a, Vec3 b) {
+  const Vec3 d = b - a;
+  const double dd = Dot(d, d);
+  const double t = dd > 0 ? std::clamp(Dot(p - a, d) / dd, 0.0, 1.0) : 0.0;
+  return Length(p - (a + t * d));
+}
+
+// Whether the cell with corners c[0..m) lies near enough to a line to be
+// halved.
+bool NearALine(const Vec3* c, int m, const FaceContacts& fc) {
+  Vec3 centre;
+  double size = 0;
+  for (int k = 0; k < m; ++k) {
+    centre += (1.0 / m) * c[k];
+    size = std::max(size, Length(c[(k + 1) % m] - c[k]));
+  }
+  for (const ContactLine* l : fc.refine) {
+    if (l->has_side) {
+      bool in_front = false;
+      for (int k = 0; k < m && !in_front; ++k) {
+        in_front = Dot(l->side_normal, c[k]) - l->side_offset > 0;
+      }
+      if (!in_front) continue;  // covered by the touching solid
+    }
+    if (SegmentDistance(centre, l->a_m, l->b_m) < kContactReach * size) return true;
+  }
+  return false;
+}
+
+// Cell boundaries along one parameter of a quad, as fractions of 4 * cells
+// (exact in double, so a face without contacts gets i / cells bit for bit):
+// uniform, with the first (last) cell split into 1/4, 1/4, 1/2 of itself
+// when the edge at parameter 0 (1) is graded.
+std::vector<double> Breaks(int64_t cells, bool grade_lo, bool grade_hi) {
+  std::vector<int64_t> k;
+  for (int64_t i = 0; i <= cells; ++i) k.push_back(4 * i);
+  if (grade_lo) k.insert(k.end(), {1, 2});
+  if (grade_hi) k.insert(k.end(), {4 * cells - 1, 4 * cells - 2});
+  std::sort(k.begin(), k.end());
+  k.erase(std::unique(k.begin(), k.end()), k.end());
+  std::vector<double> t(k.size());
+  for (std::size_t i = 0; i < k.size(); ++i) t[i] = double(k[i]) / double(4 * cells);
+  return t;
+}
+
+// Calls emit(corners, m) for each patch of face f at edge length h, in the
+// mesher's order: rows, cells in a row, and a halved cell's quarters in
+// their own order (depth first). `fc` null: the uniform grid.
+template <typename Emit>
+void MeshFace(const Scene& scene, const Face& f, double h, const FaceContacts* fc, Emit&& emit) {
+  auto p = [&](int k) {
+    return scene.vertices_m[static_cast<std::size_t>(f.vertex[static_cast<std::size_t>(k)])];
+  };
+  const Grid g = FaceGrid(scene, f, h);
+  const bool refine = fc != nullptr && !fc->refine.empty();
+  if (f.num_vertices == 4) {
+    const Vec3 q0 = p(0), q1 = p(1), q2 = p(2), q3 = p(3);
+    auto at = [&](double u, double v) {
+      return ((1 - u) * (1 - v)) * q0 + (u * (1 - v)) * q1 + (u * v) * q2 + ((1 - u) * v) * q3;
+    };
+    const unsigned ge = fc != nullptr ? fc->graded_edges : 0u;
+    // Edge 3 (corner 3 -> 0) is u = 0, edge 1 is u = 1, edge 0 is v = 0, edge 2 is v = 1.
+    const std::vector<double> us = Breaks(g.a, (ge & 8u) != 0, (ge & 2u) != 0);
+    const std::vector<double> vs = Breaks(g.b, (ge & 1u) != 0, (ge & 4u) != 0);
+    auto cell = [&](auto&& self, double u0, double u1, double v0, double v1, int level) -> void {
+      const Vec3 c[4] = {at(u0, v0), at(u1, v0), at(u1, v1), at(u0, v1)};
+      if (refine && level < kContactLevels && NearALine(c, 4, *fc)) {
+        const double um = 0.5 * (u0 + u1), vm = 0.5 * (v0 + v1);
+        self(self, u0, um, v0, vm, level + 1);
+        self(self, um, u1, v0, vm, level + 1);
+        self(self, u0, um, vm, v1, level + 1);
+        self(self, um, u1, vm, v1, level + 1);
+        return;
+      }
+      emit(c, 4);
+    };
+    for (std::size_t j = 0; j + 1 < vs.size(); ++j) {
+      for (std::size_t i = 0; i + 1 < us.size(); ++i)
+        cell(cell, us[i], us[i + 1], vs[j], vs[j + 1], 0);
+    }
+  } else {
+    const Vec3 a = p(0), ab = p(1) - p(0), ac = p(2) - p(0);
+    const int64_t k = g.a;
+    auto at = [&](int64_t i, int64_t j) {
+      return a + (double(i) / double(k)) * ab + (double(j) / double(k)) * ac;
+    };
+    auto cell = [&](auto&& self, Vec3 c0, Vec3 c1, Vec3 c2, int level) -> void {
+      const Vec3 c[3] = {c0, c1, c2};
+      if (refine && level < kContactLevels && NearALine(c, 3, *fc)) {
+        // Four similar triangles, each with the parent's orientation.
+        const Vec3 m01 = 0.5 * (c0 + c1), m12 = 0.5 * (c1 + c2), m20 = 0.5 * (c2 + c0);
+        self(self, c0, m01, m20, level + 1);
+        self(self, m01, c1, m12, level + 1);
+        self(self, m20, m12, c2, level + 1);
+        self(self, m01, m12, m20, level + 1);
+        return;
+      }
+      emit(c, 3);
+    };
+    for (int64_t j = 0; j < k; ++j) {
+      for (int64_t i = 0; i + j < k; ++i) {
+        cell(cell, at(i, j), at(i + 1, j), at(i, j + 1), 0);
+        if (i + j + 1 < k) cell(cell, at(i + 1, j), at(i + 1, j + 1), at(i, j + 1), 0);
+      }
+    }
+  }
+}
+
+struct PatchCount {
+  int64_t count = 0;
+  bool exact = true;  // false: count is only a lower bound, already above the cap
+};
+
+// The number of patches at edge length h. Faces with contacts are walked
+// only while the total stays within `cap`: above it the count is a lower
+// bound (exact = false), which is all the callers need.
+PatchCount CountPatches(const Scene& scene, const std::vector<FaceContacts>& contacts, double h,
+                        int64_t cap) {
+  PatchCount total;
   for (const Face& f : scene.faces) {
     const Grid g = FaceGrid(scene, f, h);
-    total += g.a * g.b;
-    if (total > (int64_t{1} << 40)) break;
+    total.count += g.a * g.b;
+    if (total.count > (int64_t{1} << 40)) break;
+  }
+  if (contacts.empty()) return total;
+  for (std::size_t fi = 0; fi < scene.faces.size(); ++fi) {
+    if (!contacts[fi].any()) continue;
+    if (total.count > cap) {
+      total.exact = false;
+      return total;
+    }
+    const Face& f = scene.faces[fi];
+    const Grid g = FaceGrid(scene, f, h);
+    int64_t face_count = 0;
+    MeshFace(scene, f, h, &contacts[fi], [&](const Vec3*, int) { ++face_count; });
+    total.count += face_count - g.a * g.b;
   }
   return total;
 }
@@ -109,6 +278,12 @@ StatusOr<Mesh> MeshScene(const Scene& scene, const MeshOptions& options,
     hi = {std::max(hi.x, v.x), std::max(hi.y, v.y), std::max(hi.z, v.z)};
   }
   const double diag = Length(hi - lo);
+  std::vector<ContactLine> lines;
+  std::vector<FaceContacts> contacts;
+  if (options.grade_contacts) {
+    lines = FindContactLines(scene, kContactGapRel * diag);
+    if (!lines.empty()) contacts = ContactsByFace(scene, lines);
+  }
   double h = options.max_edge_m;
   if (options.target_patches > 0) {
     if (options.target_patches < num_faces) {
@@ -116,60 +291,40 @@ StatusOr<Mesh> MeshScene(const Scene& scene, const MeshOptions& options,
                                   std::to_string(options.target_patches) +
                                   " is below the scene's face count " + std::to_string(num_faces));
     }
-    // count(h) falls as h grows; find the smallest h whose count fits.
+    const int64_t target = options.target_patches;
+    auto fits_target = [&](double edge) {
+      return CountPatches(scene, contacts, edge, target).count <= target;
+    };
+    // One patch per face always fits; with its contacts graded it may not
+    // (a target at about the face count): then the faces are not graded.
+    if (!contacts.empty() && !fits_target(2 * diag)) contacts.clear();
+    // count(h) falls as h grows (with grading not strictly: the bisection
+    // still ends on an h whose count fits); find the smallest h that fits.
     double fits = 2 * diag, too_many = diag * 1e-7;
-    if (CountPatches(scene, too_many) <= options.target_patches) fits = too_many;
+    if (fits_target(too_many)) fits = too_many;
     for (int it = 0; it < 100 && fits > too_many; ++it) {
       const double mid = 0.5 * (fits + too_many);
       if (mid <= too_many || mid >= fits) break;
-      (CountPatches(scene, mid) <= options.target_patches ? fits : too_many) = mid;
+      (fits_target(mid) ? fits : too_many) = mid;
     }
     h = fits;
   }
-  const int64_t count = CountPatches(scene, h);
-  if (count > limits.max_patches) {
-    return InvalidArgumentError("mesh: " + std::to_string(count) + " patches exceed the limit of " +
+  const PatchCount count = CountPatches(scene, contacts, h, limits.max_patches);
+  if (count.count > limits.max_patches) {
+    return InvalidArgumentError("mesh: " + std::string(count.exact ? "" : "more than ") +
+                                std::to_string(count.count) + " patches exceed the limit of " +
                                 std::to_string(limits.max_patches));
   }
 
   Mesh mesh;
-  mesh.patches.reserve(static_cast<std::size_t>(count));
+  mesh.patches.reserve(static_cast<std::size_t>(count.count));
   VertexMap vmap(std::max(diag, 1e-30) * 1e-9);
   for (int64_t fi = 0; fi < num_faces; ++fi) {
     const Face& f = scene.faces[static_cast<std::size_t>(fi)];
-    auto p = [&](int k) {
-      return scene.vertices_m[static_cast<std::size_t>(f.vertex[static_cast<std::size_t>(k)])];
-    };
-    const Grid g = FaceGrid(scene, f, h);
-    if (f.num_vertices == 4) {
-      const Vec3 q0 = p(0), q1 = p(1), q2 = p(2), q3 = p(3);
-      auto at = [&](int64_t i, int64_t j) {
-        const double u = double(i) / double(g.a), v = double(j) / double(g.b);
-        return ((1 - u) * (1 - v)) * q0 + (u * (1 - v)) * q1 + (u * v) * q2 + ((1 - u) * v) * q3;
-      };
-      for (int64_t j = 0; j < g.b; ++j) {
-        for (int64_t i = 0; i < g.a; ++i) {
-          const Vec3 c[4] = {at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)};
-          AddPatch(mesh, vmap, f, static_cast<int32_t>(fi), c, 4);
-        }
-      }
-    } else {
-      const Vec3 a = p(0), ab = p(1) - p(0), ac = p(2) - p(0);
-      const int64_t k = g.a;
-      auto at = [&](int64_t i, int64_t j) {
-        return a + (double(i) / double(k)) * ab + (double(j) / double(k)) * ac;
-      };
-      for (int64_t j = 0; j < k; ++j) {
-        for (int64_t i = 0; i + j < k; ++i) {
-          const Vec3 up[3] = {at(i, j), at(i + 1, j), at(i, j + 1)};
-          AddPatch(mesh, vmap, f, static_cast<int32_t>(fi), up, 3);
-          if (i + j + 1 < k) {
-            const Vec3 down[3] = {at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)};
-            AddPatch(mesh, vmap, f, static_cast<int32_t>(fi), down, 3);
-          }
-        }
-      }
-    }
+    const FaceContacts* fc = contacts.empty() ? nullptr : &contacts[static_cast<std::size_t>(fi)];
+    MeshFace(scene, f, h, fc != nullptr && fc->any() ? fc : nullptr, [&](const Vec3* c, int m) {
+      AddPatch(mesh, vmap, f, static_cast<int32_t>(fi), c, m);
+    });
   }
   return mesh;
 }

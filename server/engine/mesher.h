@@ -5,8 +5,23 @@
 // face's corners), each triangle a k x k grid of similar triangles, so every
 // patch lies exactly in its face's plane and keeps its orientation. a, b and
 // k are the smallest counts whose edges are at most the target edge length.
-// Patches are emitted face by face, row by row: the same scene and options
-// always give the same patches in the same order (bit for bit).
+//
+// Contact grading (MeshOptions::grade_contacts, on by default): where a face
+// touches or nearly touches another (contact_lines.h: a block's foot on a
+// floor, a table against a wall), patches are graded toward the contact
+// line, so the patch next to it is a quarter of the normal edge: a quad
+// whose own edge touches gets rows (or columns) of 1/4, 1/4 and 1/2 of the
+// normal size along that edge (tensor grading); cells of a face that a
+// contact line crosses, and of a triangle near any contact line, are halved
+// twice near the line (quadtree). Faces without contacts are meshed exactly
+// as without grading. Refined cells leave T-junctions: a halved cell's
+// midpoints are corners of its quarters but not of the neighbour that was
+// not halved (planar, same face, same orientation; the vertex map then has
+// vertices that lie on another patch's edge).
+//
+// Patches are emitted face by face, row by row (a halved cell's quarters in
+// its place, depth first): the same scene and options always give the same
+// patches in the same order (bit for bit).
 //
 // The vertex map: every patch corner is also a vertex of Mesh::vertices_m,
 // shared between the patches of one surface that meet there (corners of
@@ -34,8 +49,13 @@ struct MeshOptions {
   // Longest patch edge, metres.
   double max_edge_m = 0;
   // Aim: the largest patch count <= target_patches reachable with one common
-  // edge length for all faces (found by bisection on that length).
+  // edge length for all faces (found by bisection on that length; graded
+  // patches count).
   int64_t target_patches = 0;
+  // Grade patches toward contact lines (above). Off: the uniform grid only.
+  // If even one patch per face plus the grading exceeds target_patches, the
+  // mesh is not graded.
+  bool grade_contacts = true;
 };
 
 struct Patch {

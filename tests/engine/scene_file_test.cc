@@ -125,6 +125,9 @@ TEST(ContentHashTest, StableAndSensitive) {
   EXPECT_NE(ContentHash(renamed, mo, fo), h);
   EXPECT_NE(ContentHash(*s, {.target_patches = 1001}, fo), h);
   EXPECT_NE(ContentHash(*s, {.max_edge_m = 0.05}, fo), h);
+  MeshOptions ungraded = mo;
+  ungraded.grade_contacts = false;
+  EXPECT_NE(ContentHash(*s, ungraded, fo), h);
   FormFactorOptions finer;
   finer.visibility_grid = fo.visibility_grid + 1;
   EXPECT_NE(ContentHash(*s, mo, finer), h);
