@@ -1,5 +1,5 @@
 add_executable(relight-bench relight_bench.cc machine.cc solver_figures.cc cornell_section.cc
-               storage_section.cc lighting_section.cc baselines_section.cc)
+               storage_section.cc lighting_section.cc baselines_section.cc contact_section.cc)
 target_link_libraries(relight-bench PRIVATE relight_testing relight_engine PkgConfig::OPENBLAS
                       PkgConfig::LAPACKE relight_storage relight_record relight_service
                       relight_client relight_warnings)

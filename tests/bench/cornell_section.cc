@@ -42,11 +42,12 @@ T OrDie(StatusOr<T> v, const char* stage) {
   return std::move(v).value();
 }
 
-void RunOne(int target, int repeats, const Machine& machine, Json& list) {
+void RunOne(int target, bool grade_contacts, int repeats, const Machine& machine, Json& list) {
   using engine::Scalar;
   auto t0 = Clock::now();
   const engine::Scene scene = OrDie(engine::LoadCornellBox(), "load");
-  const engine::MeshOptions mesh_options{.target_patches = target};
+  const engine::MeshOptions mesh_options{.target_patches = target,
+                                         .grade_contacts = grade_contacts};
   const engine::Mesh mesh = OrDie(engine::MeshScene(scene, mesh_options), "mesh");
   const double mesh_s = Seconds(t0);
   const int n = mesh.num_patches();
@@ -83,6 +84,7 @@ void RunOne(int target, int repeats, const Machine& machine, Json& list) {
   Json& j = list.Push(Json());
   j.Set("target_patches", target);
   j.Set("patches", n);
+  j.Set("grade_contacts", grade_contacts);
   j.Set("content_hash", engine::ContentHash(scene, mesh_options, ff_options));
   j.Set("form_factor_options", ff_options.ToString());
   j.Set("mesh_s", mesh_s);
@@ -101,7 +103,8 @@ void RunOne(int target, int repeats, const Machine& machine, Json& list) {
   j.Set("form_factor_peak_rss_mb", peak_reset ? ff_peak_mb : -1.0);
   j.Set("form_factor_peak_over_g", peak_reset ? ff_peak_mb / g_mb : -1.0);
 
-  std::printf("Cornell box, %d patches (target %d): mesh %.3f s\n", n, target, mesh_s);
+  std::printf("Cornell box, %d patches (target %d, contact grading %s): mesh %.3f s\n", n, target,
+              grade_contacts ? "on" : "off", mesh_s);
   std::printf("  form factors   %8.2f s  %.3g pairs/s (%lld facing, %lld traced), %.3g rays/s\n",
               ff_s, double(stats.pairs) / ff_s, static_cast<long long>(stats.pairs_facing),
               static_cast<long long>(stats.pairs_traced), double(stats.rays) / ff_s);
@@ -121,10 +124,10 @@ void RunOne(int target, int repeats, const Machine& machine, Json& list) {
 
 }  // namespace
 
-void RunCornellSection(const std::vector<int>& patch_counts, int repeats, const Machine& machine,
-                       Json& root) {
+void RunCornellSection(const std::vector<int>& patch_counts, bool grade_contacts, int repeats,
+                       const Machine& machine, Json& root) {
   Json& list = root.Set("cornell", Json::Array());
-  for (int target : patch_counts) RunOne(target, repeats, machine, list);
+  for (int target : patch_counts) RunOne(target, grade_contacts, repeats, machine, list);
 }
 
 }  // namespace relight::bench

@@ -11,10 +11,11 @@
 
 namespace relight::bench {
 
-// One entry of root["cornell"] per patch count. Exits the process with a
+// One entry of root["cornell"] per patch count, meshed with contact grading
+// when grade_contacts (the default; off: as before grading existed). Exits the process with a
 // message if the scene cannot be loaded or a stage fails (a benchmark has no
 // caller to return an error to).
-void RunCornellSection(const std::vector<int>& patch_counts, int repeats, const Machine& machine,
-                       Json& root);
+void RunCornellSection(const std::vector<int>& patch_counts, bool grade_contacts, int repeats,
+                       const Machine& machine, Json& root);
 
 }  // namespace relight::bench

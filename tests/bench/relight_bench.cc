@@ -5,6 +5,7 @@
 //   relight-bench [--quick] [--n N[,N...]] [--scalar float|double|both]
 //                 [--repeats R] [--json FILE] [--cornell ...] [--storage ...]
 //                 [--lighting [--lighting-patches N]] [--baselines]
+//                 [--no-grading] [--contact N,FINE]
 //
 // Sections: machine (BLAS kernel, peak SGEMM/DGEMM, read bandwidth) and
 // solver (factorization, single and batched solves, the iterative solvers a
@@ -26,6 +27,7 @@
 #include "server/engine/radiosity_system.h"
 #include "server/engine/rfp_cholesky.h"
 #include "tests/bench/baselines_section.h"
+#include "tests/bench/contact_section.h"
 #include "tests/bench/cornell_section.h"
 #include "tests/bench/json_writer.h"
 #include "tests/bench/lighting_section.h"
@@ -46,6 +48,8 @@ struct Flags {
   std::vector<int> sizes;
   std::vector<int> baseline_sizes;  // --baselines: --n, or its own default
   std::vector<int> cornell;         // Cornell box patch counts (--cornell)
+  bool cornell_grading = true;      // --no-grading: the Cornell section without contact grading
+  std::vector<int> contact;         // --contact N,FINE
   bool storage = false;             // the scene cache section (--storage)
   bool lighting = false;            // the luminaire section (--lighting)
   bool baselines = false;           // the iterative baselines section (--baselines)
@@ -67,6 +71,9 @@ struct Flags {
       "  --scalar   factor scalar type(s) (default both; quick: float)\n"
       "  --cornell  the Cornell box pipeline at these patch counts, then the solver figures\n"
       "             on its matrix (without --n: no synthetic section)\n"
+      "  --no-grading  the Cornell section's meshes without contact grading (as before it)\n"
+      "  --contact N,FINE  the Cornell box's floor 10 mm from the blocks' feet at N patches\n"
+      "             without and with contact grading and at FINE patches (the reference)\n"
       "  --storage  the SQLite cache section: 500 MB factor write/read vs the disk, open +\n"
       "             list (without --n: no synthetic section); --storage-dir DIR picks the\n"
       "             disk (default $TMPDIR or /tmp), --storage-mb MB the factor size,\n"
@@ -113,13 +120,15 @@ Flags ParseFlags(int argc, char** argv) {
     } else if (a == "--storage-mb") {
       f.storage_options.factor_bytes = std::atoll(value().c_str()) * 1'000'000;
       if (f.storage_options.factor_bytes <= 0) Usage("bad --storage-mb value");
-    } else if (a == "--n" || a == "--cornell") {
+    } else if (a == "--no-grading") {
+      f.cornell_grading = false;
+    } else if (a == "--n" || a == "--cornell" || a == "--contact") {
       std::string list = value();
       for (std::size_t pos = 0; pos <= list.size();) {
         const std::size_t comma = std::min(list.find(',', pos), list.size());
         const int n = std::atoi(list.substr(pos, comma - pos).c_str());
         if (n <= 0) Usage(("bad " + a + " value: " + list).c_str());
-        (a == "--n" ? f.sizes : f.cornell).push_back(n);
+        (a == "--n" ? f.sizes : a == "--cornell" ? f.cornell : f.contact).push_back(n);
         pos = comma + 1;
       }
     } else if (a == "--scalar") {
@@ -139,7 +148,9 @@ Flags ParseFlags(int argc, char** argv) {
                        : f.quick        ? std::vector<int>{1000}
                                         : std::vector<int>{2000, 4000};
   }
-  if (f.sizes.empty() && f.cornell.empty() && !f.storage && !f.lighting && !f.baselines) {
+  if (!f.contact.empty() && f.contact.size() != 2) Usage("--contact takes two counts: N,FINE");
+  if (f.sizes.empty() && f.cornell.empty() && f.contact.empty() && !f.storage && !f.lighting &&
+      !f.baselines) {
     f.sizes = f.quick ? std::vector<int>{1000, 2000} : std::vector<int>{1000, 2000, 4000, 8000};
   }
   if (scalar.empty()) scalar = f.quick ? "float" : "both";
@@ -212,7 +223,10 @@ int Main(int argc, char** argv) {
   for (int n : flags.sizes) {
     for (Scalar s : flags.scalars) RunSolver(n, s, flags, machine, solver);
   }
-  if (!flags.cornell.empty()) RunCornellSection(flags.cornell, flags.repeats, machine, json);
+  if (!flags.cornell.empty()) {
+    RunCornellSection(flags.cornell, flags.cornell_grading, flags.repeats, machine, json);
+  }
+  if (!flags.contact.empty()) RunContactSection(flags.contact[0], flags.contact[1], json);
   if (flags.storage) RunStorageSection(flags.storage_options, json);
   if (flags.lighting) RunLightingSection(flags.lighting_options, machine, json);
   if (flags.baselines) {
