@@ -73,7 +73,7 @@ struct Flags {
       "             on its matrix (without --n: no synthetic section)\n"
       "  --no-grading  the Cornell section's meshes without contact grading (as before it)\n"
       "  --contact N,FINE  the Cornell box's floor 10 mm from the blocks' feet at N patches\n"
-      "             without and with contact grading and at FINE patches (the reference)\n"
+      "             and at FINE patches (the references), each without and with contact grading\n"
       "  --storage  the SQLite cache section: 500 MB factor write/read vs the disk, open +\n"
       "             list (without --n: no synthetic section); --storage-dir DIR picks the\n"
       "             disk (default $TMPDIR or /tmp), --storage-mb MB the factor size,\n"
