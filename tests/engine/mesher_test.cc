@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "server/engine/contact_lines.h"
+#include "server/engine/scene_file.h"
 #include "tests/engine/test_scenes.h"
 
 namespace relight::engine {
@@ -348,6 +349,37 @@ TEST(MesherContactTest, TriangleFacesAreRefinedTowardTheFoot) {
     }
     for (const Patch* p : PatchesOfFace(*uniform, face)) normal = std::max(normal, p->area_m2);
     EXPECT_NEAR(lowest, normal / 16, 1e-9 * normal) << "face " << face;
+  }
+}
+
+TEST(MesherContactTest, CornellBoxFloorIsGradedAtTheBlocksFeet) {
+  // The case: 8000 patches, the blocks turned against the floor's
+  // grid. Points 3 mm outside the middle of each footprint edge lie in
+  // floor patches a quarter of the floor's normal edge (1/16 of its area;
+  // asserted as below 1/12: the floor is not a parallelogram).
+  const StatusOr<Scene> scene = LoadCornellBox();
+  ASSERT_TRUE(scene.ok());
+  const StatusOr<Mesh> m = MeshScene(*scene, {.target_patches = 8000});
+  ASSERT_TRUE(m.ok());
+  EXPECT_LE(m->num_patches(), 8000);
+  EXPECT_GE(m->num_patches(), 7900);
+  double normal = 0;
+  for (const Patch* p : PatchesOfFace(*m, 0)) normal = std::max(normal, p->area_m2);
+  const double feet[2][4][2] = {
+      {{0.13, 0.065}, {0.29, 0.114}, {0.24, 0.272}, {0.082, 0.225}},    // short block
+      {{0.423, 0.247}, {0.472, 0.406}, {0.314, 0.456}, {0.265, 0.296}}  // tall block
+  };
+  for (const auto& foot : feet) {
+    const double cx = 0.25 * (foot[0][0] + foot[1][0] + foot[2][0] + foot[3][0]);
+    const double cz = 0.25 * (foot[0][1] + foot[1][1] + foot[2][1] + foot[3][1]);
+    for (int k = 0; k < 4; ++k) {
+      const double mx = 0.5 * (foot[k][0] + foot[(k + 1) % 4][0]);
+      const double mz = 0.5 * (foot[k][1] + foot[(k + 1) % 4][1]);
+      const Vec3 out = Normalize(Vec3{mx - cx, 0, mz - cz});
+      const Patch* p = PatchAt(*m, 0, Vec3{mx, 0, mz} + 0.003 * out);
+      ASSERT_NE(p, nullptr);
+      EXPECT_LE(p->area_m2, normal / 12) << "edge " << k << " at " << mx << ", " << mz;
+    }
   }
 }
 
