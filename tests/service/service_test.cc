@@ -223,11 +223,12 @@ TEST_P(ServiceTest, PatchLimitIsWhatTheJobMemoryBudgetHolds) {
   EXPECT_EQ(fine.status().code(), StatusCode::kInvalidArgument);
   const std::string& m = fine.status().message();
   std::smatch match;
-  ASSERT_TRUE(std::regex_search(m, match,
-                                std::regex("mesh: ([0-9]+) patches exceed the limit of ([0-9]+) "
-                                           "\\(the most this server's job memory budget of "
-                                           "[0-9.]+ GB holds for ([1-3]) distinct reflectance "
-                                           "channel\\(s\\) in float: .*--job-memory-mb")))
+  ASSERT_TRUE(std::regex_search(
+      m, match,
+      std::regex("mesh: (?:more than )?([0-9]+) patches exceed the limit of ([0-9]+) "
+                 "\\(the most this server's job memory budget of "
+                 "[0-9.]+ GB holds for ([1-3]) distinct reflectance "
+                 "channel\\(s\\) in float: .*--job-memory-mb")))
       << m;
   const int channels = std::stoi(match[3]);
   EXPECT_EQ(std::stoll(match[2]),
