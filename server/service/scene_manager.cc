@@ -419,7 +419,12 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
   auto stage_hooks = [&] {
     engine::JobHooks hooks;
     hooks.cancel = job.cancel.get();
-    hooks.progress = [this, &id](double f) {
+    // The stage's first report is sent at once (watchers see the work
+    // begin, and the ETA switch from the prediction to the stage's pace);
+    // later ones at most every kNotifyEvery.
+    hooks.progress = [this, &id, first = true](double f) mutable {
+      const bool force = first && f > 0;
+      if (force) first = false;
       Update(
           id,
           [&](Entry& e) {
@@ -431,7 +436,7 @@ Status SceneManager::RunPipeline(Job& job, std::shared_ptr<const ServedScene>* o
             e.stage_fraction = f;
             e.progress = std::max(e.progress, JobProgress(e, now));
           },
-          false);
+          force);
     };
     return hooks;
   };

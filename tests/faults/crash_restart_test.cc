@@ -144,24 +144,32 @@ TEST_F(CrashRestartTest, KillDuringFactorizationRecomputesOnRestartWithoutUpload
   ASSERT_TRUE(up.ok()) << up.status().ToString();
   const std::string id = up->scene_id();
   // Kill points: inside the form factors, and inside the Cholesky
-  // factorizations (FACTORING from 0.8 on; 0.9 is about the second channel).
-  // The restart re-queues the scene from its stored source, so each run's
-  // recomputation is the next kill's victim.
-  struct Point {
-    v1::SceneState state;
-    double progress;
-  };
-  for (const Point& point : {Point{v1::FORM_FACTORS, 0.3}, Point{v1::FACTORING, 0.9}}) {
-    SCOPED_TRACE(v1::SceneState_Name(point.state));
+  // factorizations. The progress bar is time-based (elapsed / (elapsed +
+  // ETA)), so no fixed value marks a point inside a stage; the engine's own
+  // progress reports do, and a stage's first one is sent at once: in
+  // FACTORING it comes from the first Cholesky factorization. So each kill
+  // comes at the first status of its stage whose progress moved past the
+  // stage's entry. The restart re-queues the scene from its stored source,
+  // so each run's recomputation is the next kill's victim.
+  for (const v1::SceneState state : {v1::FORM_FACTORS, v1::FACTORING}) {
+    SCOPED_TRACE(v1::SceneState_Name(state));
+    std::optional<double> first;
+    int moved = 0;
     auto seen = WatchUntil(server_.client(), id, [&](const v1::SceneStatus& s) {
-      return s.state() == v1::READY || s.state() == v1::FAILED ||
-             (s.state() == point.state && s.progress() >= point.progress);
+      if (s.state() == v1::READY || s.state() == v1::FAILED) return true;
+      if (s.state() != state) return false;
+      if (!first) {
+        first = s.progress();
+        return false;
+      }
+      if (s.progress() > *first) ++moved;
+      return moved >= 1;
     });
     ASSERT_TRUE(seen.ok()) << seen.status().ToString();
-    ASSERT_EQ(seen->state(), point.state) << "the kill point was passed: " << seen->DebugString();
+    ASSERT_EQ(seen->state(), state) << "the kill point was passed: " << seen->DebugString();
     server_.Kill();
     EXPECT_EQ(ReadyLines(id), 0);
-    std::printf("killed in %s at progress %.2f\n", v1::SceneState_Name(point.state).c_str(),
+    std::printf("killed in %s at progress %.2f\n", v1::SceneState_Name(state).c_str(),
                 seen->progress());
 
     ASSERT_TRUE(server_.Start().ok());
