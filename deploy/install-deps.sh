@@ -12,6 +12,7 @@ packages=(
   libopenblas-dev liblapacke-dev libxxhash-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libtinyobjloader-dev libpng-dev openssl
+  libscalapack-openmpi-dev openmpi-bin libopenmpi-dev
   python3-grpcio python3-protobuf
   chromium
 )
