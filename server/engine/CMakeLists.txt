@@ -22,6 +22,7 @@ add_library(relight_engine
   rfp_cholesky.cc
   scene.cc
   scene_file.cc
+  system_assembly.cc
 )
 target_include_directories(relight_engine PUBLIC ${PROJECT_SOURCE_DIR})
 # Built-in scenes (the Cornell box) are read from the source tree, so tests

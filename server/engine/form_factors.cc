@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "server/common/check.h"
 #include "server/engine/embree_scene.h"
 #include "server/engine/jitter.h"
 #include "server/engine/parallel.h"
@@ -227,8 +228,11 @@ class CouplingJob {
       : scene_(scene), mesh_(mesh), o_(options), rtc_(rtc) {}
 
   void Prepare();
-  // Row i: G(i, 0..i).
-  void Row(int i, std::span<float> row, RowBuffers& buffers);
+  // Row i's pairs with columns [j0, j1), j1 <= i: out[j - j0] = G(i, j).
+  // Every entry is the pair's own estimate (it depends on i and j only, not
+  // on which other pairs share the call), so ComputeCoupling's whole rows and
+  // CouplingBlocks' pieces of rows are the same numbers bit for bit.
+  void RowSegment(int i, int j0, int j1, std::span<float> row, RowBuffers& buffers);
 
   std::atomic<int64_t> facing{0}, traced{0}, refined{0}, rays_traced{0};
 
@@ -249,7 +253,8 @@ class CouplingJob {
   double RefinedVisibility(std::size_t q, const RowBuffers& b) const;
   void Trace(std::vector<RTCRay>& rays);
   int Visible(const std::vector<RTCRay>& rays, std::size_t pair) const;
-  void Flush(int i, std::span<float> row, RowBuffers& b);
+  // Traces the queued pairs of row i; out[j - j0] = G(i, j).
+  void Flush(int i, int j0, std::span<float> out, RowBuffers& b);
 
   const Scene& scene_;
   const Mesh& mesh_;
@@ -641,7 +646,7 @@ int CouplingJob::Visible(const std::vector<RTCRay>& rays, std::size_t pair) cons
   return visible;
 }
 
-void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
+void CouplingJob::Flush(int i, int j0, std::span<float> out, RowBuffers& b) {
   if (b.pair.empty()) return;
   Trace(b.rays);
   const double per = double(rays_per_pair_);
@@ -662,20 +667,20 @@ void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
     if (partial && Near(i, j)) {
       const bool i_is_source =
           SourceFirst(g_[static_cast<std::size_t>(i)], g_[static_cast<std::size_t>(j)]);
-      row[static_cast<std::size_t>(j)] = static_cast<float>(
+      out[static_cast<std::size_t>(j - j0)] = static_cast<float>(
           i_is_source ? NearWithVisibility(i, j, b) : NearWithVisibility(j, i, b));
       ++near_refined;
     } else if (partial) {
       b.refine.push_back(p);
       AddRefineRays(i, j, b);
     } else {
-      row[static_cast<std::size_t>(b.pair[p])] = static_cast<float>(b.pending[p] * v / per);
+      out[static_cast<std::size_t>(b.pair[p] - j0)] = static_cast<float>(b.pending[p] * v / per);
     }
   }
   Trace(b.rays2);
   for (std::size_t q = 0; q < b.refine.size(); ++q) {
     const std::size_t p = b.refine[q];
-    row[static_cast<std::size_t>(b.pair[p])] =
+    out[static_cast<std::size_t>(b.pair[p] - j0)] =
         static_cast<float>(b.pending[p] * RefinedVisibility(q, b));
   }
   refined.fetch_add(static_cast<int64_t>(b.refine.size()) + near_refined,
@@ -685,13 +690,12 @@ void CouplingJob::Flush(int i, std::span<float> row, RowBuffers& b) {
   b.pending.clear();
 }
 
-void CouplingJob::Row(int i, std::span<float> row, RowBuffers& b) {
+void CouplingJob::RowSegment(int i, int j0, int j1, std::span<float> row, RowBuffers& b) {
   const PatchGeom& pi = g_[static_cast<std::size_t>(i)];
-  row[static_cast<std::size_t>(i)] = 0.0f;  // planar patches do not see themselves
   int64_t facing_here = 0, traced_here = 0;
-  for (int j = 0; j < i; ++j) {
+  for (int j = j0; j < j1; ++j) {
     const PatchGeom& pj = g_[static_cast<std::size_t>(j)];
-    float& out = row[static_cast<std::size_t>(j)];
+    float& out = row[static_cast<std::size_t>(j - j0)];
     out = 0.0f;
     // Back-facing or coplanar: no exchange.
     double hi_j = -INFINITY, hi_i = -INFINITY;
@@ -711,9 +715,9 @@ void CouplingJob::Row(int i, std::span<float> row, RowBuffers& b) {
     AddRays(i, j, b.rays);
     b.pair.push_back(j);
     b.pending.push_back(g);
-    if (b.rays.size() >= kFlushRays) Flush(i, row, b);
+    if (b.rays.size() >= kFlushRays) Flush(i, j0, row, b);
   }
-  Flush(i, row, b);
+  Flush(i, j0, row, b);
   facing.fetch_add(facing_here, std::memory_order_relaxed);
   traced.fetch_add(traced_here, std::memory_order_relaxed);
 }
@@ -816,7 +820,9 @@ StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh
         int64_t done = 0;
         for (int t = begin; t < end; ++t) {
           const int i = static_cast<int>(int64_t(t) * stride % n);
-          job.Row(i, g.row(i), buffers);
+          const std::span<float> row = g.row(i);
+          row[static_cast<std::size_t>(i)] = 0.0f;  // planar patches do not see themselves
+          job.RowSegment(i, 0, i, row.first(static_cast<std::size_t>(i)), buffers);
           done += i;
         }
         const int64_t all = pairs_done.fetch_add(done, std::memory_order_relaxed) + done;
@@ -837,6 +843,105 @@ StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh
     stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
   return g;
+}
+
+}  // namespace relight::engine
+
+namespace relight::engine {
+
+struct CouplingBlocks::Impl {
+  Impl(const Scene& s, const Mesh& m, const FormFactorOptions& o, EmbreeDevice d, EmbreeScene r)
+      : scene(s),
+        mesh(m),
+        options(o),
+        device(std::move(d)),
+        rtc(std::move(r)),
+        job(scene, mesh, options, rtc.get()) {}
+
+  const Scene& scene;
+  const Mesh& mesh;
+  const FormFactorOptions options;  // the job refers to this copy
+  EmbreeDevice device;
+  EmbreeScene rtc;
+  CouplingJob job;
+  int64_t pairs = 0;
+  double seconds = 0;
+};
+
+CouplingBlocks::CouplingBlocks(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+CouplingBlocks::CouplingBlocks(CouplingBlocks&&) noexcept = default;
+CouplingBlocks& CouplingBlocks::operator=(CouplingBlocks&&) noexcept = default;
+CouplingBlocks::~CouplingBlocks() = default;
+
+StatusOr<CouplingBlocks> CouplingBlocks::Create(const Scene& scene, const Mesh& mesh,
+                                                const FormFactorOptions& options) {
+  RELIGHT_RETURN_IF_ERROR(CheckOptions(options));
+  RELIGHT_ASSIGN_OR_RETURN(EmbreeDevice device, EmbreeDevice::Create());
+  RELIGHT_ASSIGN_OR_RETURN(EmbreeScene rtc, EmbreeScene::Build(device, scene));
+  try {
+    auto impl = std::make_unique<Impl>(scene, mesh, options, std::move(device), std::move(rtc));
+    impl->job.Prepare();
+    return CouplingBlocks(std::move(impl));
+  } catch (const std::bad_alloc&) {
+    return ResourceExhaustedError("form factors: cannot allocate the work arrays for " +
+                                  std::to_string(mesh.num_patches()) + " patches");
+  }
+}
+
+int CouplingBlocks::num_patches() const { return impl_->mesh.num_patches(); }
+
+Status CouplingBlocks::ComputeLower(int row_begin, int row_end, int col_begin, int col_end,
+                                    float* out, int64_t ld) {
+  const int n = num_patches();
+  CHECK(0 <= row_begin && row_begin <= row_end && row_end <= n);
+  CHECK(0 <= col_begin && col_begin <= col_end && col_end <= n);
+  CHECK_GE(ld, int64_t{row_end - row_begin});
+  const auto t0 = std::chrono::steady_clock::now();
+  std::atomic<int64_t> pairs{0};
+  try {
+    ParallelFor(
+        row_begin, row_end, 4,
+        [&](int begin, int end) {
+          RowBuffers buffers;
+          buffers.rays.reserve(kFlushRays + 256);
+          std::vector<float> segment;
+          int64_t done = 0;
+          for (int i = begin; i < end; ++i) {
+            // Row i's columns [col_begin, min(col_end, i)) are its pairs
+            // (i, j < i); column i, if in range, is the diagonal.
+            const int j1 = std::min(col_end, i);
+            float* column_i = out + (i - row_begin);
+            if (j1 > col_begin) {
+              segment.resize(static_cast<std::size_t>(j1 - col_begin));
+              impl_->job.RowSegment(i, col_begin, j1, segment, buffers);
+              for (int j = col_begin; j < j1; ++j) {
+                column_i[(j - col_begin) * ld] = segment[static_cast<std::size_t>(j - col_begin)];
+              }
+              done += j1 - col_begin;
+            }
+            if (i >= col_begin && i < col_end) column_i[(i - col_begin) * ld] = 0.0f;
+          }
+          pairs.fetch_add(done, std::memory_order_relaxed);
+        },
+        impl_->options.num_threads);
+  } catch (const std::bad_alloc&) {
+    return ResourceExhaustedError("form factors: out of memory for a block of rows " +
+                                  std::to_string(row_begin) + ".." + std::to_string(row_end));
+  }
+  impl_->pairs += pairs.load();
+  impl_->seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return impl_->device.TakeError();
+}
+
+FormFactorStats CouplingBlocks::stats() const {
+  FormFactorStats s;
+  s.pairs = impl_->pairs;
+  s.pairs_facing = impl_->job.facing.load();
+  s.pairs_traced = impl_->job.traced.load();
+  s.pairs_refined = impl_->job.refined.load();
+  s.rays = impl_->job.rays_traced.load();
+  s.seconds = impl_->seconds;
+  return s;
 }
 
 }  // namespace relight::engine

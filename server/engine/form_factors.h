@@ -30,6 +30,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include "server/common/status.h"
@@ -91,6 +92,52 @@ StatusOr<SymmetricCoupling> ComputeCoupling(const Scene& scene, const Mesh& mesh
                                             const FormFactorOptions& options = {},
                                             const JobHooks& hooks = {},
                                             FormFactorStats* stats = nullptr);
+
+// G's entries for pieces of the matrix, for a caller that owns only some of
+// them (a rank of the distributed backend, server/mpi/, owns the blocks of
+// a 2-D block-cyclic layout). Every entry is the estimate ComputeCoupling
+// gives for that pair, bit for bit: both run the same per-pair code, and an
+// entry depends on its two patches only, never on which other pairs are
+// computed alongside (tests/engine/form_factors_test.cc,
+// BlocksEqualComputeCoupling).
+//
+// Thread safety: ComputeLower may be called from one thread at a time (it
+// runs options.num_threads threads itself). Holds references to the scene
+// and the mesh given to Create, which must outlive it. Move-only.
+class CouplingBlocks {
+ public:
+  // Validates `options` and builds the Embree scene and the per-patch data
+  // (sample points, culling bits: O(n x faces), once for all blocks).
+  // REQUIRES: as ComputeCoupling. Errors: as ComputeCoupling.
+  static StatusOr<CouplingBlocks> Create(const Scene& scene, const Mesh& mesh,
+                                         const FormFactorOptions& options = {});
+  CouplingBlocks(CouplingBlocks&&) noexcept;
+  CouplingBlocks& operator=(CouplingBlocks&&) noexcept;
+  CouplingBlocks(const CouplingBlocks&) = delete;
+  CouplingBlocks& operator=(const CouplingBlocks&) = delete;
+  ~CouplingBlocks();
+
+  int num_patches() const;
+
+  // The lower-triangle entries (j <= i) of rows [row_begin, row_end) x
+  // columns [col_begin, col_end): G(i, j) goes to
+  // out[(i - row_begin) + (j - col_begin) * ld] (column-major, as a
+  // ScaLAPACK local array); the diagonal gets 0; entries with j > i are not
+  // written. REQUIRES 0 <= begin <= end <= num_patches() for both ranges and
+  // ld >= row_end - row_begin. Errors: RESOURCE_EXHAUSTED or INTERNAL from
+  // Embree (the block's contents are then unspecified).
+  Status ComputeLower(int row_begin, int row_end, int col_begin, int col_end, float* out,
+                      int64_t ld);
+
+  // Counts over every ComputeLower call so far (pairs: the entries with
+  // j < i computed; seconds: their wall time).
+  FormFactorStats stats() const;
+
+ private:
+  struct Impl;
+  explicit CouplingBlocks(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
 
 // The unoccluded point-to-polygon form factor from a differential area at x
 // with unit normal n_x to the polygon p[0..m) (counter-clockwise seen from its

@@ -15,6 +15,7 @@
 #include "server/engine/job_cost.h"
 #include "server/engine/multi_rhs.h"
 #include "server/engine/parallel.h"
+#include "server/engine/system_assembly.h"
 
 namespace relight::engine {
 namespace {
@@ -33,35 +34,20 @@ std::string Num(double v) {
 }
 
 Status ValidatePatches(const RadiosityInput& in) {
+  RELIGHT_RETURN_IF_ERROR(ValidatePatchInputs(in.area_m2, in.reflectance));
   const std::size_t n = in.area_m2.size();
-  if (n > static_cast<std::size_t>(std::numeric_limits<int>::max() / 2)) {
-    return InvalidArgumentError("too many patches: " + std::to_string(n));
-  }
-  if (in.reflectance.size() != n) {
-    return InvalidArgumentError("reflectance has " + std::to_string(in.reflectance.size()) +
-                                " patches, area has " + std::to_string(n));
-  }
   if (in.coupling != nullptr && static_cast<std::size_t>(in.coupling->n()) != n) {
     return InvalidArgumentError("coupling is " + std::to_string(in.coupling->n()) + " x " +
                                 std::to_string(in.coupling->n()) + ", expected " +
                                 std::to_string(n) + " patches");
   }
-  for (std::size_t i = 0; i < n; ++i) {
-    const double a = in.area_m2[i];
-    if (!(a > 0) || !std::isfinite(a)) {
-      return InvalidArgumentError("patch " + std::to_string(i) + ": area_m2 = " + Num(a) +
-                                  " must be positive and finite");
-    }
-    for (int c = 0; c < kNumChannels; ++c) {
-      const float rho = in.reflectance[i][c];
-      // The closed system is singular at rho = 1; NaN fails both comparisons.
-      if (!(rho >= 0.0f && rho < 1.0f)) {
-        return InvalidArgumentError("patch " + std::to_string(i) + ": reflectance " +
-                                    kChannelNames[c] + " = " + Num(rho) + " is not in [0, 1)");
-      }
-      if (rho > 0 && in.coupling == nullptr) {
-        return InvalidArgumentError("coupling matrix is missing (patch " + std::to_string(i) +
-                                    " reflects, so the scene is not black everywhere)");
+  if (in.coupling == nullptr) {
+    for (std::size_t i = 0; i < n; ++i) {
+      for (int c = 0; c < kNumChannels; ++c) {
+        if (in.reflectance[i][static_cast<std::size_t>(c)] > 0) {
+          return InvalidArgumentError("coupling matrix is missing (patch " + std::to_string(i) +
+                                      " reflects, so the scene is not black everywhere)");
+        }
       }
     }
   }
@@ -79,30 +65,13 @@ StatusOr<std::vector<double>> RowRescale(const RadiosityInput& in, AssemblyRepor
     double own = 0;
     for (int j = 0; j <= i; ++j) {
       const float g = row[static_cast<std::size_t>(j)];
-      if (!(g >= 0.0f) || !std::isfinite(g)) {
-        return InvalidArgumentError("coupling G(" + std::to_string(i) + ", " + std::to_string(j) +
-                                    ") = " + Num(g) + " must be non-negative and finite");
-      }
+      if (!CouplingEntryValid(g)) return InvalidCouplingEntry(i, j, g);
       own += g;
       if (j < i) rowsum[static_cast<std::size_t>(j)] += g;
     }
     rowsum[static_cast<std::size_t>(i)] += own;
   }
-  std::vector<double> scale(static_cast<std::size_t>(n), 1.0);
-  for (int i = 0; i < n; ++i) {
-    const double a = in.area_m2[static_cast<std::size_t>(i)];
-    const double sum = rowsum[static_cast<std::size_t>(i)];
-    if (sum > a) {
-      scale[static_cast<std::size_t>(i)] = a / sum;
-      ++report.rows_rescaled;
-      const double excess = sum / a - 1.0;
-      if (excess > report.max_row_excess) {
-        report.max_row_excess = excess;
-        report.max_excess_patch = i;
-      }
-    }
-  }
-  return scale;
+  return RescaleFromRowSums(in.area_m2, rowsum, report);
 }
 
 // Grow-only per-thread scratch, so steady-state solves never fault in fresh
@@ -143,23 +112,13 @@ class SystemBuilder {
   // ChannelSystem; does not factor it.
   ChannelSystem<T> Assemble(int c) const {
     ChannelSystem<T> sys;
-    std::vector<int32_t> amap(static_cast<std::size_t>(n_), -1),
-        pmap(static_cast<std::size_t>(n_), -1);
-    std::vector<double> inv_sqrt_d;  // per patch, 0 for passive ones
-    inv_sqrt_d.assign(static_cast<std::size_t>(n_), 0.0);
-    for (int i = 0; i < n_; ++i) {
-      const double rho = in_.reflectance[static_cast<std::size_t>(i)][static_cast<std::size_t>(c)];
-      if (rho > 0) {
-        amap[static_cast<std::size_t>(i)] = static_cast<int32_t>(sys.active.size());
-        sys.active.push_back(i);
-        const double sqrt_d = std::sqrt(in_.area_m2[static_cast<std::size_t>(i)] / rho);
-        sys.sqrt_d.push_back(static_cast<T>(sqrt_d));
-        inv_sqrt_d[static_cast<std::size_t>(i)] = 1.0 / sqrt_d;
-      } else {
-        pmap[static_cast<std::size_t>(i)] = static_cast<int32_t>(sys.passive.size());
-        sys.passive.push_back(i);
-      }
-    }
+    const ChannelPartition part = PartitionChannel(in_.area_m2, in_.reflectance, c);
+    sys.active = part.active;
+    sys.passive = part.passive;
+    sys.sqrt_d.assign(part.sqrt_d.begin(), part.sqrt_d.end());
+    const std::vector<int32_t>& amap = part.active_of;
+    const std::vector<int32_t>& pmap = part.passive_of;
+    const std::vector<double>& inv_sqrt_d = part.inv_sqrt_d;
     const int na = static_cast<int>(sys.active.size());
     const std::size_t np = sys.passive.size();
     sys.factor = RfpCholesky<T>(na);
@@ -176,20 +135,21 @@ class SystemBuilder {
         const int32_t ai = amap[static_cast<std::size_t>(i)];
         const double wi = inv_sqrt_d[static_cast<std::size_t>(i)];
         for (int j = 0; j <= i; ++j) {
-          const double g =
-              si * scale_[static_cast<std::size_t>(j)] * row[static_cast<std::size_t>(j)];
+          const double g = RescaledCoupling(row[static_cast<std::size_t>(j)], si,
+                                            scale_[static_cast<std::size_t>(j)]);
           const int32_t aj = amap[static_cast<std::size_t>(j)];
           if (ai >= 0 && aj >= 0) {
-            const double k = g * wi * inv_sqrt_d[static_cast<std::size_t>(j)];
-            s.Set(ai, aj, static_cast<T>(i == j ? 1.0 - k : -k));
+            s.Set(ai, aj,
+                  static_cast<T>(
+                      SystemEntry(i == j, g, wi, inv_sqrt_d[static_cast<std::size_t>(j)])));
           } else if (ai >= 0) {  // j passive
             cp[static_cast<std::size_t>(ai) +
                static_cast<std::size_t>(pmap[static_cast<std::size_t>(j)]) * na] =
-                static_cast<T>(g * wi);
+                static_cast<T>(PassiveCouplingEntry(g, wi));
           } else if (aj >= 0) {  // i passive
             cp[static_cast<std::size_t>(aj) +
                static_cast<std::size_t>(pmap[static_cast<std::size_t>(i)]) * na] =
-                static_cast<T>(g * inv_sqrt_d[static_cast<std::size_t>(j)]);
+                static_cast<T>(PassiveCouplingEntry(g, inv_sqrt_d[static_cast<std::size_t>(j)]));
           }
         }
       }

@@ -206,6 +206,53 @@ TEST(FormFactorsTest, RayApisAgree) {
   for (std::size_t k = 0; k < a.g.packed().size(); ++k) EXPECT_EQ(a.g.packed()[k], b.g.packed()[k]);
 }
 
+TEST(FormFactorsTest, BlocksEqualComputeCoupling) {
+  // The distributed backend's ranks compute G block by block
+  // (CouplingBlocks); every entry must be ComputeCoupling's, bit for bit. A
+  // panel 1 cm under the ceiling of a closed room gives near pairs, partly
+  // blocked near and far pairs (second passes) and unblocked ones. Blocks of
+  // 37 (not a divisor of n), then one block straddling the diagonal.
+  SceneBuilder b;
+  testing::RoomInside(b, {2, 2, 1.5});
+  b.Surface("panel", 0.6f);
+  testing::BoxOutside(b, "panel", {0.7, 0.7, 1.47}, {1.3, 1.3, 1.49}, true);
+  const Scene scene = b.Build();
+  const Computed c = Compute(scene, {.max_edge_m = 0.25});
+  const int n = c.mesh.num_patches();
+  ASSERT_GT(c.stats.pairs_refined, 0);
+  StatusOr<CouplingBlocks> blocks = CouplingBlocks::Create(scene, c.mesh);
+  ASSERT_TRUE(blocks.ok()) << blocks.status().ToString();
+  ASSERT_EQ(blocks->num_patches(), n);
+  constexpr float kUntouched = -7.0f;
+  int64_t compared = 0;
+  auto check_block = [&](int r0, int r1, int c0, int c1) {
+    const int64_t ld = r1 - r0 + 3;
+    std::vector<float> out(static_cast<std::size_t>(ld * (c1 - c0)), kUntouched);
+    ASSERT_TRUE(blocks->ComputeLower(r0, r1, c0, c1, out.data(), ld).ok());
+    for (int j = c0; j < c1; ++j) {
+      for (int i = r0; i < r1; ++i) {
+        const float got = out[static_cast<std::size_t>((i - r0) + (j - c0) * ld)];
+        if (j > i) {
+          ASSERT_EQ(got, kUntouched) << "(" << i << ", " << j << ") above the diagonal";
+        } else {
+          ASSERT_EQ(got, c.g.at(i, j)) << "(" << i << ", " << j << ")";
+          ++compared;
+        }
+      }
+    }
+  };
+  constexpr int kBlock = 37;
+  for (int r0 = 0; r0 < n; r0 += kBlock) {
+    for (int c0 = 0; c0 <= r0; c0 += kBlock) {
+      check_block(r0, std::min(n, r0 + kBlock), c0, std::min(n, c0 + kBlock));
+    }
+  }
+  EXPECT_EQ(compared, int64_t(n) * (n + 1) / 2);
+  EXPECT_EQ(blocks->stats().pairs, int64_t(n) * (n - 1) / 2);
+  EXPECT_EQ(blocks->stats().rays, c.stats.rays);
+  check_block(n / 4, n / 2, n / 3, 2 * n / 3);
+}
+
 TEST(FormFactorsTest, FurnaceInClosedCube) {
   // rho = 0.5 everywhere and E = 1 on every patch in a closed room: B = E /
   // (1 - rho) = 2 exactly for a closed F.
