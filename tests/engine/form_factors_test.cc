@@ -212,10 +212,11 @@ TEST(FormFactorsTest, BlocksEqualComputeCoupling) {
   // panel 1 cm under the ceiling of a closed room gives near pairs, partly
   // blocked near and far pairs (second passes) and unblocked ones. Blocks of
   // 37 (not a divisor of n), then one block straddling the diagonal.
+  // About 200 patches: cheap under the sanitizers.
   SceneBuilder b;
-  testing::RoomInside(b, {2, 2, 1.5});
+  testing::RoomInside(b, {1.5, 1.5, 1.2});
   b.Surface("panel", 0.6f);
-  testing::BoxOutside(b, "panel", {0.7, 0.7, 1.47}, {1.3, 1.3, 1.49}, true);
+  testing::BoxOutside(b, "panel", {0.5, 0.5, 1.17}, {1.0, 1.0, 1.19}, true);
   const Scene scene = b.Build();
   const Computed c = Compute(scene, {.max_edge_m = 0.25});
   const int n = c.mesh.num_patches();

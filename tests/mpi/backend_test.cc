@@ -31,8 +31,11 @@
 namespace relight::mpi {
 namespace {
 
-constexpr double kMaxEdgeM = 0.25;
-constexpr int kBlock = 32;  // many blocks per rank at n ~ 300
+constexpr double kMaxEdgeM = 0.3;
+constexpr int kBlock = 32;  // many blocks per rank at n ~ 250
+// The failure cases need no accuracy: a coarser mesh (~100 patches, still
+// a few blocks per rank) keeps them cheap under the sanitizers.
+constexpr const char* kCoarse = " --max-edge 0.5";
 
 struct MpiRun {
   int exit_code = -1;
@@ -197,7 +200,7 @@ TEST(MpiBackendTest, RankKilledMidFactorizationFailsTheJobCleanly) {
   // result directory may appear.
   testing::TempDir tmp;
   const std::string out = tmp.File("result");
-  const MpiRun run = RunMpi("--out " + out + " --inject-fault 1:factor:kill");
+  const MpiRun run = RunMpi("--out " + out + kCoarse + " --inject-fault 1:factor:kill");
   std::printf("%s", run.output.c_str());
   EXPECT_NE(run.exit_code, 0) << run.output;
   EXPECT_NE(run.output.find("SIGKILL at factor"), std::string::npos) << run.output;
@@ -210,7 +213,7 @@ TEST(MpiBackendTest, FailingRankNamesItselfAndTheReasonAndWritesNothing) {
   // its temporary directory stays behind.
   testing::TempDir tmp;
   const std::string out = tmp.File("result");
-  const MpiRun run = RunMpi("--out " + out + " --inject-fault 1:write:status");
+  const MpiRun run = RunMpi("--out " + out + kCoarse + " --inject-fault 1:write:status");
   EXPECT_EQ(run.exit_code, 1) << run.output;
   EXPECT_NE(run.output.find("FAILED: INTERNAL: rank 1: injected fault at write"), std::string::npos)
       << run.output;
@@ -220,7 +223,7 @@ TEST(MpiBackendTest, FailingRankNamesItselfAndTheReasonAndWritesNothing) {
 
 TEST(MpiBackendTest, ExistingOutputIsRefused) {
   testing::TempDir tmp;
-  const MpiRun run = RunMpi("--out " + tmp.path());
+  const MpiRun run = RunMpi("--out " + tmp.path() + kCoarse);
   EXPECT_EQ(run.exit_code, 1) << run.output;
   EXPECT_NE(run.output.find("already exists"), std::string::npos) << run.output;
 }
