@@ -32,8 +32,8 @@ namespace relight::mpi {
 namespace {
 
 constexpr double kMaxEdgeM = 0.3;
-constexpr int kBlock = 32;  // many blocks per rank at n ~ 250
-// The failure cases need no accuracy: a coarser mesh (~100 patches, still
+constexpr int kBlock = 32;  // many blocks per rank at n ~ 400
+// The failure cases need no accuracy: a coarser mesh (~200 patches, still
 // a few blocks per rank) keeps them cheap under the sanitizers.
 constexpr const char* kCoarse = " --max-edge 0.5";
 
