@@ -91,17 +91,16 @@ TEST_F(ChunkedStream, HelpersShareTheReadAndEveryChunkIsVerifiedOnce) {
   std::condition_variable cv;
   std::vector<int> seen(kChunks, 0);
   std::set<std::thread::id> threads;
-  const std::thread::id me = std::this_thread::get_id();
   auto observe = [&](int64_t seq) {
     std::unique_lock<std::mutex> l(mu);
     ++seen[static_cast<std::size_t>(seq)];
     threads.insert(std::this_thread::get_id());
     cv.notify_all();
-    // The caller's thread waits for a helper's first chunk, so the split
-    // happens however the threads are scheduled (bounded: never hangs).
-    if (std::this_thread::get_id() == me) {
-      cv.wait_for(l, std::chrono::seconds(10), [&] { return threads.size() > 1; });
-    }
+    // Whoever reads a chunk waits until a second thread has read one, so
+    // the split happens however the threads are scheduled: waiting in the
+    // caller only was not enough, as a helper could read every chunk before
+    // the caller claimed one (seen in CI). Bounded: never hangs.
+    cv.wait_for(l, std::chrono::seconds(10), [&] { return threads.size() > 1; });
   };
   sqlite3* helpers[] = {h1.get(), h2.get()};
   const Status st = ReadStream(main.get(), info, out.data(), observe, helpers);
