@@ -129,8 +129,10 @@ engine::MachineRates SceneManager::RatesFor(const engine::JobShape& shape) {
     if (gemm_measured_[k] || flops < kMeasureGemmAboveFlops) return rates_[k];
   }
   // Outside the lock: BLAS on every thread for a moment (this job's own
-  // thread is about to use them all anyway).
-  const double gflops = engine::MeasureGemmGflops(shape.scalar, 1536, 2);
+  // thread is about to use them all anyway). Best of 5 (about 0.4 s): a
+  // shared host's momentary load halved a best of 2 once, and the ETA's
+  // factorization part with it.
+  const double gflops = engine::MeasureGemmGflops(shape.scalar, 1536, 5);
   MutexLock lock(&mu_);
   if (!gemm_measured_[k]) {
     gemm_measured_[k] = true;
