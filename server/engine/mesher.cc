@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <set>
 #include <tuple>
 #include <vector>
 
@@ -327,6 +328,7 @@ StatusOr<Mesh> MeshScene(const Scene& scene, const MeshOptions& options,
       AddPatch(mesh, vmap, f, static_cast<int32_t>(fi), c, m);
     });
   }
+  FindHangingVertices(&mesh);
   return mesh;
 }
 
@@ -342,13 +344,90 @@ std::vector<float> PatchToVertexValues(const Mesh& mesh, std::span<const float> 
       for (std::size_t c = 0; c < nc; ++c) sum[v * nc + c] += p.area_m2 * per_patch[i * nc + c];
     }
   }
-  std::vector<float> out(sum.size(), 0.0f);
   for (std::size_t v = 0; v < weight.size(); ++v) {
     for (std::size_t c = 0; c < nc; ++c) {
-      if (weight[v] > 0) out[v * nc + c] = static_cast<float>(sum[v * nc + c] / weight[v]);
+      if (weight[v] > 0) sum[v * nc + c] /= weight[v];
     }
   }
+  // A hanging vertex's edge ends may hang themselves (two levels of
+  // halving: chains of at most a few), so repeat until every chain is
+  // resolved; FindHangingVertices lists coarse edges before their halves.
+  for (int pass = 0; pass < 4 && !mesh.hanging.empty(); ++pass) {
+    for (const HangingVertex& h : mesh.hanging) {
+      const auto v = static_cast<std::size_t>(h.vertex), a = static_cast<std::size_t>(h.a),
+                 b = static_cast<std::size_t>(h.b);
+      for (std::size_t c = 0; c < nc; ++c)
+        sum[v * nc + c] = 0.5 * (sum[a * nc + c] + sum[b * nc + c]);
+    }
+  }
+  std::vector<float> out(sum.size());
+  for (std::size_t i = 0; i < sum.size(); ++i) out[i] = static_cast<float>(sum[i]);
   return out;
+}
+
+void FindHangingVertices(Mesh* mesh) {
+  mesh->hanging.clear();
+  if (mesh->vertices_m.empty()) return;
+  Vec3 lo = mesh->vertices_m[0], hi = lo;
+  for (const Vec3& v : mesh->vertices_m) {
+    lo = {std::min(lo.x, v.x), std::min(lo.y, v.y), std::min(lo.z, v.z)};
+    hi = {std::max(hi.x, v.x), std::max(hi.y, v.y), std::max(hi.z, v.z)};
+  }
+  // Positions are looked up on a grid far finer than any patch and
+  // coarser than rounding, in the cell and its neighbours (a midpoint
+  // computed two ways may round across a cell boundary).
+  const double q = std::max(Length(hi - lo), 1e-30) * 1e-7;
+  using Key = std::tuple<int32_t, long long, long long, long long>;
+  auto key = [&](int32_t s, Vec3 p, int dx, int dy, int dz) {
+    return Key{s, std::llround(p.x / q) + dx, std::llround(p.y / q) + dy,
+               std::llround(p.z / q) + dz};
+  };
+  std::map<Key, int32_t> index;
+  for (std::size_t v = 0; v < mesh->vertices_m.size(); ++v) {
+    index.emplace(key(mesh->vertex_surface[v], mesh->vertices_m[v], 0, 0, 0),
+                  static_cast<int32_t>(v));
+  }
+  auto find = [&](int32_t s, Vec3 p) -> int32_t {
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto it = index.find(key(s, p, dx, dy, dz));
+          if (it != index.end() &&
+              Length(mesh->vertices_m[static_cast<std::size_t>(it->second)] - p) <= 2 * q) {
+            return it->second;
+          }
+        }
+      }
+    }
+    return -1;
+  };
+  std::set<int32_t> seen;
+  // Breadth first: the patches' edges, then the halves of the edges whose
+  // midpoints hang, and so on (coarse before fine, as PatchToVertexValues
+  // wants them; contact grading halves at most twice).
+  std::vector<std::pair<int32_t, int32_t>> edges;
+  for (const Patch& p : mesh->patches) {
+    const int m = std::clamp(p.num_corners, 1, 4);
+    for (int k = 0; k < m; ++k) {
+      edges.push_back(
+          {p.vertex[static_cast<std::size_t>(k)], p.vertex[static_cast<std::size_t>((k + 1) % m)]});
+    }
+  }
+  for (int level = 0; level < 4 && !edges.empty(); ++level) {
+    std::vector<std::pair<int32_t, int32_t>> halves;
+    for (const auto& [a, b] : edges) {
+      if (a == b) continue;
+      const int32_t s = mesh->vertex_surface[static_cast<std::size_t>(a)];
+      const Vec3 mid = 0.5 * (mesh->vertices_m[static_cast<std::size_t>(a)] +
+                              mesh->vertices_m[static_cast<std::size_t>(b)]);
+      const int32_t m = find(s, mid);
+      if (m < 0 || m == a || m == b || !seen.insert(m).second) continue;
+      mesh->hanging.push_back({m, a, b});
+      halves.push_back({a, m});
+      halves.push_back({m, b});
+    }
+    edges = std::move(halves);
+  }
 }
 
 }  // namespace relight::engine

@@ -71,10 +71,20 @@ struct Patch {
   std::array<int32_t, 4> vertex{};  // corners' indices in Mesh::vertices_m
 };
 
+// A T-junction of the vertex map: `vertex` lies at the midpoint of the edge
+// a-b of a patch of the same surface whose corner it is not (contact
+// grading's halved cells next to unhalved ones).
+struct HangingVertex {
+  int32_t vertex = 0, a = 0, b = 0;
+};
+
 struct Mesh {
   std::vector<Patch> patches;
   std::vector<Vec3> vertices_m;         // the vertex map's vertices
   std::vector<int32_t> vertex_surface;  // surface of each vertex
+  // Derived from the above by FindHangingVertices (MeshScene and the record
+  // codec's reader call it); not stored.
+  std::vector<HangingVertex> hanging;
 
   int num_patches() const { return static_cast<int>(patches.size()); }
   std::string ToString() const;  // counts, for logs
@@ -88,9 +98,17 @@ struct Mesh {
 StatusOr<Mesh> MeshScene(const Scene& scene, const MeshOptions& options,
                          const SceneLimits& limits = {});
 
+// Fills mesh->hanging from the patches and the vertex map: every vertex at
+// the midpoint of a patch edge (and of the halves of that edge, for
+// two-level refinement) that is not that patch's corner.
+void FindHangingVertices(Mesh* mesh);
+
 // Area-weighted average of per-patch values at each vertex of the vertex
-// map: per_patch holds num_patches * components values (patch-major); the
-// result holds vertices_m.size() * components. REQUIRES: per_patch.size() ==
+// map, except that a hanging vertex takes the mean of its edge's two ends
+// (so smooth shading is continuous across a T-junction: the coarse patch
+// interpolates along that edge, and now so do the fine ones): per_patch
+// holds num_patches * components values (patch-major); the result holds
+// vertices_m.size() * components. REQUIRES: per_patch.size() ==
 // mesh.num_patches() * components.
 std::vector<float> PatchToVertexValues(const Mesh& mesh, std::span<const float> per_patch,
                                        int components);

@@ -173,6 +173,7 @@ StatusOr<engine::Mesh> MeshFromStored(const internal::StoredMesh& m, int num_sur
                                                     m.vertices_m(3 * v + 2)};
   }
   mesh.vertex_surface.assign(m.vertex_surface().begin(), m.vertex_surface().end());
+  engine::FindHangingVertices(&mesh);
   return mesh;
 }
 

@@ -383,5 +383,39 @@ TEST(MesherContactTest, CornellBoxFloorIsGradedAtTheBlocksFeet) {
   }
 }
 
+// Smooth shading across contact grading's T-junctions: every vertex in the
+// middle of a coarser patch's edge is found, and takes the mean of that
+// edge's ends, so the values along the edge are the coarse patch's own
+// interpolation (continuous) instead of the fine patches' average (a jump).
+TEST(MesherContactTest, HangingVerticesInterpolateTheirCoarseEdge) {
+  const StatusOr<Scene> scene = LoadCornellBox();
+  ASSERT_TRUE(scene.ok());
+  const StatusOr<Mesh> m = MeshScene(*scene, {.target_patches = 2000});
+  ASSERT_TRUE(m.ok());
+  ASSERT_FALSE(m->hanging.empty());
+  for (const HangingVertex& h : m->hanging) {
+    const Vec3 v = m->vertices_m[static_cast<std::size_t>(h.vertex)];
+    const Vec3 a = m->vertices_m[static_cast<std::size_t>(h.a)];
+    const Vec3 b = m->vertices_m[static_cast<std::size_t>(h.b)];
+    EXPECT_LT(Length(v - 0.5 * (a + b)), 1e-9);
+    EXPECT_EQ(m->vertex_surface[static_cast<std::size_t>(h.vertex)],
+              m->vertex_surface[static_cast<std::size_t>(h.a)]);
+  }
+  // A field linear in x on the patches' centroids: at a hanging vertex the
+  // result is the mean of its edge's ends, exactly as computed.
+  std::vector<float> per_patch;
+  for (const Patch& p : m->patches) per_patch.push_back(static_cast<float>(p.centroid_m.x));
+  const std::vector<float> v = PatchToVertexValues(*m, per_patch, 1);
+  for (const HangingVertex& h : m->hanging) {
+    EXPECT_FLOAT_EQ(v[static_cast<std::size_t>(h.vertex)],
+                    0.5f * (v[static_cast<std::size_t>(h.a)] + v[static_cast<std::size_t>(h.b)]));
+  }
+  // Without grading there are no T-junctions.
+  const StatusOr<Mesh> uniform =
+      MeshScene(*scene, {.target_patches = 2000, .grade_contacts = false});
+  ASSERT_TRUE(uniform.ok());
+  EXPECT_TRUE(uniform->hanging.empty());
+}
+
 }  // namespace
 }  // namespace relight::engine
