@@ -51,10 +51,15 @@ MpiRun RunMpi(const std::string& args) {
   setenv("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1", 0);
   setenv("OMPI_MCA_btl", "self,vader", 0);
   setenv("OMPI_MCA_btl_vader_single_copy_mechanism", "none", 0);
-  const std::string command =
-      std::string(RELIGHT_MPIEXEC) + " -np 2 --oversubscribe -x OPENBLAS_NUM_THREADS=1 " +
-      RELIGHT_MPI_BINARY + " --scene " + RELIGHT_MPI_TEST_SCENE + " --max-edge " +
-      std::to_string(kMaxEdgeM) + " --block " + std::to_string(kBlock) + " " + args + " 2>&1";
+  // Each job its own session directory: two mpiruns starting at once (CTest
+  // runs these cases in parallel) both create /tmp/ompi.HOST.UID, and the
+  // loser's orte_init fails with "File exists" (seen in CI).
+  const testing::TempDir session;
+  const std::string command = std::string(RELIGHT_MPIEXEC) + " --mca orte_tmpdir_base " +
+                              session.path() + " -np 2 --oversubscribe -x OPENBLAS_NUM_THREADS=1 " +
+                              RELIGHT_MPI_BINARY + " --scene " + RELIGHT_MPI_TEST_SCENE +
+                              " --max-edge " + std::to_string(kMaxEdgeM) + " --block " +
+                              std::to_string(kBlock) + " " + args + " 2>&1";
   MpiRun run;
   std::FILE* pipe = popen(command.c_str(), "r");
   if (pipe == nullptr) return run;
