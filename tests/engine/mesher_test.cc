@@ -63,19 +63,24 @@ TEST(MesherTest, TargetPatchCountIsReachedFromBelow) {
   EXPECT_GE(m2->num_patches(), 600);
 }
 
+// The same patches in the same order, bit for bit.
+void ExpectSamePatches(const Mesh& a, const Mesh& b) {
+  ASSERT_EQ(a.num_patches(), b.num_patches());
+  for (int i = 0; i < a.num_patches(); ++i) {
+    const Patch& p = a.patches[static_cast<std::size_t>(i)];
+    const Patch& q = b.patches[static_cast<std::size_t>(i)];
+    EXPECT_EQ(p.corners_m, q.corners_m);
+    EXPECT_EQ(p.area_m2, q.area_m2);
+    EXPECT_EQ(p.vertex, q.vertex);
+  }
+}
+
 TEST(MesherTest, Deterministic) {
   const Scene cube = testing::UnitCubeInside();
   const StatusOr<Mesh> a = MeshScene(cube, {.target_patches = 500});
   const StatusOr<Mesh> b = MeshScene(cube, {.target_patches = 500});
   ASSERT_TRUE(a.ok() && b.ok());
-  ASSERT_EQ(a->num_patches(), b->num_patches());
-  for (int i = 0; i < a->num_patches(); ++i) {
-    const Patch& p = a->patches[static_cast<std::size_t>(i)];
-    const Patch& q = b->patches[static_cast<std::size_t>(i)];
-    EXPECT_EQ(p.corners_m, q.corners_m);
-    EXPECT_EQ(p.area_m2, q.area_m2);
-    EXPECT_EQ(p.vertex, q.vertex);
-  }
+  ExpectSamePatches(*a, *b);
 }
 
 TEST(MesherTest, VerticesAreNotSharedAcrossSurfaces) {
@@ -309,14 +314,7 @@ TEST(MesherContactTest, TargetCountsGradedPatchesAndIsDeterministic) {
   EXPECT_LE(a->num_patches(), 400);
   EXPECT_GE(a->num_patches(), 280);
   EXPECT_LE(u->num_patches(), 400);
-  ASSERT_EQ(a->num_patches(), b->num_patches());
-  for (int i = 0; i < a->num_patches(); ++i) {
-    const Patch& p = a->patches[static_cast<std::size_t>(i)];
-    const Patch& q = b->patches[static_cast<std::size_t>(i)];
-    EXPECT_EQ(p.corners_m, q.corners_m);
-    EXPECT_EQ(p.area_m2, q.area_m2);
-    EXPECT_EQ(p.vertex, q.vertex);
-  }
+  ExpectSamePatches(*a, *b);
   EXPECT_EQ(a->vertices_m, b->vertices_m);
   // The floor's smallest patch is next to the foot, and far below its largest.
   double smallest = 1e9, largest = 0;
